@@ -1,0 +1,64 @@
+//! Direct correlation by dot products: the fast path when there are few
+//! positions to score (a template the size of its target, or a small window
+//! around a candidate box).
+
+use crate::image::ImageView;
+
+/// Lanes of the accumulator: wide enough for the compiler to vectorise.
+const LANES: usize = 8;
+
+/// The frame (mean removed) and the template size it will be scored with.
+#[derive(Debug, Clone)]
+pub(crate) struct DirectCorrelator {
+    frame: Vec<f32>,
+    frame_width: usize,
+    out_width: usize,
+    out_height: usize,
+    template_width: usize,
+    template_height: usize,
+}
+
+impl DirectCorrelator {
+    pub(crate) fn new(centered: ImageView<'_>, tw: usize, th: usize) -> Self {
+        Self {
+            frame: centered.pixels().to_vec(),
+            frame_width: centered.width(),
+            out_width: centered.width() - tw + 1,
+            out_height: centered.height() - th + 1,
+            template_width: tw,
+            template_height: th,
+        }
+    }
+
+    /// Calls `sink(y, numerators)` for every valid row, where numerators are
+    /// `Σ T'·I` at each position of that row.
+    pub(crate) fn correlate(&self, template: &[f32], sink: &mut dyn FnMut(usize, &[f32])) {
+        let (tw, th) = (self.template_width, self.template_height);
+        let mut row = vec![0.0f32; self.out_width];
+        for y in 0..self.out_height {
+            for (x, out) in row.iter_mut().enumerate() {
+                let mut total = 0.0f64;
+                for v in 0..th {
+                    let start = (y + v) * self.frame_width + x;
+                    let window = &self.frame[start..start + tw];
+                    total += f64::from(dot(&template[v * tw..(v + 1) * tw], window));
+                }
+                *out = total as f32;
+            }
+            sink(y, &row);
+        }
+    }
+}
+
+/// `Σ a·b` with `LANES` independent accumulators.
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; LANES];
+    let (a_chunks, b_chunks) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f32 = a_chunks.remainder().iter().zip(b_chunks.remainder()).map(|(x, y)| x * y).sum();
+    for (ca, cb) in a_chunks.zip(b_chunks) {
+        for i in 0..LANES {
+            acc[i] += ca[i] * cb[i];
+        }
+    }
+    acc.iter().sum::<f32>() + tail
+}
