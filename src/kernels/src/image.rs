@@ -29,7 +29,7 @@ fn check_shape(width: usize, height: usize, len: usize) -> Result<(), KernelErro
     if width == 0 || height == 0 {
         return Err(KernelError::Empty { width, height });
     }
-    let expected = width.checked_mul(height).unwrap_or(usize::MAX);
+    let expected = width.saturating_mul(height);
     if expected != len {
         return Err(KernelError::BufferSize { width, height, expected, actual: len });
     }
@@ -67,7 +67,7 @@ impl GrayImage {
     /// Builds from interleaved 8-bit RGB with BT.601 luma weights.
     pub fn from_rgb8(width: usize, height: usize, rgb: &[u8]) -> Result<Self, KernelError> {
         check_shape(width, height, rgb.len() / 3)?;
-        if rgb.len() % 3 != 0 {
+        if !rgb.len().is_multiple_of(3) {
             return Err(KernelError::BufferSize {
                 width,
                 height,
@@ -197,7 +197,7 @@ impl<'a> TemplateBatch<'a> {
         if per == 0 {
             return Err(KernelError::Empty { width, height });
         }
-        if data.len() % per != 0 {
+        if !data.len().is_multiple_of(per) {
             return Err(KernelError::BufferSize {
                 width,
                 height,

@@ -71,9 +71,12 @@ proptest! {
         let views = batch.views();
         let bests = ctx.best_batch(&views).expect("sizes match");
         let maps = ctx.score_map_batch(&views).expect("sizes match");
+        // Pairs share one complex transform, so the last bits may differ.
         for ((view, best), map) in views.iter().zip(&bests).zip(&maps) {
-            prop_assert_eq!(*best, ctx.best(*view).expect("sizes match"));
-            prop_assert_eq!(map, &ctx.score_map(*view).expect("sizes match"));
+            let single = ctx.score_map(*view).expect("sizes match");
+            prop_assert!(max_difference(map, &single) <= 1e-5);
+            prop_assert!((best.score - single.best().score).abs() <= 1e-5);
+            prop_assert!((map.get(best.x, best.y).expect("inside") - best.score).abs() <= 1e-5);
         }
     }
 }

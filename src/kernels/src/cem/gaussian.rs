@@ -40,7 +40,7 @@ fn cholesky(a: &[f64], dim: usize) -> Option<Vec<f64>> {
             let partial: f64 = (0..j).map(|k| l[i * dim + k] * l[j * dim + k]).sum();
             let value = a[i * dim + j] - partial;
             if i == j {
-                if !(value > 0.0) {
+                if value.is_nan() || value <= 0.0 {
                     return None;
                 }
                 l[i * dim + i] = value.sqrt();
@@ -121,9 +121,9 @@ impl Gaussian {
         for v in z.iter_mut() {
             *v = rng.sample(StandardNormal);
         }
-        for i in 0..d {
+        for (i, (o, m)) in out.iter_mut().zip(&self.mean).enumerate().take(d) {
             let row = &self.cholesky[i * d..i * d + i + 1];
-            out[i] = self.mean[i] + row.iter().zip(z.iter()).map(|(l, z)| l * z).sum::<f64>();
+            *o = m + row.iter().zip(z.iter()).map(|(l, z)| l * z).sum::<f64>();
         }
     }
 }

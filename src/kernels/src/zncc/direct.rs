@@ -4,13 +4,11 @@
 
 use crate::image::ImageView;
 
-/// Lanes of the accumulator: wide enough for the compiler to vectorise.
-const LANES: usize = 8;
-
 /// The frame (mean removed) and the template size it will be scored with.
 #[derive(Debug, Clone)]
 pub(crate) struct DirectCorrelator {
     frame: Vec<f32>,
+    frame_sum: f64,
     frame_width: usize,
     out_width: usize,
     out_height: usize,
@@ -22,6 +20,7 @@ impl DirectCorrelator {
     pub(crate) fn new(centered: ImageView<'_>, tw: usize, th: usize) -> Self {
         Self {
             frame: centered.pixels().to_vec(),
+            frame_sum: centered.pixels().iter().map(|&v| f64::from(v)).sum(),
             frame_width: centered.width(),
             out_width: centered.width() - tw + 1,
             out_height: centered.height() - th + 1,
@@ -41,7 +40,7 @@ impl DirectCorrelator {
                 for v in 0..th {
                     let start = (y + v) * self.frame_width + x;
                     let window = &self.frame[start..start + tw];
-                    total += f64::from(dot(&template[v * tw..(v + 1) * tw], window));
+                    total += f64::from(super::simd::dot(&template[v * tw..(v + 1) * tw], window));
                 }
                 *out = total as f32;
             }
@@ -50,15 +49,14 @@ impl DirectCorrelator {
     }
 }
 
-/// `Σ a·b` with `LANES` independent accumulators.
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0.0f32; LANES];
-    let (a_chunks, b_chunks) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
-    let tail: f32 = a_chunks.remainder().iter().zip(b_chunks.remainder()).map(|(x, y)| x * y).sum();
-    for (ca, cb) in a_chunks.zip(b_chunks) {
-        for i in 0..LANES {
-            acc[i] += ca[i] * cb[i];
-        }
+impl DirectCorrelator {
+    /// The frame with its mean removed, row-major.
+    pub(crate) fn centered_frame(&self) -> &[f32] {
+        &self.frame
     }
-    acc.iter().sum::<f32>() + tail
+
+    /// `Σ I` over the centred frame (zero up to rounding).
+    pub(crate) fn frame_sum(&self) -> f64 {
+        self.frame_sum
+    }
 }

@@ -13,9 +13,11 @@
 mod direct;
 mod fft;
 pub mod reference;
+mod simd;
 mod stats;
 
 use rayon::prelude::*;
+use rustfft::num_complex::Complex;
 
 use crate::image::ImageView;
 use crate::KernelError;
@@ -29,11 +31,13 @@ pub(crate) const VARIANCE_FLOOR: f64 = 1e-10;
 /// Work each parallel task should carry, in estimated nanoseconds.
 const TASK_NANOS: f64 = 50_000.0;
 
-/// Estimated nanoseconds per multiply-add of the direct path.
-const DIRECT_NANOS_PER_MAC: f64 = 0.12;
+/// Nanoseconds per multiply-add of the direct path, measured on the
+/// 2-core development machine (80x80 window, 289 positions).
+const DIRECT_NANOS_PER_MAC: f64 = 0.5;
 
-/// Estimated nanoseconds per `n·log₂n` of one template's FFT round trip.
-const FFT_NANOS_PER_POINT_LOG: f64 = 0.35;
+/// Nanoseconds per `n·log₂n` of one template's share of a paired FFT round
+/// trip, measured likewise (640x480 and 80x80 frames).
+const FFT_NANOS_PER_POINT_LOG: f64 = 0.25;
 
 /// Applies OpenCV's rule to a raw correlation ratio: keep it inside ±1, snap
 /// slightly larger values to ±1, and treat far larger ones (a numerically
@@ -135,6 +139,16 @@ pub enum Method {
     Direct,
 }
 
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Method::Auto => "auto",
+            Method::Fft => "fft",
+            Method::Direct => "direct",
+        })
+    }
+}
+
 enum Correlator {
     Fft(FftCorrelator),
     Direct(DirectCorrelator),
@@ -168,17 +182,107 @@ impl std::fmt::Debug for MatchContext {
 /// A template minus its mean, with `1/‖T'‖` (0 for a flat template).
 struct Centered {
     pixels: Vec<f32>,
-    inv_norm: f64,
+    inv_norm: f32,
 }
 
+/// Lanes of the accumulators in the sums below: wide enough to vectorise.
+const LANES: usize = 8;
+
 fn center(template: ImageView<'_>) -> Centered {
-    let n = template.pixels().len() as f64;
-    let mean = template.pixels().iter().map(|&v| f64::from(v)).sum::<f64>() / n;
-    let pixels: Vec<f32> = template.pixels().iter().map(|&v| (f64::from(v) - mean) as f32).collect();
-    let energy: f64 = template.pixels().iter().map(|&v| (f64::from(v) - mean).powi(2)).sum();
-    let inv_norm = if energy > n * VARIANCE_FLOOR { 1.0 / energy.sqrt() } else { 0.0 };
-    Centered { pixels, inv_norm }
+    let values = template.pixels();
+    let n = values.len() as f64;
+    let mean = (simd::sum(values) / n) as f32;
+    let energy = simd::sum_squared_deviation(values, mean);
+    let inv_norm = if energy > n * VARIANCE_FLOOR { (1.0 / energy.sqrt()) as f32 } else { 0.0 };
+    Centered { pixels: values.iter().map(|&v| v - mean).collect(), inv_norm }
 }
+
+/// [`finish_score`] in `f32`, written as selects so loops vectorise:
+/// clamping to ±1 keeps in-range ratios and snaps those just outside.
+fn finish_score_f32(ratio: f32) -> f32 {
+    if ratio.abs() < 1.125 {
+        ratio.clamp(-1.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
+/// Scores of one row: numerator × window inverse norm × template inverse norm.
+fn normalise_row(
+    numerators: impl Iterator<Item = f32>,
+    inv_window: &[f32],
+    inv_template: f32,
+    out: &mut [f32],
+) {
+    for ((score, num), &inv) in out.iter_mut().zip(numerators).zip(inv_window) {
+        *score = finish_score_f32(num * inv * inv_template);
+    }
+}
+
+/// The highest scores of one packed row, `(first template, second template)`,
+/// in explicit lanes so the loop vectorises.
+fn packed_row_max(row: &[Complex<f32>], inv_window: &[f32], factors: [f32; 2]) -> [f32; 2] {
+    let (mut lanes_a, mut lanes_b) = ([f32::NEG_INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
+    let ((rows, row_tail), (invs, inv_tail)) = (row.as_chunks::<LANES>(), inv_window.as_chunks::<LANES>());
+    for (c, w) in rows.iter().zip(invs) {
+        for j in 0..LANES {
+            let a = finish_score_f32(c[j].re * w[j] * factors[0]);
+            let b = finish_score_f32(c[j].im * w[j] * factors[1]);
+            lanes_a[j] = if a > lanes_a[j] { a } else { lanes_a[j] };
+            lanes_b[j] = if b > lanes_b[j] { b } else { lanes_b[j] };
+        }
+    }
+    for (c, &w) in row_tail.iter().zip(inv_tail) {
+        lanes_a[0] = lanes_a[0].max(finish_score_f32(c.re * w * factors[0]));
+        lanes_b[0] = lanes_b[0].max(finish_score_f32(c.im * w * factors[1]));
+    }
+    let fold = |lanes: [f32; LANES]| lanes.into_iter().fold(f32::NEG_INFINITY, f32::max);
+    [fold(lanes_a), fold(lanes_b)]
+}
+
+/// The highest score of one plain row, in explicit lanes.
+fn plain_row_max(row: &[f32], inv_window: &[f32], factor: f32) -> f32 {
+    let mut lanes = [f32::NEG_INFINITY; LANES];
+    let ((rows, row_tail), (invs, inv_tail)) = (row.as_chunks::<LANES>(), inv_window.as_chunks::<LANES>());
+    for (c, w) in rows.iter().zip(invs) {
+        for j in 0..LANES {
+            let v = finish_score_f32(c[j] * w[j] * factor);
+            lanes[j] = if v > lanes[j] { v } else { lanes[j] };
+        }
+    }
+    for (&c, &w) in row_tail.iter().zip(inv_tail) {
+        lanes[0] = lanes[0].max(finish_score_f32(c * w * factor));
+    }
+    lanes.into_iter().fold(f32::NEG_INFINITY, f32::max)
+}
+
+/// Raises `best` to the first position of row `y` that beats it; called
+/// only for rows whose maximum does.
+fn update_best(
+    best: &mut BestMatch,
+    y: usize,
+    numerators: impl Iterator<Item = f32>,
+    inv_window: &[f32],
+    factor: f32,
+) {
+    for (x, (num, &inv)) in numerators.zip(inv_window).enumerate() {
+        let score = finish_score_f32(num * inv * factor);
+        if score > best.score {
+            *best = BestMatch { x, y, score };
+        }
+    }
+}
+
+/// One row of correlation numerators as a correlator produced it.
+enum Numerators<'a> {
+    /// A packed pair: `re` belongs to the first template, `im` to the second.
+    Packed(&'a [Complex<f32>]),
+    /// One template's numerators.
+    Plain(usize, &'a [f32]),
+}
+
+/// Receives rows of numerators with the row index.
+type RowSink<'s> = dyn FnMut(usize, Numerators<'_>) + 's;
 
 impl MatchContext {
     /// Prepares `frame` for templates of `template_width x template_height`,
@@ -269,62 +373,160 @@ impl MatchContext {
         }
     }
 
-    /// Runs one template and hands each row of final scores to `sink`.
-    fn score_rows(
-        &self,
-        template: ImageView<'_>,
-        sink: &mut dyn FnMut(usize, &[f32]),
-    ) -> Result<(), KernelError> {
-        self.check(template)?;
-        let centered = center(template);
-        let mut scores = vec![0.0f32; self.out_width];
-        let mut normalise = |y: usize, numerators: &[f32]| {
-            for ((score, &num), &inv) in scores.iter_mut().zip(numerators).zip(self.norms.row(y)) {
-                let ratio = f64::from(num) * f64::from(inv) * centered.inv_norm;
-                *score = finish_score(ratio) as f32;
-            }
-            sink(y, &scores);
-        };
+    /// Correlates up to two templates and hands each row of numerators to
+    /// `sink`; returns the factor that turns each template's numerators into
+    /// scores (template inverse norm, with the FFT's scale folded in).
+    fn correlate(&self, a: &Centered, b: Option<&Centered>, sink: &mut RowSink<'_>) -> [f32; 2] {
         match &self.correlator {
-            Correlator::Fft(f) => f.correlate(&centered.pixels, &mut normalise),
-            Correlator::Direct(d) => d.correlate(&centered.pixels, &mut normalise),
+            Correlator::Fft(f) => {
+                let scale = f.scale();
+                f.correlate_pair(&a.pixels, b.map(|b| b.pixels.as_slice()), &mut |y, row| {
+                    sink(y, Numerators::Packed(row))
+                });
+                [a.inv_norm * scale, b.map_or(0.0, |b| b.inv_norm * scale)]
+            }
+            Correlator::Direct(d) => {
+                for (index, centered) in std::iter::once(a).chain(b).enumerate() {
+                    d.correlate(&centered.pixels, &mut |y, nums| sink(y, Numerators::Plain(index, nums)));
+                }
+                [a.inv_norm, b.map_or(0.0, |b| b.inv_norm)]
+            }
         }
-        Ok(())
+    }
+
+    /// Checks and centres a chunk of one or two templates.
+    fn prepare(&self, chunk: &[ImageView<'_>]) -> Result<Vec<Centered>, KernelError> {
+        chunk.iter().map(|&t| self.check(t).map(|()| center(t))).collect()
+    }
+
+    /// Full score maps of a chunk of one or two templates.
+    fn score_map_chunk(&self, chunk: &[ImageView<'_>]) -> Result<Vec<ScoreMap>, KernelError> {
+        let centered = self.prepare(chunk)?;
+        let Some(first) = centered.first() else { return Ok(Vec::new()) };
+        let mut numerators = vec![Vec::with_capacity(self.out_width * self.out_height); centered.len()];
+        let factors = self.correlate(first, centered.get(1), &mut |_, row| match row {
+            Numerators::Packed(row) => {
+                numerators[0].extend(row.iter().map(|c| c.re));
+                if let Some(second) = numerators.get_mut(1) {
+                    second.extend(row.iter().map(|c| c.im));
+                }
+            }
+            Numerators::Plain(i, row) => numerators[i].extend_from_slice(row),
+        });
+        numerators
+            .into_iter()
+            .zip(factors)
+            .map(|(nums, factor)| {
+                let mut data = vec![0.0f32; nums.len()];
+                for ((out, row), y) in
+                    data.chunks_exact_mut(self.out_width).zip(nums.chunks_exact(self.out_width)).zip(0..)
+                {
+                    normalise_row(row.iter().copied(), self.norms.row(y), factor, out);
+                }
+                ScoreMap::new(self.out_width, self.out_height, data)
+            })
+            .collect()
+    }
+
+    /// The score of a template exactly the size of the frame, without
+    /// centring it into a buffer: `Σ T'·I = Σ T·I − mean(T)·Σ I`.
+    fn single_position(
+        &self,
+        direct: &DirectCorrelator,
+        template: ImageView<'_>,
+    ) -> Result<BestMatch, KernelError> {
+        self.check(template)?;
+        let values = template.pixels();
+        let n = values.len() as f64;
+        let mean = simd::sum(values) / n;
+        let energy = simd::sum_squared_deviation(values, mean as f32);
+        let num = f64::from(simd::dot(values, direct.centered_frame())) - mean * direct.frame_sum();
+        let score = if energy > n * VARIANCE_FLOOR {
+            finish_score(num * f64::from(self.norms.row(0)[0]) / energy.sqrt()) as f32
+        } else {
+            0.0
+        };
+        Ok(BestMatch { x: 0, y: 0, score })
+    }
+
+    /// Best matches of a chunk of one or two templates.
+    fn best_chunk(&self, chunk: &[ImageView<'_>]) -> Result<Vec<BestMatch>, KernelError> {
+        if let (Correlator::Direct(d), (1, 1)) = (&self.correlator, self.map_size()) {
+            return chunk.iter().map(|&t| self.single_position(d, t)).collect();
+        }
+        let centered = self.prepare(chunk)?;
+        let Some(first) = centered.first() else { return Ok(Vec::new()) };
+        let mut best = vec![BestMatch { x: 0, y: 0, score: f32::NEG_INFINITY }; centered.len()];
+        let factors = self.template_factors(&centered);
+        self.correlate(first, centered.get(1), &mut |y, row| {
+            let inv = self.norms.row(y);
+            match row {
+                Numerators::Packed(row) => {
+                    let maxima = packed_row_max(row, inv, factors);
+                    if maxima[0] > best[0].score {
+                        update_best(&mut best[0], y, row.iter().map(|c| c.re), inv, factors[0]);
+                    }
+                    if let Some(second) = best.get_mut(1).filter(|b| maxima[1] > b.score) {
+                        update_best(second, y, row.iter().map(|c| c.im), inv, factors[1]);
+                    }
+                }
+                Numerators::Plain(i, row) => {
+                    if plain_row_max(row, inv, factors[i]) > best[i].score {
+                        update_best(&mut best[i], y, row.iter().copied(), inv, factors[i]);
+                    }
+                }
+            }
+        });
+        Ok(best)
+    }
+
+    /// The factors [`MatchContext::correlate`] will return, known up front.
+    fn template_factors(&self, centered: &[Centered]) -> [f32; 2] {
+        let scale = match &self.correlator {
+            Correlator::Fft(f) => f.scale(),
+            Correlator::Direct(_) => 1.0,
+        };
+        let factor = |i: usize| centered.get(i).map_or(0.0, |c| c.inv_norm * scale);
+        [factor(0), factor(1)]
     }
 
     /// The full valid score map of one template.
     pub fn score_map(&self, template: ImageView<'_>) -> Result<ScoreMap, KernelError> {
-        let mut data = Vec::with_capacity(self.out_width * self.out_height);
-        self.score_rows(template, &mut |_, row| data.extend_from_slice(row))?;
-        ScoreMap::new(self.out_width, self.out_height, data)
+        let mut maps = self.score_map_chunk(&[template])?;
+        maps.pop().ok_or(KernelError::Empty { width: 0, height: 0 })
     }
 
     /// The best position and score of one template, without keeping the map.
     pub fn best(&self, template: ImageView<'_>) -> Result<BestMatch, KernelError> {
-        let mut best = BestMatch { x: 0, y: 0, score: f32::NEG_INFINITY };
-        self.score_rows(template, &mut |y, row| {
-            for (x, &score) in row.iter().enumerate() {
-                if score > best.score {
-                    best = BestMatch { x, y, score };
-                }
-            }
-        })?;
-        Ok(best)
+        let mut best = self.best_chunk(&[template])?;
+        best.pop().ok_or(KernelError::Empty { width: 0, height: 0 })
     }
 
-    fn min_task_len(&self) -> usize {
-        (TASK_NANOS / self.template_nanos.max(1.0)).ceil().max(1.0) as usize
+    /// Templates per parallel task, in pairs: enough work to outweigh
+    /// scheduling.
+    fn chunks_per_task(&self) -> usize {
+        (TASK_NANOS / (2.0 * self.template_nanos).max(1.0)).ceil().max(1.0) as usize
     }
 
     /// Best position and score of each template, in order, computed in
     /// parallel on the current rayon pool.
     pub fn best_batch(&self, templates: &[ImageView<'_>]) -> Result<Vec<BestMatch>, KernelError> {
-        templates.par_iter().with_min_len(self.min_task_len()).map(|t| self.best(*t)).collect()
+        let chunks: Vec<Vec<BestMatch>> = templates
+            .par_chunks(2)
+            .with_min_len(self.chunks_per_task())
+            .map(|chunk| self.best_chunk(chunk))
+            .collect::<Result<_, _>>()?;
+        Ok(chunks.into_iter().flatten().collect())
     }
 
     /// The full score map of each template, in order, computed in parallel.
     pub fn score_map_batch(&self, templates: &[ImageView<'_>]) -> Result<Vec<ScoreMap>, KernelError> {
-        templates.par_iter().with_min_len(self.min_task_len()).map(|t| self.score_map(*t)).collect()
+        let chunks: Vec<Vec<ScoreMap>> = templates
+            .par_chunks(2)
+            .with_min_len(self.chunks_per_task())
+            .map(|chunk| self.score_map_chunk(chunk))
+            .collect::<Result<_, _>>()?;
+        Ok(chunks.into_iter().flatten().collect())
     }
 }
 
