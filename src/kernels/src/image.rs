@@ -129,6 +129,13 @@ impl<'a> ImageView<'a> {
         Ok(Self { width, height, data })
     }
 
+    /// A view of data whose shape the crate has already checked (its
+    /// values were validated when the caller's view was made).
+    pub(crate) fn trusted(width: usize, height: usize, data: &'a [f32]) -> Self {
+        debug_assert_eq!(width * height, data.len());
+        Self { width, height, data }
+    }
+
     /// Width in pixels.
     pub fn width(&self) -> usize {
         self.width

@@ -189,14 +189,12 @@ impl FftCorrelator {
         sink: &mut dyn FnMut(usize, &[Complex<f32>]),
     ) {
         let (tw, th) = (self.template_width, self.template_height);
-        let (Ok(a), b) = (ImageView::new(tw, th, a), b.map(|b| ImageView::new(tw, th, b))) else {
+        let area = tw * th;
+        if a.len() != area || b.is_some_and(|b| b.len() != area) {
             return;
-        };
-        let b = match b {
-            Some(Ok(b)) => Some(b),
-            Some(Err(_)) => return,
-            None => None,
-        };
+        }
+        let a = ImageView::trusted(tw, th, a);
+        let b = b.map(|b| ImageView::trusted(tw, th, b));
         let mut scratch = self.acquire();
         self.round_trip(a, b, &mut scratch, sink);
         self.release(scratch);

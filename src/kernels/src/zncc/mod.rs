@@ -16,8 +16,8 @@ pub mod reference;
 mod simd;
 mod stats;
 
+use num_complex::Complex;
 use rayon::prelude::*;
-use rustfft::num_complex::Complex;
 
 use crate::image::ImageView;
 use crate::KernelError;
@@ -165,6 +165,8 @@ pub struct MatchContext {
     out_width: usize,
     out_height: usize,
     norms: WindowNorms,
+    /// [`WindowNorms::interleaved`], for the FFT path's packed rows.
+    interleaved_norms: Vec<f32>,
     correlator: Correlator,
     template_nanos: f64,
 }
@@ -184,9 +186,6 @@ struct Centered {
     pixels: Vec<f32>,
     inv_norm: f32,
 }
-
-/// Lanes of the accumulators in the sums below: wide enough to vectorise.
-const LANES: usize = 8;
 
 fn center(template: ImageView<'_>) -> Centered {
     let values = template.pixels();
@@ -219,41 +218,25 @@ fn normalise_row(
     }
 }
 
-/// The highest scores of one packed row, `(first template, second template)`,
-/// in explicit lanes so the loop vectorises.
-fn packed_row_max(row: &[Complex<f32>], inv_window: &[f32], factors: [f32; 2]) -> [f32; 2] {
-    let (mut lanes_a, mut lanes_b) = ([f32::NEG_INFINITY; LANES], [f32::NEG_INFINITY; LANES]);
-    let ((rows, row_tail), (invs, inv_tail)) = (row.as_chunks::<LANES>(), inv_window.as_chunks::<LANES>());
-    for (c, w) in rows.iter().zip(invs) {
-        for j in 0..LANES {
-            let a = finish_score_f32(c[j].re * w[j] * factors[0]);
-            let b = finish_score_f32(c[j].im * w[j] * factors[1]);
-            lanes_a[j] = if a > lanes_a[j] { a } else { lanes_a[j] };
-            lanes_b[j] = if b > lanes_b[j] { b } else { lanes_b[j] };
-        }
-    }
-    for (c, &w) in row_tail.iter().zip(inv_tail) {
-        lanes_a[0] = lanes_a[0].max(finish_score_f32(c.re * w * factors[0]));
-        lanes_b[0] = lanes_b[0].max(finish_score_f32(c.im * w * factors[1]));
-    }
-    let fold = |lanes: [f32; LANES]| lanes.into_iter().fold(f32::NEG_INFINITY, f32::max);
-    [fold(lanes_a), fold(lanes_b)]
+/// Upper bounds on the scores of one packed row, `[first, second]`:
+/// `factor · max(numerator · inverse window norm)`. A finished score never
+/// exceeds `max(raw ratio, −1)`, so a row whose bound does not beat a best
+/// score of at least −1 cannot hold a new best.
+fn packed_row_bounds(row: &[Complex<f32>], interleaved_norms: &[f32], factors: [f32; 2]) -> [f32; 2] {
+    let lanes = simd::max_product_lanes(bytemuck::cast_slice(row), interleaved_norms);
+    let even = lanes.iter().step_by(2).copied().fold(f32::NEG_INFINITY, f32::max);
+    let odd = lanes.iter().skip(1).step_by(2).copied().fold(f32::NEG_INFINITY, f32::max);
+    [even * factors[0], odd * factors[1]]
 }
 
-/// The highest score of one plain row, in explicit lanes.
-fn plain_row_max(row: &[f32], inv_window: &[f32], factor: f32) -> f32 {
-    let mut lanes = [f32::NEG_INFINITY; LANES];
-    let ((rows, row_tail), (invs, inv_tail)) = (row.as_chunks::<LANES>(), inv_window.as_chunks::<LANES>());
-    for (c, w) in rows.iter().zip(invs) {
-        for j in 0..LANES {
-            let v = finish_score_f32(c[j] * w[j] * factor);
-            lanes[j] = if v > lanes[j] { v } else { lanes[j] };
-        }
-    }
-    for (&c, &w) in row_tail.iter().zip(inv_tail) {
-        lanes[0] = lanes[0].max(finish_score_f32(c * w * factor));
-    }
-    lanes.into_iter().fold(f32::NEG_INFINITY, f32::max)
+/// [`packed_row_bounds`] for one template's plain row.
+fn plain_row_bound(row: &[f32], inv_window: &[f32], factor: f32) -> f32 {
+    simd::max_product_lanes(row, inv_window).into_iter().fold(f32::NEG_INFINITY, f32::max) * factor
+}
+
+/// Whether a row bounded by `bound` may hold a score above `best`.
+fn may_beat(bound: f32, best: f32) -> bool {
+    best < -1.0 || bound > best || bound.is_nan()
 }
 
 /// Raises `best` to the first position of row `y` that beats it; called
@@ -323,12 +306,15 @@ impl MatchContext {
         } else {
             Correlator::Direct(DirectCorrelator::new(centered, template_width, template_height))
         };
+        let norms = WindowNorms::new(centered, template_width, template_height);
+        let interleaved_norms = if use_fft { norms.interleaved() } else { Vec::new() };
         Ok(Self {
             template_width,
             template_height,
             out_width,
             out_height,
-            norms: WindowNorms::new(centered, template_width, template_height),
+            norms,
+            interleaved_norms,
             correlator,
             template_nanos: if use_fft { fft_nanos } else { direct_nanos },
         })
@@ -462,16 +448,18 @@ impl MatchContext {
             let inv = self.norms.row(y);
             match row {
                 Numerators::Packed(row) => {
-                    let maxima = packed_row_max(row, inv, factors);
-                    if maxima[0] > best[0].score {
+                    let interleaved =
+                        &self.interleaved_norms[2 * y * self.out_width..2 * (y + 1) * self.out_width];
+                    let bounds = packed_row_bounds(row, interleaved, factors);
+                    if may_beat(bounds[0], best[0].score) {
                         update_best(&mut best[0], y, row.iter().map(|c| c.re), inv, factors[0]);
                     }
-                    if let Some(second) = best.get_mut(1).filter(|b| maxima[1] > b.score) {
+                    if let Some(second) = best.get_mut(1).filter(|b| may_beat(bounds[1], b.score)) {
                         update_best(second, y, row.iter().map(|c| c.im), inv, factors[1]);
                     }
                 }
                 Numerators::Plain(i, row) => {
-                    if plain_row_max(row, inv, factors[i]) > best[i].score {
+                    if may_beat(plain_row_bound(row, inv, factors[i]), best[i].score) {
                         update_best(&mut best[i], y, row.iter().copied(), inv, factors[i]);
                     }
                 }

@@ -36,6 +36,22 @@ pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
     acc.reduce_add() + a_tail.iter().zip(b_tail).map(|(x, y)| x * y).sum::<f32>()
 }
 
+/// `max(values · weights)` over the shorter of the two, as 8 lanes: lane
+/// `j` holds the maximum over indices `≡ j (mod 8)`.
+pub(crate) fn max_product_lanes(values: &[f32], weights: &[f32]) -> [f32; 8] {
+    let len = values.len().min(weights.len());
+    let ((v8, v_tail), (w8, w_tail)) = (values[..len].as_chunks::<8>(), weights[..len].as_chunks::<8>());
+    let acc = v8
+        .iter()
+        .zip(w8)
+        .fold(f32x8::splat(f32::NEG_INFINITY), |acc, (&v, &w)| acc.max(f32x8::from(v) * f32x8::from(w)));
+    let mut lanes = acc.to_array();
+    for (i, (&v, &w)) in v_tail.iter().zip(w_tail).enumerate() {
+        lanes[(len - v_tail.len() + i) % 8] = lanes[(len - v_tail.len() + i) % 8].max(v * w);
+    }
+    lanes
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -52,5 +68,10 @@ mod tests {
         let plain_dot: f32 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
         assert!((dot(&a, &b) - plain_dot).abs() < 1e-4);
         assert_eq!(dot(&a[..3], &b), a[..3].iter().zip(&b).map(|(x, y)| x * y).sum::<f32>());
+        let lanes = max_product_lanes(&a, &b);
+        for (j, &lane) in lanes.iter().enumerate() {
+            let plain = (j..77).step_by(8).map(|i| a[i] * b[i]).fold(f32::NEG_INFINITY, f32::max);
+            assert_eq!(lane, plain, "lane {j}");
+        }
     }
 }

@@ -53,4 +53,10 @@ impl WindowNorms {
     pub(crate) fn row(&self, y: usize) -> &[f32] {
         &self.inv_norm[y * self.width..(y + 1) * self.width]
     }
+
+    /// Every inverse norm written twice in a row (`w0 w0 w1 w1 …`), to
+    /// weight interleaved complex numerators of a template pair at once.
+    pub(crate) fn interleaved(&self) -> Vec<f32> {
+        self.inv_norm.iter().flat_map(|&v| [v, v]).collect()
+    }
 }
