@@ -57,7 +57,9 @@ proptest! {
             prop_assert!(diff <= TOLERANCE, "{:?}: max |Δ| = {}", method, diff);
             let best = ctx.best(template.view()).expect("sizes match");
             prop_assert!((best.score - expected.best().score).abs() <= TOLERANCE);
-            prop_assert_eq!(map.get(best.x, best.y), Some(best.score));
+            // A template the size of the frame scores its one position in f64.
+            let at_best = map.get(best.x, best.y).expect("best lies on the map");
+            prop_assert!((at_best - best.score).abs() <= 1e-6, "{} vs {}", at_best, best.score);
         }
     }
 
@@ -145,4 +147,16 @@ fn errors_instead_of_panics() {
     assert!(ctx.best(wrong.view()).is_err());
     assert!(ctx.best_batch(&[wrong.view()]).is_err());
     assert!(reference::score_map(frame.view(), GrayImage::filled(30, 2, 0.0).expect("valid").view()).is_err());
+}
+
+#[test]
+fn banded_transform_matches_reference_on_a_tall_frame() {
+    // 200 rows with a 64-row template: several overlap-save bands.
+    let frame = structured_frame(150, 200);
+    let template =
+        image(64, 64, frame.crop(40, 90, 64, 64).expect("inside").pixels().iter().map(|v| v * v).collect());
+    let ctx = MatchContext::with_method(frame.view(), 64, 64, Method::Fft).expect("fits");
+    let expected = reference::score_map(frame.view(), template.view()).expect("fits");
+    let diff = max_difference(&ctx.score_map(template.view()).expect("sizes match"), &expected);
+    assert!(diff <= TOLERANCE, "max |Δ| = {diff}");
 }
