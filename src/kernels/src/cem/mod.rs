@@ -320,6 +320,21 @@ impl Cem {
         }
     }
 
+    /// [`Cem::run`] with ChaCha8 seeded from `seed`: the same seed gives the
+    /// same search on every platform.
+    pub fn run_seeded<E, F>(
+        &self,
+        start: Option<Gaussian>,
+        seed: u64,
+        objective: F,
+    ) -> Result<CemOutcome, CemError<E>>
+    where
+        F: FnMut(Samples<'_>) -> Result<Vec<f64>, E>,
+    {
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+        self.run(start, &mut rng, objective)
+    }
+
     /// A whole search from `start` (`None`: `N(0, I)`), stepping until
     /// [`Cem::stop_reason`] says so.
     pub fn run<R, E, F>(

@@ -60,6 +60,17 @@ fn same_seed_same_result_other_seed_differs() {
 }
 
 #[test]
+fn run_seeded_is_reproducible() {
+    let cem = Cem::new(CemParams::default()).expect("valid");
+    let f = |s: Samples<'_>| {
+        Ok::<_, Infallible>(s.iter().map(|x| -x.iter().map(|v| v * v).sum::<f64>()).collect())
+    };
+    let (a, b) = (cem.run_seeded(None, 99, f).expect("ok"), cem.run_seeded(None, 99, f).expect("ok"));
+    assert_eq!(a.trace, b.trace);
+    assert_ne!(a.trace, cem.run_seeded(None, 100, f).expect("ok").trace);
+}
+
+#[test]
 fn paper_rule_stops_on_determinant() {
     let cem = Cem::new(CemParams::default()).expect("paper defaults are valid");
     let mut rng = ChaCha8Rng::seed_from_u64(5);
