@@ -2,12 +2,14 @@
 //!
 //! Subcommands today: `demo` (the default job: the kernels on a synthetic
 //! bin) and `match` (ZNCC of a template over an image, with its score map
-//! as `.npy`). `serve`, `sim` and `eval` join as their crates land.
+//! as `.npy`), `sim render` (a simulated bin scene and its ground truth).
+//! `serve` and `eval` join as their crates land.
 
 mod demo;
 mod imageio;
 mod matching;
 mod npy;
+mod simulate;
 mod synthetic;
 
 use clap::{Parser, Subcommand};
@@ -26,6 +28,9 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Match a template image over a frame image (OpenCV TM_CCOEFF_NORMED).
     Match(matching::MatchArgs),
+    /// The bin-scene simulator.
+    #[command(subcommand)]
+    Sim(simulate::SimCommand),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -33,5 +38,6 @@ fn main() -> anyhow::Result<()> {
     match cli.command.unwrap_or(Command::Demo(demo::DemoArgs::default())) {
         Command::Demo(args) => demo::run(&args),
         Command::Match(args) => matching::run(&args),
+        Command::Sim(command) => simulate::run(&command),
     }
 }

@@ -1,0 +1,122 @@
+//! `latentpick sim …`: render simulated bin scenes and their ground truth.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use serde_json::{json, Value};
+use sim::render::render;
+use sim::scene::{Preset, Scene, SceneConfig};
+use sim::truth::{ground_truth, PartTruth};
+
+/// `latentpick sim` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// Render one scene to a PNG, with its ground truth as JSON.
+    Render(RenderArgs),
+}
+
+/// Arguments of `latentpick sim render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// Condition: poses, overlap, lighting, coins or washers.
+    #[arg(long, default_value = "poses", value_parser = parse_preset)]
+    preset: Preset,
+    /// Seed of the scene.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Image width (the workspace is the same at every size).
+    #[arg(long, default_value_t = 640)]
+    width: usize,
+    /// Image height.
+    #[arg(long, default_value_t = 480)]
+    height: usize,
+    /// Number of nuts.
+    #[arg(long, default_value_t = 25)]
+    nuts: usize,
+    /// The rendered frame (PNG).
+    #[arg(long, default_value = "scene.png")]
+    out: PathBuf,
+    /// The ground truth (JSON); omitted when not given.
+    #[arg(long)]
+    truth: Option<PathBuf>,
+}
+
+fn parse_preset(name: &str) -> Result<Preset, String> {
+    Preset::from_name(name).ok_or_else(|| {
+        let names: Vec<_> = Preset::ALL.iter().map(|p| p.name()).collect();
+        format!("unknown preset {name:?}: use one of {}", names.join(", "))
+    })
+}
+
+/// Runs a `sim` subcommand.
+pub fn run(command: &SimCommand) -> anyhow::Result<()> {
+    match command {
+        SimCommand::Render(args) => render_one(args),
+    }
+}
+
+fn truth_json(t: &PartTruth) -> Value {
+    json!({
+        "index": t.index,
+        "class": t.class.name(),
+        "position_mm": t.position_mm,
+        "yaw_deg": t.yaw_deg,
+        "tilt_deg": t.tilt_deg,
+        "visible_box_xyxy": t.visible_box,
+        "visible_pixels": t.visible_pixels,
+        "silhouette_pixels": t.silhouette_pixels,
+        "visible_fraction": t.visible_fraction,
+        "top_most": t.top_most,
+        "grasp_px": t.grasp_px,
+        "grasp_mm": t.grasp_mm,
+        "graspable": t.graspable,
+    })
+}
+
+fn render_one(args: &RenderArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        (64..=4096).contains(&args.width) && (64..=4096).contains(&args.height),
+        "image sides must be between 64 and 4096 pixels"
+    );
+    let config = SceneConfig {
+        width: args.width,
+        height: args.height,
+        nuts: args.nuts,
+        ..SceneConfig::new(args.preset, args.seed)
+    };
+    let started = Instant::now();
+    let scene = Scene::generate(config);
+    let frame = render(&scene);
+    let elapsed = started.elapsed();
+    let truth = ground_truth(&scene, &frame);
+    let image = image::RgbImage::from_raw(frame.width as u32, frame.height as u32, frame.rgb)
+        .context("frame size")?;
+    image.save(&args.out).with_context(|| format!("cannot write {}", args.out.display()))?;
+    let graspable = truth.iter().filter(|t| t.graspable).count();
+    println!(
+        "{} seed {}: {} parts ({} graspable nuts), {}x{}, rendered in {:.0} ms -> {}",
+        args.preset.name(),
+        args.seed,
+        truth.len(),
+        graspable,
+        args.width,
+        args.height,
+        elapsed.as_secs_f64() * 1e3,
+        args.out.display()
+    );
+    if let Some(path) = &args.truth {
+        let doc = json!({
+            "preset": args.preset.name(),
+            "seed": args.seed,
+            "width": args.width,
+            "height": args.height,
+            "pixels_per_mm": config.pixels_per_mm(),
+            "parts": truth.iter().map(truth_json).collect::<Vec<_>>(),
+        });
+        let text = serde_json::to_string_pretty(&doc).context("serialising the truth")?;
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}

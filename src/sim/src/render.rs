@@ -1,0 +1,189 @@
+//! Rendering a scene: an orthographic camera looking straight down, a
+//! z-buffer with the id of the part seen at every pixel, Lambert plus
+//! Blinn–Phong shading from the main light (and the extra coloured one),
+//! slight blur and sensor noise. 8-bit RGB out.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::geometry::Vec3;
+use crate::parts::{Hit, PartClass, PartKind, Surface};
+use crate::scene::Scene;
+
+/// Marks a pixel where no part is seen.
+pub const NO_PART: u32 = u32::MAX;
+
+/// Standard deviation of the sensor noise, in 8-bit levels.
+const NOISE_LEVELS: f64 = 2.0;
+
+/// A rendered frame with its per-pixel ground truth.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rendered {
+    /// Width in pixels.
+    pub width: usize,
+    /// Height in pixels.
+    pub height: usize,
+    /// Interleaved 8-bit RGB.
+    pub rgb: Vec<u8>,
+    /// Index of the part seen at each pixel, or [`NO_PART`].
+    pub part_ids: Vec<u32>,
+}
+
+/// How a surface reflects light.
+struct Material {
+    albedo: f64,
+    specular: f64,
+    shininess: f64,
+}
+
+fn material(class: PartClass) -> Material {
+    match class {
+        PartClass::Nut => Material { albedo: 0.52, specular: 0.42, shininess: 18.0 },
+        PartClass::Coin => Material { albedo: 0.58, specular: 0.5, shininess: 12.0 },
+        PartClass::Washer => Material { albedo: 0.46, specular: 0.7, shininess: 30.0 },
+    }
+}
+
+/// Surface detail that changes brightness: chamfers, the hole's edge, a
+/// coin's raised rim and relief.
+fn detail(kind: &PartKind, hit: &Hit) -> f64 {
+    let r = hit.local.x.hypot(hit.local.y);
+    match (*kind, hit.surface) {
+        (PartKind::HexNut { across_flats, hole, .. }, Surface::Face) => {
+            let chamfer = if r > across_flats / 2.0 * 1.02 { 0.72 } else { 1.0 };
+            let edge = if r < hole / 2.0 + 0.5 { 0.65 } else { 1.0 };
+            chamfer * edge
+        }
+        (PartKind::Coin { diameter, .. }, Surface::Face) => {
+            let angle = hit.local.y.atan2(hit.local.x);
+            let rim = if r > diameter / 2.0 - 1.2 { 1.15 } else { 1.0 };
+            rim * (0.9 + 0.1 * (r * 2.3).sin() * (angle * 6.0).cos())
+        }
+        (_, Surface::HoleWall) => 0.45,
+        _ => 1.0,
+    }
+}
+
+/// Main light: a white overhead source, slightly off-axis (the paper's
+/// 1200 lux ring is approximated by one strong light plus ambient).
+fn main_light() -> Vec3 {
+    Vec3::new(-0.35, -0.45, 1.0).normalized()
+}
+
+fn shade(normal: Vec3, light: Vec3, m: &Material) -> (f64, f64) {
+    let view = Vec3::new(0.0, 0.0, 1.0);
+    let half = (light + view).normalized();
+    let diffuse = normal.dot(light).max(0.0) * m.albedo;
+    let specular = m.specular * normal.dot(half).max(0.0).powf(m.shininess);
+    (diffuse, specular)
+}
+
+/// Height of the sponge at `(x, y)` mm, from the scene's bump phases.
+fn sponge(phase: &[f64; 4], x: f64, y: f64) -> f64 {
+    0.6 * (x * 0.9 + phase[0]).sin() * (y * 0.8 + phase[1]).cos()
+        + 0.4 * (x * 2.1 + y * 1.7 + phase[2]).sin() * (y * 2.6 + phase[3]).cos()
+}
+
+/// The lit sponge at every pixel: heights on the pixel grid, normals from
+/// their differences (one bump evaluation per pixel).
+fn background(scene: &Scene) -> Vec<[f64; 3]> {
+    let (w, h) = (scene.config.width, scene.config.height);
+    let ppm = scene.config.pixels_per_mm();
+    let p = &scene.background_phase;
+    let heights: Vec<f64> =
+        (0..w * h).map(|i| sponge(p, ((i % w) as f64 + 0.5) / ppm, ((i / w) as f64 + 0.5) / ppm)).collect();
+    let extra = scene.extra_light.map(|l| (l.direction.normalized(), l.color));
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            let (l, r) = (heights[y * w + x.saturating_sub(1)], heights[y * w + (x + 1).min(w - 1)]);
+            let (u, d) = (heights[y.saturating_sub(1) * w + x], heights[(y + 1).min(h - 1) * w + x]);
+            let (gx, gy) = ((r - l) * ppm / 2.0, (d - u) * ppm / 2.0);
+            let normal = Vec3::new(-gx * 0.6, -gy * 0.6, 1.0).normalized();
+            let v = 0.05 + 0.09 * normal.dot(main_light()).max(0.0);
+            let lit =
+                extra.map_or([0.0; 3], |(dir, color)| color.map(|c| c * normal.dot(dir).max(0.0) * 0.25));
+            [v + lit[0], v + lit[1], v + lit[2]]
+        })
+        .collect()
+}
+
+/// Renders `scene`: the same scene always gives the same bytes.
+pub fn render(scene: &Scene) -> Rendered {
+    let (w, h) = (scene.config.width, scene.config.height);
+    let ppm = scene.config.pixels_per_mm();
+    let mut height = vec![f64::NEG_INFINITY; w * h];
+    let mut ids = vec![NO_PART; w * h];
+    let mut hits: Vec<Option<Hit>> = vec![None; w * h];
+    for (index, part) in scene.parts.iter().enumerate() {
+        let (cx, cy) = (part.pose.position.x * ppm, part.pose.position.y * ppm);
+        let r = part.kind.bounding_radius() * ppm + 1.0;
+        let (x0, x1) = (((cx - r).floor().max(0.0)) as usize, ((cx + r).ceil().max(0.0) as usize).min(w));
+        let (y0, y1) = (((cy - r).floor().max(0.0)) as usize, ((cy + r).ceil().max(0.0) as usize).min(h));
+        for py in y0..y1 {
+            for px in x0..x1 {
+                let (xm, ym) = ((px as f64 + 0.5) / ppm, (py as f64 + 0.5) / ppm);
+                if let Some(hit) = part.hit_from_above(xm, ym) {
+                    let at = py * w + px;
+                    if hit.z > height[at] {
+                        height[at] = hit.z;
+                        ids[at] = index as u32;
+                        hits[at] = Some(hit);
+                    }
+                }
+            }
+        }
+    }
+    let sponge_colours = background(scene);
+    let mut linear = vec![0.0f64; w * h * 3];
+    for (at, px) in linear.chunks_exact_mut(3).enumerate() {
+        let colour = match (ids[at], hits[at]) {
+            (id, Some(hit)) if id != NO_PART => {
+                let kind = scene.parts[id as usize].kind;
+                let m = material(kind.class());
+                let (d, s) = shade(hit.normal, main_light(), &m);
+                let base = (0.06 + d + s) * detail(&kind, &hit);
+                let extra = scene.extra_light.map_or([0.0; 3], |l| {
+                    let (d2, s2) = shade(hit.normal, l.direction.normalized(), &m);
+                    l.color.map(|c| c * (d2 + s2))
+                });
+                [base + extra[0], base + extra[1], base + extra[2]]
+            }
+            _ => sponge_colours[at],
+        };
+        px.copy_from_slice(&colour);
+    }
+    let blurred = blur(&linear, w, h);
+    let mut rng = ChaCha8Rng::seed_from_u64(scene.config.seed ^ 0x5e45_0e15_e000_0001);
+    let noise = Normal::new(0.0, NOISE_LEVELS).unwrap_or_else(|_| unreachable!("a positive deviation"));
+    let rgb = blurred
+        .iter()
+        .map(|&v| (v * 255.0 + noise.sample(&mut rng)).round().clamp(0.0, 255.0) as u8)
+        .collect();
+    Rendered { width: w, height: h, rgb, part_ids: ids }
+}
+
+/// A separable `[1, 2, 1] / 4` blur of interleaved RGB: the lens's softness.
+fn blur(src: &[f64], w: usize, h: usize) -> Vec<f64> {
+    let mut tmp = vec![0.0; src.len()];
+    let mut out = vec![0.0; src.len()];
+    let at = |x: usize, y: usize, c: usize| (y * w + x) * 3 + c;
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                let (l, r) = (x.saturating_sub(1), (x + 1).min(w - 1));
+                tmp[at(x, y, c)] = (src[at(l, y, c)] + 2.0 * src[at(x, y, c)] + src[at(r, y, c)]) / 4.0;
+            }
+        }
+    }
+    for y in 0..h {
+        for x in 0..w {
+            for c in 0..3 {
+                let (u, d) = (y.saturating_sub(1), (y + 1).min(h - 1));
+                out[at(x, y, c)] = (tmp[at(x, u, c)] + 2.0 * tmp[at(x, y, c)] + tmp[at(x, d, c)]) / 4.0;
+            }
+        }
+    }
+    out
+}

@@ -1,0 +1,230 @@
+//! Scenes: which parts lie where, generated from a preset and a seed.
+//!
+//! Parts are dropped one at a time. Each samples the heights of what is
+//! already there at its centre and around its rim, rests on the highest
+//! support and leans towards the lowest, so parts pile, overlap and lean
+//! on each other the way they do in a real bin.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::geometry::{Pose, Vec3};
+use crate::parts::{Part, PartKind};
+
+/// The paper's experimental conditions, plus distractor sets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preset {
+    /// Varied poses: nuts scattered with random tilts, a few leaning steeply.
+    Poses,
+    /// Varying background appearance: nuts clustered so they overlap.
+    Overlap,
+    /// An extra coloured light besides the main one.
+    Lighting,
+    /// A nut pile with two 100-yen coins on it.
+    Coins,
+    /// A nut pile with washers among the nuts.
+    Washers,
+}
+
+impl Preset {
+    /// Every preset, in a fixed order.
+    pub const ALL: [Preset; 5] =
+        [Preset::Poses, Preset::Overlap, Preset::Lighting, Preset::Coins, Preset::Washers];
+
+    /// The preset's command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Poses => "poses",
+            Preset::Overlap => "overlap",
+            Preset::Lighting => "lighting",
+            Preset::Coins => "coins",
+            Preset::Washers => "washers",
+        }
+    }
+
+    /// The preset with this name.
+    pub fn from_name(name: &str) -> Option<Preset> {
+        Preset::ALL.into_iter().find(|p| p.name() == name)
+    }
+}
+
+/// A light besides the main white one (the paper's lighting experiment).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExtraLight {
+    /// Direction towards the light (need not be unit length).
+    pub direction: Vec3,
+    /// Linear RGB colour and strength.
+    pub color: [f64; 3],
+}
+
+/// Everything a scene is generated from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneConfig {
+    /// The condition to simulate.
+    pub preset: Preset,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Image width in pixels.
+    pub width: usize,
+    /// Image height in pixels.
+    pub height: usize,
+    /// Number of nuts.
+    pub nuts: usize,
+}
+
+impl SceneConfig {
+    /// 640x480 with 25 nuts, the paper's trial size.
+    pub fn new(preset: Preset, seed: u64) -> Self {
+        Self { preset, seed, width: 640, height: 480, nuts: 25 }
+    }
+
+    /// Pixels per millimetre: a 13 mm nut spans about 45 px at 640x480,
+    /// inside the paper's 64x64 annotation window; other sizes scale with
+    /// the width so the workspace stays the same.
+    pub fn pixels_per_mm(&self) -> f64 {
+        3.4 * self.width as f64 / 640.0
+    }
+}
+
+/// A generated scene: the parts, the lighting and the background's phase.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    /// What it was generated from.
+    pub config: SceneConfig,
+    /// The parts, in drop order (later parts lie on earlier ones).
+    pub parts: Vec<Part>,
+    /// The extra coloured light, if the preset has one.
+    pub extra_light: Option<ExtraLight>,
+    /// Phase of the sponge's bump pattern.
+    pub background_phase: [f64; 4],
+}
+
+/// Highest point of the parts below `(x, y)`, or the table (0).
+fn support_height(parts: &[Part], x: f64, y: f64) -> f64 {
+    parts.iter().filter_map(|p| p.hit_from_above(x, y)).map(|h| h.z).fold(0.0, f64::max)
+}
+
+impl Scene {
+    /// Generates the scene `config` describes; the same config always gives
+    /// the same scene.
+    pub fn generate(config: SceneConfig) -> Scene {
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        let ppm = config.pixels_per_mm();
+        let (w_mm, h_mm) = (config.width as f64 / ppm, config.height as f64 / ppm);
+        let mut kinds = vec![PartKind::M8_NUT; config.nuts];
+        match config.preset {
+            Preset::Coins => kinds.extend([PartKind::YEN_100; 2]),
+            Preset::Washers => kinds.extend(vec![PartKind::M8_WASHER; (config.nuts / 4).max(3)]),
+            _ => {}
+        }
+        if config.preset == Preset::Washers {
+            // Washers lie among the nuts, not only on top.
+            for i in (1..kinds.len()).rev() {
+                kinds.swap(i, rng.random_range(0..=i));
+            }
+        }
+        let mut parts: Vec<Part> = Vec::with_capacity(kinds.len());
+        let margin = 9.0;
+        for kind in kinds {
+            let (x, y) = if config.preset == Preset::Overlap && !parts.is_empty() && rng.random_bool(0.7) {
+                let anchor = parts[rng.random_range(0..parts.len())].pose.position;
+                let (angle, dist) =
+                    (rng.random_range(0.0..std::f64::consts::TAU), rng.random_range(6.0..12.0));
+                (
+                    (anchor.x + dist * angle.cos()).clamp(margin, w_mm - margin),
+                    (anchor.y + dist * angle.sin()).clamp(margin, h_mm - margin),
+                )
+            } else {
+                (rng.random_range(margin..w_mm - margin), rng.random_range(margin..h_mm - margin))
+            };
+            parts.push(Self::drop_part(&mut rng, &parts, kind, x, y, config.preset));
+        }
+        let extra_light = (config.preset == Preset::Lighting).then(|| ExtraLight {
+            direction: Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), 0.8),
+            color: [0.55, 0.32, 0.12],
+        });
+        let background_phase = [(); 4].map(|_| rng.random_range(0.0..std::f64::consts::TAU));
+        Scene { config, parts, extra_light, background_phase }
+    }
+
+    /// Rests a part of `kind` at `(x, y)` on what is already there.
+    fn drop_part(
+        rng: &mut ChaCha8Rng,
+        placed: &[Part],
+        kind: PartKind,
+        x: f64,
+        y: f64,
+        preset: Preset,
+    ) -> Part {
+        let yaw = rng.random_range(0.0..std::f64::consts::TAU);
+        let reach = kind.bounding_radius() * 0.8;
+        let rim: Vec<(f64, f64)> = (0..6)
+            .map(|k| {
+                let a = yaw + f64::from(k) * std::f64::consts::FRAC_PI_3;
+                (x + reach * a.cos(), y + reach * a.sin())
+            })
+            .collect();
+        let heights: Vec<f64> = rim.iter().map(|&(px, py)| support_height(placed, px, py)).collect();
+        let centre = support_height(placed, x, y);
+        let (high, low) = heights.iter().enumerate().fold((0, 0), |(hi, lo), (i, &h)| {
+            (if h > heights[hi] { i } else { hi }, if h < heights[lo] { i } else { lo })
+        });
+        let rise = heights[high] - heights[low];
+        // Leaning on a neighbour: tilt so the part spans the height step.
+        let mut tilt = (rise / (2.0 * reach)).atan();
+        // Bumps of the sponge add a little; the poses preset adds more.
+        let jitter = if preset == Preset::Poses { 0.45 } else { 0.12 };
+        tilt += rng.random_range(0.0..jitter);
+        let standing =
+            preset == Preset::Poses && kind.class() == crate::parts::PartClass::Nut && rng.random_bool(0.06);
+        if standing {
+            tilt = rng.random_range(1.3..1.5);
+        }
+        let (hx, hy) = rim[high];
+        let (lx, ly) = rim[low];
+        // Lean down from the high side: rotate about the axis perpendicular to it.
+        let lean = (ly - hy).atan2(lx - hx);
+        let tilt_axis = if rise > 1e-6 {
+            lean - std::f64::consts::FRAC_PI_2
+        } else {
+            rng.random_range(0.0..std::f64::consts::TAU)
+        };
+        let base = centre.max((heights[high] + heights[low]) / 2.0);
+        let half_height =
+            kind.thickness() / 2.0 * tilt.cos() + kind.bounding_radius() * 0.9 * tilt.sin().abs();
+        let pose = Pose::new(Vec3::new(x, y, base + half_height), yaw, tilt.min(1.5), tilt_axis);
+        Part { kind, pose }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_round_trip_by_name() {
+        for p in Preset::ALL {
+            assert_eq!(Preset::from_name(p.name()), Some(p));
+        }
+        assert_eq!(Preset::from_name("nope"), None);
+    }
+
+    #[test]
+    fn same_config_same_scene_and_distractor_counts() {
+        let a = Scene::generate(SceneConfig::new(Preset::Coins, 3));
+        assert_eq!(a, Scene::generate(SceneConfig::new(Preset::Coins, 3)));
+        assert_ne!(a, Scene::generate(SceneConfig::new(Preset::Coins, 4)));
+        let coins = a.parts.iter().filter(|p| p.kind == PartKind::YEN_100).count();
+        assert_eq!((a.parts.len(), coins), (27, 2));
+        assert!(Scene::generate(SceneConfig::new(Preset::Lighting, 1)).extra_light.is_some());
+    }
+
+    #[test]
+    fn parts_rest_on_what_is_below() {
+        let scene = Scene::generate(SceneConfig::new(Preset::Overlap, 11));
+        for p in &scene.parts {
+            assert!(p.pose.position.z > 0.0 && p.pose.position.z < 60.0, "{:?}", p.pose.position);
+        }
+        assert!(scene.parts.iter().any(|p| p.pose.tilt > 0.2), "overlapping parts lean");
+    }
+}

@@ -1,0 +1,105 @@
+//! Ground truth per part, from the scene and its rendered id buffer.
+
+use crate::parts::PartClass;
+use crate::render::Rendered;
+use crate::scene::Scene;
+
+/// Largest tilt at which the nut gripper can still grasp, degrees.
+pub const MAX_GRASP_TILT_DEG: f64 = 25.0;
+
+/// Smallest visible share of a nut's silhouette for it to be graspable.
+pub const MIN_VISIBLE_FRACTION: f64 = 0.85;
+
+/// What is true of one part in one rendered frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PartTruth {
+    /// Index in the scene's part list.
+    pub index: usize,
+    /// Nut, coin or washer.
+    pub class: PartClass,
+    /// Centre in workspace millimetres `(x, y, z)`.
+    pub position_mm: [f64; 3],
+    /// In-plane rotation, degrees.
+    pub yaw_deg: f64,
+    /// Angle between the part's axis and the vertical, degrees.
+    pub tilt_deg: f64,
+    /// Box of the visible pixels `[x1, y1, x2, y2]` (x2, y2 exclusive), if any is visible.
+    pub visible_box: Option<[usize; 4]>,
+    /// Pixels where this part is seen.
+    pub visible_pixels: usize,
+    /// Pixels its silhouette would cover with nothing in front of it.
+    pub silhouette_pixels: usize,
+    /// `visible_pixels / silhouette_pixels`.
+    pub visible_fraction: f64,
+    /// Whether nothing lies on it around its grasp point.
+    pub top_most: bool,
+    /// The grasp point (centre of the top face) in pixels.
+    pub grasp_px: [f64; 2],
+    /// The grasp point in workspace millimetres `(x, y, z)`.
+    pub grasp_mm: [f64; 3],
+    /// A nut the gripper can take: top-most, visible enough, not tilted too far.
+    pub graspable: bool,
+}
+
+/// Ground truth of every part of `scene` as `rendered` shows it.
+pub fn ground_truth(scene: &Scene, rendered: &Rendered) -> Vec<PartTruth> {
+    let (w, h) = (rendered.width, rendered.height);
+    let ppm = scene.config.pixels_per_mm();
+    scene
+        .parts
+        .iter()
+        .enumerate()
+        .map(|(index, part)| {
+            let top = part.pose.position + part.pose.axis() * (part.kind.thickness() / 2.0);
+            let grasp_px = [top.x * ppm, top.y * ppm];
+            let grip_radius = part.kind.bounding_radius() * 0.8 * ppm;
+            let r = part.kind.bounding_radius() * ppm + 1.0;
+            let (cx, cy) = (part.pose.position.x * ppm, part.pose.position.y * ppm);
+            let (x0, x1) = ((cx - r).floor().max(0.0) as usize, ((cx + r).ceil().max(0.0) as usize).min(w));
+            let (y0, y1) = ((cy - r).floor().max(0.0) as usize, ((cy + r).ceil().max(0.0) as usize).min(h));
+            let (mut silhouette, mut visible, mut covered_near_grasp) = (0, 0, false);
+            let mut bounds: Option<[usize; 4]> = None;
+            for py in y0..y1 {
+                for px in x0..x1 {
+                    let (xm, ym) = ((px as f64 + 0.5) / ppm, (py as f64 + 0.5) / ppm);
+                    if part.hit_from_above(xm, ym).is_none() {
+                        continue;
+                    }
+                    silhouette += 1;
+                    let id = rendered.part_ids[py * w + px];
+                    if id == index as u32 {
+                        visible += 1;
+                        let b = bounds.get_or_insert([px, py, px + 1, py + 1]);
+                        *b = [b[0].min(px), b[1].min(py), b[2].max(px + 1), b[3].max(py + 1)];
+                    } else if (px as f64 + 0.5 - grasp_px[0]).hypot(py as f64 + 0.5 - grasp_px[1])
+                        <= grip_radius
+                    {
+                        covered_near_grasp = true;
+                    }
+                }
+            }
+            let visible_fraction = if silhouette > 0 { visible as f64 / silhouette as f64 } else { 0.0 };
+            let tilt_deg = part.pose.tilt.to_degrees();
+            let top_most = !covered_near_grasp && visible > 0;
+            let class = part.kind.class();
+            PartTruth {
+                index,
+                class,
+                position_mm: [part.pose.position.x, part.pose.position.y, part.pose.position.z],
+                yaw_deg: part.pose.yaw.to_degrees(),
+                tilt_deg,
+                visible_box: bounds,
+                visible_pixels: visible,
+                silhouette_pixels: silhouette,
+                visible_fraction,
+                top_most,
+                grasp_px,
+                grasp_mm: [top.x, top.y, top.z],
+                graspable: class == PartClass::Nut
+                    && top_most
+                    && visible_fraction >= MIN_VISIBLE_FRACTION
+                    && tilt_deg <= MAX_GRASP_TILT_DEG,
+            }
+        })
+        .collect()
+}
