@@ -15,6 +15,28 @@ use sim::truth::{ground_truth, PartTruth};
 pub enum SimCommand {
     /// Render one scene to a PNG, with its ground truth as JSON.
     Render(RenderArgs),
+    /// Write data sets: YOLO frames and labels, grasp-centred crops, scene truth files.
+    Export(ExportArgs),
+}
+
+/// Arguments of `latentpick sim export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// Conditions to draw scenes from, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "poses,overlap,lighting", value_parser = parse_preset)]
+    presets: Vec<Preset>,
+    /// First seed; scene k of each preset uses seed `seed + k`.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Scenes per preset.
+    #[arg(long, default_value_t = 10)]
+    count: u64,
+    /// Output folder: `images/`, `labels/`, `crops/` and `scenes/` go inside.
+    #[arg(long)]
+    out: PathBuf,
+    /// Side of the crops around grasp points.
+    #[arg(long, default_value_t = 64)]
+    crop_size: usize,
 }
 
 /// Arguments of `latentpick sim render`.
@@ -54,6 +76,7 @@ fn parse_preset(name: &str) -> Result<Preset, String> {
 pub fn run(command: &SimCommand) -> anyhow::Result<()> {
     match command {
         SimCommand::Render(args) => render_one(args),
+        SimCommand::Export(args) => export(args),
     }
 }
 
@@ -73,6 +96,61 @@ fn truth_json(t: &PartTruth) -> Value {
         "grasp_mm": t.grasp_mm,
         "graspable": t.graspable,
     })
+}
+
+fn scene_json(config: &SceneConfig, truth: &[PartTruth]) -> Value {
+    json!({
+        "preset": config.preset.name(),
+        "seed": config.seed,
+        "width": config.width,
+        "height": config.height,
+        "pixels_per_mm": config.pixels_per_mm(),
+        "parts": truth.iter().map(truth_json).collect::<Vec<_>>(),
+    })
+}
+
+fn write_json(path: &std::path::Path, value: &Value) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value).context("serialising the truth")?;
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn export(args: &ExportArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.crop_size >= 8, "crops must be at least 8 pixels");
+    let dirs = ["images", "labels", "crops", "scenes"].map(|d| args.out.join(d));
+    for dir in &dirs {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let [images, labels, crops_dir, scenes] = &dirs;
+    let total = args.presets.len() as u64 * args.count;
+    let (mut done, mut crops, mut labelled) = (0u64, 0usize, 0usize);
+    for &preset in &args.presets {
+        for k in 0..args.count {
+            let config = SceneConfig::new(preset, args.seed + k);
+            let scene = Scene::generate(config);
+            let frame = render(&scene);
+            let truth = ground_truth(&scene, &frame);
+            let stem = format!("{}_{:05}", preset.name(), config.seed);
+            let (w, h) = (frame.width as u32, frame.height as u32);
+            let lines = sim::export::yolo_labels(&truth, frame.width, frame.height);
+            labelled += lines.len();
+            std::fs::write(labels.join(format!("{stem}.txt")), lines.join("\n") + "\n")
+                .with_context(|| format!("cannot write labels of {stem}"))?;
+            for crop in sim::export::grasp_crops(&frame, &truth, args.crop_size) {
+                let side = crop.size as u32;
+                let image = image::GrayImage::from_raw(side, side, crop.pixels).context("crop size")?;
+                image.save(crops_dir.join(format!("{stem}_{:03}.png", crop.index)))?;
+                crops += 1;
+            }
+            write_json(&scenes.join(format!("{stem}.json")), &scene_json(&config, &truth))?;
+            let rgb = image::RgbImage::from_raw(w, h, frame.rgb).context("frame size")?;
+            rgb.save(images.join(format!("{stem}.png")))?;
+            done += 1;
+            eprint!("\rexporting scenes: {done}/{total}, {crops} crops, {labelled} labelled nuts");
+        }
+    }
+    eprintln!();
+    println!("{total} scenes, {labelled} labelled nuts, {crops} crops -> {}", args.out.display());
+    Ok(())
 }
 
 fn render_one(args: &RenderArgs) -> anyhow::Result<()> {
@@ -107,16 +185,7 @@ fn render_one(args: &RenderArgs) -> anyhow::Result<()> {
         args.out.display()
     );
     if let Some(path) = &args.truth {
-        let doc = json!({
-            "preset": args.preset.name(),
-            "seed": args.seed,
-            "width": args.width,
-            "height": args.height,
-            "pixels_per_mm": config.pixels_per_mm(),
-            "parts": truth.iter().map(truth_json).collect::<Vec<_>>(),
-        });
-        let text = serde_json::to_string_pretty(&doc).context("serialising the truth")?;
-        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        write_json(path, &scene_json(&config, &truth))?;
     }
     Ok(())
 }

@@ -12,7 +12,9 @@
 //! - [`scene`]: presets for the paper's conditions and the piling model.
 //! - [`render`]: shading, blur, sensor noise.
 //! - [`truth`]: ground truth per part.
+//! - [`export`]: YOLO labels and grasp-centred crops for training.
 
+pub mod export;
 pub mod geometry;
 pub mod parts;
 pub mod render;

@@ -147,6 +147,44 @@ impl Scene {
         Scene { config, parts, extra_light, background_phase }
     }
 
+    /// The outcome of a grasp on part `index`: on success the part leaves
+    /// the bin; on failure it and its neighbours are knocked a few
+    /// millimetres and dropped again (in their old order). `rng` makes the
+    /// disturbance reproducible. Returns the part taken out, if any; an
+    /// index past the end changes nothing.
+    pub fn pick(&mut self, index: usize, success: bool, rng: &mut impl Rng) -> Option<Part> {
+        if index >= self.parts.len() {
+            return None;
+        }
+        if success {
+            return Some(self.parts.remove(index));
+        }
+        let centre = self.parts[index].pose.position;
+        let ppm = self.config.pixels_per_mm();
+        let (w_mm, h_mm) = (self.config.width as f64 / ppm, self.config.height as f64 / ppm);
+        let old = std::mem::take(&mut self.parts);
+        let mut chacha = ChaCha8Rng::seed_from_u64(rng.random());
+        for part in old {
+            let p = part.pose.position;
+            let near = (p.x - centre.x).hypot(p.y - centre.y) < 20.0;
+            let (x, y) = if near {
+                (
+                    (p.x + chacha.random_range(-4.0..4.0)).clamp(9.0, w_mm - 9.0),
+                    (p.y + chacha.random_range(-4.0..4.0)).clamp(9.0, h_mm - 9.0),
+                )
+            } else {
+                (p.x, p.y)
+            };
+            let dropped = if near {
+                Self::drop_part(&mut chacha, &self.parts, part.kind, x, y, self.config.preset)
+            } else {
+                part
+            };
+            self.parts.push(dropped);
+        }
+        None
+    }
+
     /// Rests a part of `kind` at `(x, y)` on what is already there.
     fn drop_part(
         rng: &mut ChaCha8Rng,
@@ -217,6 +255,29 @@ mod tests {
         let coins = a.parts.iter().filter(|p| p.kind == PartKind::YEN_100).count();
         assert_eq!((a.parts.len(), coins), (27, 2));
         assert!(Scene::generate(SceneConfig::new(Preset::Lighting, 1)).extra_light.is_some());
+    }
+
+    #[test]
+    fn picking_removes_exactly_that_part_and_failures_disturb_neighbours() {
+        let mut scene = Scene::generate(SceneConfig::new(Preset::Poses, 2));
+        let before = scene.parts.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let taken = scene.pick(7, true, &mut rng).expect("index in range");
+        assert_eq!(taken, before[7]);
+        let mut expected = before.clone();
+        expected.remove(7);
+        assert_eq!(scene.parts, expected);
+        let kept = scene.parts.clone();
+        assert!(scene.pick(3, false, &mut rng).is_none());
+        assert_eq!(scene.parts.len(), kept.len());
+        assert_ne!(scene.parts[3], kept[3], "the missed part moved");
+        let far = kept.iter().zip(&scene.parts).filter(|(a, b)| {
+            (a.pose.position.x - kept[3].pose.position.x).hypot(a.pose.position.y - kept[3].pose.position.y)
+                > 40.0
+                && a == b
+        });
+        assert!(far.count() > 10, "parts far away stay put");
+        assert!(scene.pick(999, true, &mut rng).is_none());
     }
 
     #[test]

@@ -86,3 +86,33 @@ fn the_higher_part_occludes_the_lower() {
     let table = ((89.0 * ppm) as usize, (60.0 * ppm) as usize);
     assert_eq!(frame.part_ids[table.1 * frame.width + table.0], NO_PART);
 }
+
+#[test]
+fn crops_are_centred_on_their_nuts_and_labels_only_graspable_nuts() {
+    let scene = Scene::generate(SceneConfig::new(Preset::Coins, 21));
+    let frame = render(&scene);
+    let truth = ground_truth(&scene, &frame);
+    let crops = sim::export::grasp_crops(&frame, &truth, 64);
+    assert!(!crops.is_empty());
+    for crop in &crops {
+        assert_eq!(crop.pixels.len(), 64 * 64);
+        // The centre of the crop is the grasp point: the nut's metal ring
+        // surrounds it at 16 px on every side.
+        let ring = (0..16).filter(|k| {
+            let a = f64::from(*k) * std::f64::consts::TAU / 16.0;
+            let (x, y) =
+                (crop.x + (32.0 + 16.0 * a.cos()) as usize, crop.y + (32.0 + 16.0 * a.sin()) as usize);
+            frame.part_ids[y * frame.width + x] == crop.index as u32
+        });
+        assert!(ring.count() >= 12, "crop of part {} is off-centre", crop.index);
+        assert!(truth[crop.index].graspable);
+    }
+    let labels = sim::export::yolo_labels(&truth, frame.width, frame.height);
+    assert_eq!(labels.len(), truth.iter().filter(|t| t.graspable).count());
+    assert!(truth.iter().any(|t| t.class == PartClass::Coin && !t.graspable));
+    for line in labels {
+        let fields: Vec<f64> = line.split(' ').map(|f| f.parse().expect("numbers")).collect();
+        assert_eq!(fields[0], 0.0);
+        assert!(fields[1..].iter().all(|v| (0.0..=1.0).contains(v)), "{line}");
+    }
+}

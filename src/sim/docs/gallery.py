@@ -1,0 +1,45 @@
+#!/usr/bin/env python3
+"""Makes the simulator pictures shown in the README (src/sim/docs/*.png).
+
+Renders one scene of each preset with `latentpick sim render`, keeps the
+centre 320x240 (true scale: a nut spans about 45 px), and tiles 32 training
+crops from `latentpick sim export` into one grid.
+
+Usage: gallery.py path/to/latentpick   (needs numpy and opencv; see
+tests/opencv/requirements.txt)
+"""
+
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+PRESETS = ["poses", "overlap", "lighting", "coins", "washers"]
+HERE = Path(__file__).resolve().parent
+
+
+def main():
+    binary = sys.argv[1]
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for preset in PRESETS:
+            frame = tmp / f"{preset}.png"
+            subprocess.run([binary, "sim", "render", "--preset", preset, "--seed", "1", "--out", str(frame)],
+                           check=True, stdout=subprocess.DEVNULL)
+            image = cv2.imread(str(frame))
+            cv2.imwrite(str(HERE / f"scene_{preset}.png"), image[120:360, 160:480])
+        subprocess.run([binary, "sim", "export", "--presets", "poses,overlap,lighting", "--count", "3",
+                        "--out", str(tmp / "data")], check=True, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL)
+        crops = sorted((tmp / "data" / "crops").glob("*.png"))[:32]
+        tiles = [cv2.imread(str(c), cv2.IMREAD_GRAYSCALE) for c in crops]
+        rows = [np.hstack(tiles[i:i + 8]) for i in range(0, len(tiles) - len(tiles) % 8, 8)]
+        cv2.imwrite(str(HERE / "training_crops.png"), np.vstack(rows))
+    print(f"wrote {len(PRESETS)} scenes and a crop grid to {HERE}")
+
+
+if __name__ == "__main__":
+    main()
