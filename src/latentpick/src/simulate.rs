@@ -87,6 +87,7 @@ fn truth_json(t: &PartTruth) -> Value {
         "position_mm": t.position_mm,
         "yaw_deg": t.yaw_deg,
         "tilt_deg": t.tilt_deg,
+        "tilt_axis_deg": t.tilt_axis_deg,
         "visible_box_xyxy": t.visible_box,
         "visible_pixels": t.visible_pixels,
         "silhouette_pixels": t.silhouette_pixels,

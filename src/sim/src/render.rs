@@ -79,10 +79,23 @@ fn shade(normal: Vec3, light: Vec3, m: &Material) -> (f64, f64) {
     (diffuse, specular)
 }
 
-/// Height of the sponge at `(x, y)` mm, from the scene's bump phases.
-fn sponge(phase: &[f64; 4], x: f64, y: f64) -> f64 {
-    0.6 * (x * 0.9 + phase[0]).sin() * (y * 0.8 + phase[1]).cos()
-        + 0.4 * (x * 2.1 + y * 1.7 + phase[2]).sin() * (y * 2.6 + phase[3]).cos()
+/// Height of the sponge on the pixel grid, from the scene's bump phases:
+/// `0.6 sin(0.9x + p0) cos(0.8y + p1) + 0.4 sin(2.1x + 1.7y + p2) cos(2.6y + p3)`
+/// (x, y in mm), evaluated through per-column and per-row tables.
+fn sponge_heights(phase: &[f64; 4], w: usize, h: usize, ppm: f64) -> Vec<f64> {
+    let mm = |i: usize| (i as f64 + 0.5) / ppm;
+    let sx: Vec<f64> = (0..w).map(|x| (mm(x) * 0.9 + phase[0]).sin()).collect();
+    let (s2, c2): (Vec<f64>, Vec<f64>) = (0..w).map(|x| (mm(x) * 2.1).sin_cos()).unzip();
+    (0..h)
+        .flat_map(|y| {
+            let cy = (mm(y) * 0.8 + phase[1]).cos();
+            let (sy, cyy) = (mm(y) * 1.7 + phase[2]).sin_cos();
+            let c3 = (mm(y) * 2.6 + phase[3]).cos();
+            let (sx, s2, c2) = (&sx, &s2, &c2);
+            // sin(a + b) = sin a cos b + cos a sin b.
+            (0..w).map(move |x| 0.6 * sx[x] * cy + 0.4 * (s2[x] * cyy + c2[x] * sy) * c3)
+        })
+        .collect()
 }
 
 /// The lit sponge at every pixel: heights on the pixel grid, normals from
@@ -91,8 +104,7 @@ fn background(scene: &Scene) -> Vec<[f64; 3]> {
     let (w, h) = (scene.config.width, scene.config.height);
     let ppm = scene.config.pixels_per_mm();
     let p = &scene.background_phase;
-    let heights: Vec<f64> =
-        (0..w * h).map(|i| sponge(p, ((i % w) as f64 + 0.5) / ppm, ((i / w) as f64 + 0.5) / ppm)).collect();
+    let heights = sponge_heights(p, w, h, ppm);
     let extra = scene.extra_light.map(|l| (l.direction.normalized(), l.color));
     (0..w * h)
         .map(|i| {
@@ -115,7 +127,9 @@ pub fn render(scene: &Scene) -> Rendered {
     let ppm = scene.config.pixels_per_mm();
     let mut height = vec![f64::NEG_INFINITY; w * h];
     let mut ids = vec![NO_PART; w * h];
-    let mut hits: Vec<Option<Hit>> = vec![None; w * h];
+    // The hit seen at each pixel, as an index into `hits` (only part pixels).
+    let mut hit_at = vec![u32::MAX; w * h];
+    let mut hits: Vec<Hit> = Vec::new();
     for (index, part) in scene.parts.iter().enumerate() {
         let (cx, cy) = (part.pose.position.x * ppm, part.pose.position.y * ppm);
         let r = part.kind.bounding_radius() * ppm + 1.0;
@@ -129,7 +143,8 @@ pub fn render(scene: &Scene) -> Rendered {
                     if hit.z > height[at] {
                         height[at] = hit.z;
                         ids[at] = index as u32;
-                        hits[at] = Some(hit);
+                        hit_at[at] = hits.len() as u32;
+                        hits.push(hit);
                     }
                 }
             }
@@ -138,8 +153,8 @@ pub fn render(scene: &Scene) -> Rendered {
     let sponge_colours = background(scene);
     let mut linear = vec![0.0f64; w * h * 3];
     for (at, px) in linear.chunks_exact_mut(3).enumerate() {
-        let colour = match (ids[at], hits[at]) {
-            (id, Some(hit)) if id != NO_PART => {
+        let colour = match (ids[at], hits.get(hit_at[at] as usize)) {
+            (id, Some(&hit)) if id != NO_PART => {
                 let kind = scene.parts[id as usize].kind;
                 let m = material(kind.class());
                 let (d, s) = shade(hit.normal, main_light(), &m);
@@ -159,30 +174,30 @@ pub fn render(scene: &Scene) -> Rendered {
     let noise = Normal::new(0.0, NOISE_LEVELS).unwrap_or_else(|_| unreachable!("a positive deviation"));
     let rgb = blurred
         .iter()
-        .map(|&v| (v * 255.0 + noise.sample(&mut rng)).round().clamp(0.0, 255.0) as u8)
+        .map(|&v| (f64::from(v) * 255.0 + noise.sample(&mut rng)).round().clamp(0.0, 255.0) as u8)
         .collect();
     Rendered { width: w, height: h, rgb, part_ids: ids }
 }
 
 /// A separable `[1, 2, 1] / 4` blur of interleaved RGB: the lens's softness.
-fn blur(src: &[f64], w: usize, h: usize) -> Vec<f64> {
-    let mut tmp = vec![0.0; src.len()];
-    let mut out = vec![0.0; src.len()];
-    let at = |x: usize, y: usize, c: usize| (y * w + x) * 3 + c;
-    for y in 0..h {
+fn blur(src: &[f64], w: usize, h: usize) -> Vec<f32> {
+    let stride = w * 3;
+    let mut tmp = vec![0.0f32; src.len()];
+    for (out, row) in tmp.chunks_exact_mut(stride).zip(src.chunks_exact(stride)) {
         for x in 0..w {
+            let (l, r) = (x.saturating_sub(1), (x + 1).min(w - 1));
             for c in 0..3 {
-                let (l, r) = (x.saturating_sub(1), (x + 1).min(w - 1));
-                tmp[at(x, y, c)] = (src[at(l, y, c)] + 2.0 * src[at(x, y, c)] + src[at(r, y, c)]) / 4.0;
+                out[x * 3 + c] = ((row[l * 3 + c] + 2.0 * row[x * 3 + c] + row[r * 3 + c]) / 4.0) as f32;
             }
         }
     }
+    let mut out = vec![0.0f32; src.len()];
     for y in 0..h {
-        for x in 0..w {
-            for c in 0..3 {
-                let (u, d) = (y.saturating_sub(1), (y + 1).min(h - 1));
-                out[at(x, y, c)] = (tmp[at(x, u, c)] + 2.0 * tmp[at(x, y, c)] + tmp[at(x, d, c)]) / 4.0;
-            }
+        let (up, down) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        let (u, m, d) =
+            (&tmp[up * stride..][..stride], &tmp[y * stride..][..stride], &tmp[down * stride..][..stride]);
+        for (i, o) in out[y * stride..(y + 1) * stride].iter_mut().enumerate() {
+            *o = (u[i] + 2.0 * m[i] + d[i]) / 4.0;
         }
     }
     out

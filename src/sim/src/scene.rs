@@ -70,12 +70,27 @@ pub struct SceneConfig {
     pub height: usize,
     /// Number of nuts.
     pub nuts: usize,
+    /// The nut's shape and size.
+    pub nut: PartKind,
+    /// The coin's (in the `coins` preset).
+    pub coin: PartKind,
+    /// The washer's (in the `washers` preset).
+    pub washer: PartKind,
 }
 
 impl SceneConfig {
     /// 640x480 with 25 nuts, the paper's trial size.
     pub fn new(preset: Preset, seed: u64) -> Self {
-        Self { preset, seed, width: 640, height: 480, nuts: 25 }
+        Self {
+            preset,
+            seed,
+            width: 640,
+            height: 480,
+            nuts: 25,
+            nut: PartKind::M8_NUT,
+            coin: PartKind::YEN_100,
+            washer: PartKind::M8_WASHER,
+        }
     }
 
     /// Pixels per millimetre: a 13 mm nut spans about 45 px at 640x480,
@@ -111,10 +126,10 @@ impl Scene {
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         let ppm = config.pixels_per_mm();
         let (w_mm, h_mm) = (config.width as f64 / ppm, config.height as f64 / ppm);
-        let mut kinds = vec![PartKind::M8_NUT; config.nuts];
+        let mut kinds = vec![config.nut; config.nuts];
         match config.preset {
-            Preset::Coins => kinds.extend([PartKind::YEN_100; 2]),
-            Preset::Washers => kinds.extend(vec![PartKind::M8_WASHER; (config.nuts / 4).max(3)]),
+            Preset::Coins => kinds.extend([config.coin; 2]),
+            Preset::Washers => kinds.extend(vec![config.washer; (config.nuts / 4).max(3)]),
             _ => {}
         }
         if config.preset == Preset::Washers {
@@ -254,6 +269,9 @@ mod tests {
         assert_ne!(a, Scene::generate(SceneConfig::new(Preset::Coins, 4)));
         let coins = a.parts.iter().filter(|p| p.kind == PartKind::YEN_100).count();
         assert_eq!((a.parts.len(), coins), (27, 2));
+        let m10 = PartKind::HexNut { across_flats: 17.0, thickness: 8.0, hole: 8.5 };
+        let big = Scene::generate(SceneConfig { nut: m10, ..SceneConfig::new(Preset::Poses, 3) });
+        assert!(big.parts.iter().all(|p| p.kind == m10));
         assert!(Scene::generate(SceneConfig::new(Preset::Lighting, 1)).extra_light.is_some());
     }
 

@@ -23,6 +23,8 @@ pub struct PartTruth {
     pub yaw_deg: f64,
     /// Angle between the part's axis and the vertical, degrees.
     pub tilt_deg: f64,
+    /// Direction in the table plane of the axis the part is tilted about, degrees.
+    pub tilt_axis_deg: f64,
     /// Box of the visible pixels `[x1, y1, x2, y2]` (x2, y2 exclusive), if any is visible.
     pub visible_box: Option<[usize; 4]>,
     /// Pixels where this part is seen.
@@ -88,6 +90,7 @@ pub fn ground_truth(scene: &Scene, rendered: &Rendered) -> Vec<PartTruth> {
                 position_mm: [part.pose.position.x, part.pose.position.y, part.pose.position.z],
                 yaw_deg: part.pose.yaw.to_degrees(),
                 tilt_deg,
+                tilt_axis_deg: part.pose.tilt_axis.to_degrees(),
                 visible_box: bounds,
                 visible_pixels: visible,
                 silhouette_pixels: silhouette,
