@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Makes the simulator pictures shown in the README (src/sim/docs/*.png).
 
-Renders one scene of each preset with `latentpick sim render`, keeps the
+Renders two scenes (seeds 1 and 2) of each preset with `latentpick sim render`, keeps the
 centre 320x240 (true scale: a nut spans about 45 px), and tiles 32 training
 crops from `latentpick sim export` into one grid.
 
@@ -26,11 +26,13 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for preset in PRESETS:
-            frame = tmp / f"{preset}.png"
-            subprocess.run([binary, "sim", "render", "--preset", preset, "--seed", "1", "--out", str(frame)],
-                           check=True, stdout=subprocess.DEVNULL)
-            image = cv2.imread(str(frame))
-            cv2.imwrite(str(HERE / f"scene_{preset}.png"), image[120:360, 160:480])
+            for seed in (1, 2):
+                frame = tmp / f"{preset}_{seed}.png"
+                subprocess.run([binary, "sim", "render", "--preset", preset, "--seed", str(seed), "--out", str(frame)],
+                               check=True, stdout=subprocess.DEVNULL)
+                image = cv2.imread(str(frame))
+                name = f"scene_{preset}.png" if seed == 1 else f"scene_{preset}_{seed}.png"
+                cv2.imwrite(str(HERE / name), image[120:360, 160:480])
         subprocess.run([binary, "sim", "export", "--presets", "poses,overlap,lighting", "--count", "3",
                         "--out", str(tmp / "data")], check=True, stdout=subprocess.DEVNULL,
                        stderr=subprocess.DEVNULL)
@@ -38,7 +40,7 @@ def main():
         tiles = [cv2.imread(str(c), cv2.IMREAD_GRAYSCALE) for c in crops]
         rows = [np.hstack(tiles[i:i + 8]) for i in range(0, len(tiles) - len(tiles) % 8, 8)]
         cv2.imwrite(str(HERE / "training_crops.png"), np.vstack(rows))
-    print(f"wrote {len(PRESETS)} scenes and a crop grid to {HERE}")
+    print(f"wrote {2 * len(PRESETS)} scenes and a crop grid to {HERE}")
 
 
 if __name__ == "__main__":
