@@ -59,7 +59,9 @@ fn score_samples(ctx: &MatchContext, samples: Samples<'_>) -> Result<Vec<f64>, K
 
 /// Runs the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(args.width >= TEMPLATE && args.height >= TEMPLATE, "the frame must be at least 64x64");
+    // A part needs its 64x64 window plus a margin to be placed.
+    anyhow::ensure!(args.width >= 72 && args.height >= 72, "the frame must be at least 72x72 so a part fits");
+    anyhow::ensure!(args.parts >= 1, "--parts must be at least 1");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
     // The parts in this bin look like latent (0.8, -0.6, 0.5, 0.9); the
     // search starts from N(0, I) and does not know that.
@@ -119,7 +121,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         .collect();
     let detections: Vec<(BBox, f32)> = peaks.iter().map(|p| (p.bbox(TEMPLATE, TEMPLATE), p.score)).collect();
     let curve = average_precision(&[ImageResult { detections, ground_truth: truth }], 0.5)
-        .context("the scene has parts, so AP is defined")?;
+        .context("no part could be placed in the frame, so AP is undefined")?;
     println!(
         "matching (threshold {}): {} detections, {} of {} parts found, AP@0.5 = {:.3}",
         args.threshold,

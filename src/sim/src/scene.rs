@@ -114,6 +114,25 @@ pub struct Scene {
     pub background_phase: [f64; 4],
 }
 
+/// A uniform draw from `lo..hi`, or the middle when the range is empty (a
+/// workspace narrower than a part).
+fn uniform(rng: &mut impl Rng, lo: f64, hi: f64) -> f64 {
+    if hi > lo {
+        rng.random_range(lo..hi)
+    } else {
+        (lo + hi) / 2.0
+    }
+}
+
+/// `v` kept within `lo..=hi`, or the middle when the range is empty.
+fn keep_within(v: f64, lo: f64, hi: f64) -> f64 {
+    if hi >= lo {
+        v.clamp(lo, hi)
+    } else {
+        (lo + hi) / 2.0
+    }
+}
+
 /// Highest point of the parts below `(x, y)`, or the table (0).
 fn support_height(parts: &[Part], x: f64, y: f64) -> f64 {
     parts.iter().filter_map(|p| p.hit_from_above(x, y)).map(|h| h.z).fold(0.0, f64::max)
@@ -146,11 +165,11 @@ impl Scene {
                 let (angle, dist) =
                     (rng.random_range(0.0..std::f64::consts::TAU), rng.random_range(6.0..12.0));
                 (
-                    (anchor.x + dist * angle.cos()).clamp(margin, w_mm - margin),
-                    (anchor.y + dist * angle.sin()).clamp(margin, h_mm - margin),
+                    keep_within(anchor.x + dist * angle.cos(), margin, w_mm - margin),
+                    keep_within(anchor.y + dist * angle.sin(), margin, h_mm - margin),
                 )
             } else {
-                (rng.random_range(margin..w_mm - margin), rng.random_range(margin..h_mm - margin))
+                (uniform(&mut rng, margin, w_mm - margin), uniform(&mut rng, margin, h_mm - margin))
             };
             parts.push(Self::drop_part(&mut rng, &parts, kind, x, y, config.preset));
         }
@@ -184,8 +203,8 @@ impl Scene {
             let near = (p.x - centre.x).hypot(p.y - centre.y) < 20.0;
             let (x, y) = if near {
                 (
-                    (p.x + chacha.random_range(-4.0..4.0)).clamp(9.0, w_mm - 9.0),
-                    (p.y + chacha.random_range(-4.0..4.0)).clamp(9.0, h_mm - 9.0),
+                    keep_within(p.x + chacha.random_range(-4.0..4.0), 9.0, w_mm - 9.0),
+                    keep_within(p.y + chacha.random_range(-4.0..4.0), 9.0, h_mm - 9.0),
                 )
             } else {
                 (p.x, p.y)
@@ -296,6 +315,19 @@ mod tests {
         });
         assert!(far.count() > 10, "parts far away stay put");
         assert!(scene.pick(999, true, &mut rng).is_none());
+    }
+
+    #[test]
+    fn extreme_aspect_ratios_do_not_panic() {
+        for (width, height) in [(4096, 64), (64, 4096), (64, 64)] {
+            for preset in Preset::ALL {
+                let mut scene =
+                    Scene::generate(SceneConfig { width, height, nuts: 5, ..SceneConfig::new(preset, 1) });
+                let mut rng = ChaCha8Rng::seed_from_u64(1);
+                scene.pick(0, false, &mut rng);
+                assert!(!scene.parts.is_empty());
+            }
+        }
     }
 
     #[test]
