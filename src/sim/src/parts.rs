@@ -180,6 +180,23 @@ fn cylinder(origin: Vec3, dir: Vec3, radius: f64) -> Option<(f64, f64)> {
 }
 
 impl Part {
+    /// The pixel window `(x0..x1, y0..y1)` of a `width x height` image at
+    /// `ppm` pixels per millimetre that holds everything of this part seen
+    /// from above (its bounding sphere, plus a pixel), clipped to the image.
+    pub fn pixel_window(
+        &self,
+        ppm: f64,
+        width: usize,
+        height: usize,
+    ) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+        let r = self.kind.bounding_radius() * ppm + 1.0;
+        let (cx, cy) = (self.pose.position.x * ppm, self.pose.position.y * ppm);
+        let span = |c: f64, limit: usize| {
+            ((c - r).floor().max(0.0) as usize).min(limit)..((c + r).ceil().max(0.0) as usize).min(limit)
+        };
+        (span(cx, width), span(cy, height))
+    }
+
     /// Where a ray going straight down through world `(x, y)` first meets
     /// this part, or `None`.
     pub fn hit_from_above(&self, x: f64, y: f64) -> Option<Hit> {

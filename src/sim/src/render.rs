@@ -131,12 +131,9 @@ pub fn render(scene: &Scene) -> Rendered {
     let mut hit_at = vec![u32::MAX; w * h];
     let mut hits: Vec<Hit> = Vec::new();
     for (index, part) in scene.parts.iter().enumerate() {
-        let (cx, cy) = (part.pose.position.x * ppm, part.pose.position.y * ppm);
-        let r = part.kind.bounding_radius() * ppm + 1.0;
-        let (x0, x1) = (((cx - r).floor().max(0.0)) as usize, ((cx + r).ceil().max(0.0) as usize).min(w));
-        let (y0, y1) = (((cy - r).floor().max(0.0)) as usize, ((cy + r).ceil().max(0.0) as usize).min(h));
-        for py in y0..y1 {
-            for px in x0..x1 {
+        let (xs, ys) = part.pixel_window(ppm, w, h);
+        for py in ys {
+            for px in xs.clone() {
                 let (xm, ym) = ((px as f64 + 0.5) / ppm, (py as f64 + 0.5) / ppm);
                 if let Some(hit) = part.hit_from_above(xm, ym) {
                     let at = py * w + px;

@@ -55,14 +55,11 @@ pub fn ground_truth(scene: &Scene, rendered: &Rendered) -> Vec<PartTruth> {
             let top = part.pose.position + part.pose.axis() * (part.kind.thickness() / 2.0);
             let grasp_px = [top.x * ppm, top.y * ppm];
             let grip_radius = part.kind.bounding_radius() * 0.8 * ppm;
-            let r = part.kind.bounding_radius() * ppm + 1.0;
-            let (cx, cy) = (part.pose.position.x * ppm, part.pose.position.y * ppm);
-            let (x0, x1) = ((cx - r).floor().max(0.0) as usize, ((cx + r).ceil().max(0.0) as usize).min(w));
-            let (y0, y1) = ((cy - r).floor().max(0.0) as usize, ((cy + r).ceil().max(0.0) as usize).min(h));
+            let (xs, ys) = part.pixel_window(ppm, w, h);
             let (mut silhouette, mut visible, mut covered_near_grasp) = (0, 0, false);
             let mut bounds: Option<[usize; 4]> = None;
-            for py in y0..y1 {
-                for px in x0..x1 {
+            for py in ys {
+                for px in xs.clone() {
                     let (xm, ym) = ((px as f64 + 0.5) / ppm, (py as f64 + 0.5) / ppm);
                     if part.hit_from_above(xm, ym).is_none() {
                         continue;

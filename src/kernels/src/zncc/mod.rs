@@ -496,25 +496,30 @@ impl MatchContext {
         (TASK_NANOS / (2.0 * self.template_nanos).max(1.0)).ceil().max(1.0) as usize
     }
 
-    /// Best position and score of each template, in order, computed in
-    /// parallel on the current rayon pool.
-    pub fn best_batch(&self, templates: &[ImageView<'_>]) -> Result<Vec<BestMatch>, KernelError> {
-        let chunks: Vec<Vec<BestMatch>> = templates
+    /// Runs `per_chunk` over the templates in pairs, in parallel on the
+    /// current rayon pool, and returns the results in order.
+    fn batch<T: Send>(
+        &self,
+        templates: &[ImageView<'_>],
+        per_chunk: impl Fn(&[ImageView<'_>]) -> Result<Vec<T>, KernelError> + Sync,
+    ) -> Result<Vec<T>, KernelError> {
+        let chunks: Vec<Vec<T>> = templates
             .par_chunks(2)
             .with_min_len(self.chunks_per_task())
-            .map(|chunk| self.best_chunk(chunk))
+            .map(&per_chunk)
             .collect::<Result<_, _>>()?;
         Ok(chunks.into_iter().flatten().collect())
     }
 
+    /// Best position and score of each template, in order, computed in
+    /// parallel on the current rayon pool.
+    pub fn best_batch(&self, templates: &[ImageView<'_>]) -> Result<Vec<BestMatch>, KernelError> {
+        self.batch(templates, |chunk| self.best_chunk(chunk))
+    }
+
     /// The full score map of each template, in order, computed in parallel.
     pub fn score_map_batch(&self, templates: &[ImageView<'_>]) -> Result<Vec<ScoreMap>, KernelError> {
-        let chunks: Vec<Vec<ScoreMap>> = templates
-            .par_chunks(2)
-            .with_min_len(self.chunks_per_task())
-            .map(|chunk| self.score_map_chunk(chunk))
-            .collect::<Result<_, _>>()?;
-        Ok(chunks.into_iter().flatten().collect())
+        self.batch(templates, |chunk| self.score_map_chunk(chunk))
     }
 }
 
