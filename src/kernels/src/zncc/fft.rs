@@ -16,7 +16,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use rustfft::num_complex::Complex;
+use num_complex::Complex;
 use rustfft::{Fft, FftPlanner};
 
 use crate::image::ImageView;
@@ -147,6 +147,17 @@ fn transpose(
     }
 }
 
+/// `out[i] = f[i] · conj(t[i])`, on interleaved `f32` pairs, which LLVM
+/// vectorises better than `Complex`'s `Mul`.
+fn multiply_conjugate(out: &mut [Complex<f32>], f: &[Complex<f32>], t: &[Complex<f32>]) {
+    let out: &mut [f32] = bytemuck::cast_slice_mut(out);
+    let (f, t): (&[f32], &[f32]) = (bytemuck::cast_slice(f), bytemuck::cast_slice(t));
+    let ((out, _), (f, _), (t, _)) = (out.as_chunks_mut::<2>(), f.as_chunks::<2>(), t.as_chunks::<2>());
+    for ((p, &[fr, fi]), &[tr, ti]) in out.iter_mut().zip(f).zip(t) {
+        *p = [fr * tr + fi * ti, fi * tr - fr * ti];
+    }
+}
+
 impl FftCorrelator {
     /// Transforms every band of `centered` (the frame minus its mean) for
     /// templates of `tw x th`. The caller has checked that the template fits.
@@ -271,11 +282,7 @@ impl FftCorrelator {
             for kx0 in (0..pw).step_by(BLOCK) {
                 let span = kx0 * bh..(kx0 + BLOCK).min(pw) * bh;
                 let block = &mut scratch.block[..span.len()];
-                for ((p, &f), &t) in
-                    block.iter_mut().zip(&spectrum[span.clone()]).zip(&scratch.template[span])
-                {
-                    *p = f * t.conj();
-                }
+                multiply_conjugate(block, &spectrum[span.clone()], &scratch.template[span]);
                 self.column_inverse.process_with_scratch(block, &mut scratch.fft);
                 let width = block.len() / bh;
                 for (j, row) in scratch.rows.chunks_exact_mut(pw).take(rows).enumerate() {
