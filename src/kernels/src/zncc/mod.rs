@@ -360,22 +360,18 @@ impl MatchContext {
     }
 
     /// Correlates up to two templates and hands each row of numerators to
-    /// `sink`; returns the factor that turns each template's numerators into
-    /// scores (template inverse norm, with the FFT's scale folded in).
-    fn correlate(&self, a: &Centered, b: Option<&Centered>, sink: &mut RowSink<'_>) -> [f32; 2] {
+    /// `sink`; [`MatchContext::template_factors`] turns them into scores.
+    fn correlate(&self, a: &Centered, b: Option<&Centered>, sink: &mut RowSink<'_>) {
         match &self.correlator {
             Correlator::Fft(f) => {
-                let scale = f.scale();
                 f.correlate_pair(&a.pixels, b.map(|b| b.pixels.as_slice()), &mut |y, row| {
                     sink(y, Numerators::Packed(row))
                 });
-                [a.inv_norm * scale, b.map_or(0.0, |b| b.inv_norm * scale)]
             }
             Correlator::Direct(d) => {
                 for (index, centered) in std::iter::once(a).chain(b).enumerate() {
                     d.correlate(&centered.pixels, &mut |y, nums| sink(y, Numerators::Plain(index, nums)));
                 }
-                [a.inv_norm, b.map_or(0.0, |b| b.inv_norm)]
             }
         }
     }
@@ -390,7 +386,8 @@ impl MatchContext {
         let centered = self.prepare(chunk)?;
         let Some(first) = centered.first() else { return Ok(Vec::new()) };
         let mut numerators = vec![Vec::with_capacity(self.out_width * self.out_height); centered.len()];
-        let factors = self.correlate(first, centered.get(1), &mut |_, row| match row {
+        let factors = self.template_factors(&centered);
+        self.correlate(first, centered.get(1), &mut |_, row| match row {
             Numerators::Packed(row) => {
                 numerators[0].extend(row.iter().map(|c| c.re));
                 if let Some(second) = numerators.get_mut(1) {
@@ -468,7 +465,8 @@ impl MatchContext {
         Ok(best)
     }
 
-    /// The factors [`MatchContext::correlate`] will return, known up front.
+    /// The factor that turns each template's numerators into scores: its
+    /// inverse norm, with the FFT's scale folded in.
     fn template_factors(&self, centered: &[Centered]) -> [f32; 2] {
         let scale = match &self.correlator {
             Correlator::Fft(f) => f.scale(),
