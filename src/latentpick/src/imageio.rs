@@ -11,19 +11,21 @@ const MAX_SIDE: u32 = 8192;
 /// Loads a PNG, JPEG or PNM file as gray: 8-bit gray as is, colour with
 /// BT.601 weights (as OpenCV's `cvtColor`).
 pub fn load_gray(path: &Path) -> anyhow::Result<GrayImage> {
-    let reader = image::ImageReader::open(path)
+    let mut reader = image::ImageReader::open(path)
         .with_context(|| format!("cannot open {}", path.display()))?
         .with_guessed_format()
         .with_context(|| format!("cannot read {}", path.display()))?;
-    let (width, height) =
-        reader.into_dimensions().with_context(|| format!("{} is not a supported image", path.display()))?;
-    anyhow::ensure!(
-        width <= MAX_SIDE && height <= MAX_SIDE,
-        "{} is {width}x{height}; the limit is {MAX_SIDE} per side",
-        path.display()
-    );
-    let decoded = image::open(path).with_context(|| format!("cannot decode {}", path.display()))?;
-    let (w, h) = (width as usize, height as usize);
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_SIDE);
+    limits.max_image_height = Some(MAX_SIDE);
+    reader.limits(limits);
+    let decoded = reader.decode().with_context(|| {
+        format!(
+            "cannot decode {} (supported: PNG, JPEG, PNM; at most {MAX_SIDE} px per side)",
+            path.display()
+        )
+    })?;
+    let (w, h) = (decoded.width() as usize, decoded.height() as usize);
     let gray = match decoded {
         image::DynamicImage::ImageLuma8(luma) => GrayImage::from_luma8(w, h, luma.as_raw()),
         other => GrayImage::from_rgb8(w, h, other.to_rgb8().as_raw()),
