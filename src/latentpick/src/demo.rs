@@ -1,41 +1,37 @@
-//! `latentpick demo`: the paper's template update (§3.5) and full-frame
-//! matching (§4.1) on a synthetic bin, with the analytic generator in place
-//! of the VAE decoder. Prints the CEM trace, the detections and their AP.
+//! `latentpick demo`: the paper's procedures with the shipped models on one
+//! simulated bin. Template update by CEM (§3.5), full-frame matching (§4.1),
+//! and hybrid YOLO refinement (§4.2) against YOLO alone, scored against the
+//! simulator's ground truth.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
+use engine::{
+    Engine, FrameView, MatchParams, RefineParams, RefineStrategy, TemplateSpec, UpdateParams, UpdateStrategy,
+};
 use kernels::ap::{average_precision, ImageResult};
 use kernels::boxes::BBox;
-use kernels::cem::{Cem, CemParams, Samples};
-use kernels::image::{GrayImage, TemplateBatch};
-use kernels::peaks::{find_peaks, PeakParams};
-use kernels::zncc::MatchContext;
-use kernels::KernelError;
-use rand::SeedableRng;
-
-use crate::synthetic::{render_scene, render_template, TEMPLATE};
+use sim::parts::PartClass;
+use sim::render::render;
+use sim::scene::{Preset, Scene, SceneConfig};
+use sim::truth::ground_truth;
+use vision::models::default_models_dir;
+use vision::{Models, SessionOptions};
 
 /// Arguments of `latentpick demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// Seed of the scene and of the search.
-    #[arg(long, default_value_t = 7)]
+    /// Scene condition: poses, overlap, lighting, coins or washers.
+    #[arg(long, default_value = "coins", value_parser = crate::simulate::parse_preset)]
+    preset: Preset,
+    /// Seed of the scene and of the searches.
+    #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Frame width.
-    #[arg(long, default_value_t = 640)]
-    width: usize,
-    /// Frame height.
-    #[arg(long, default_value_t = 480)]
-    height: usize,
-    /// Parts in the bin.
-    #[arg(long, default_value_t = 12)]
-    parts: usize,
-    /// Match threshold (the paper's 0.68).
-    #[arg(long, default_value_t = 0.68)]
-    threshold: f32,
+    /// Folder holding manifest.json and the model files.
+    #[arg(long)]
+    models: Option<PathBuf>,
     /// Write frame.png and template.png into this folder.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -43,103 +39,113 @@ pub struct DemoArgs {
 
 impl Default for DemoArgs {
     fn default() -> Self {
-        Self { seed: 7, width: 640, height: 480, parts: 12, threshold: 0.68, out: None }
+        Self { preset: Preset::Coins, seed: 0, models: None, out: None }
     }
 }
 
-/// Renders one template per sample and returns each one's best ZNCC over the frame.
-fn score_samples(ctx: &MatchContext, samples: Samples<'_>) -> Result<Vec<f64>, KernelError> {
-    let mut pixels = vec![0.0f32; samples.len() * TEMPLATE * TEMPLATE];
-    for (z, out) in samples.iter().zip(pixels.chunks_exact_mut(TEMPLATE * TEMPLATE)) {
-        render_template(z, out);
-    }
-    let batch = TemplateBatch::new(TEMPLATE, TEMPLATE, &pixels)?;
-    Ok(ctx.best_batch(&batch.views())?.iter().map(|b| f64::from(b.score)).collect())
+fn ms(d: std::time::Duration) -> f64 {
+    d.as_secs_f64() * 1e3
 }
 
 /// Runs the demo.
 pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
-    // A part needs its 64x64 window plus a margin to be placed.
-    anyhow::ensure!(args.width >= 72 && args.height >= 72, "the frame must be at least 72x72 so a part fits");
-    anyhow::ensure!(args.parts >= 1, "--parts must be at least 1");
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.seed);
-    // The parts in this bin look like latent (0.8, -0.6, 0.5, 0.9); the
-    // search starts from N(0, I) and does not know that.
-    let scene = render_scene(&mut rng, args.width, args.height, args.parts, &[0.8, -0.6, 0.5, 0.9]);
-    println!("latentpick demo: the kernels on a synthetic bin (seed {})", args.seed);
+    let dir = args.models.clone().unwrap_or_else(default_models_dir);
+    let started = Instant::now();
+    let models = Models::load(&dir, SessionOptions::default()).context("loading the models")?;
+    let engine = Engine::new(models);
+    println!("latentpick demo: {} scene, seed {}", args.preset.name(), args.seed);
+    println!("models from {} loaded in {:.0} ms", dir.display(), ms(started.elapsed()));
+
+    let scene = Scene::generate(SceneConfig::new(args.preset, args.seed));
+    let rendered = render(&scene);
+    let truth = ground_truth(&scene, &rendered);
+    let frame = FrameView::rgb(rendered.width, rendered.height, &rendered.rgb)?;
+    let graspable: Vec<_> = truth.iter().filter(|t| t.graspable).collect();
+    let distractors = truth.iter().filter(|t| t.class != PartClass::Nut).count();
     println!(
-        "frame {}x{}, {} parts, 64x64 templates from an analytic 4-D generator (stand-in for the VAE decoder)",
-        args.width,
-        args.height,
-        scene.centres.len()
+        "frame {}x{}: {} parts, {} graspable nuts, {} distractors",
+        rendered.width,
+        rendered.height,
+        truth.len(),
+        graspable.len(),
+        distractors
     );
 
-    let started = Instant::now();
-    let ctx = MatchContext::new(scene.frame.view(), TEMPLATE, TEMPLATE)?;
-    let context_time = started.elapsed();
-    let cem = Cem::new(CemParams::default()).context("paper parameters")?;
-    let search_started = Instant::now();
-    let outcome = cem.run(None, &mut rng, |s| score_samples(&ctx, s))?;
-    let search_time = search_started.elapsed();
+    let params = UpdateParams { seed: args.seed, ..UpdateParams::default() };
+    let update = engine.update_template(&frame, &UpdateStrategy::Cem, &params)?;
     println!(
-        "\ntemplate update (CEM, K=150, elite 30%, stop at det(S) < 0.2 det(S0)): {} iterations ({:?}), {} templates scored in {:.0} ms (+{:.0} ms frame context)",
-        outcome.iterations,
-        outcome.stop,
-        outcome.evaluations,
-        search_time.as_secs_f64() * 1e3,
-        context_time.as_secs_f64() * 1e3
+        "\ntemplate update (CEM, K = 150, paper's det-ratio rule): {} iterations, {} templates, best ZNCC {:.3}, {:.0} ms \
+         (decode {:.0}, match {:.0})",
+        update.iterations,
+        update.evaluations,
+        update.best_score,
+        ms(update.timings.total),
+        ms(update.timings.decode),
+        ms(update.timings.matching)
     );
-    for r in &outcome.trace {
+    for r in &update.trace {
         println!(
-            "  iteration {}: best {:.3}, mean elite {:.3}, det(S) {:.4}, mean [{}]",
-            r.iteration,
-            r.best_score,
-            r.mean_elite_score,
-            r.det,
-            r.mean.iter().map(|v| format!("{v:+.2}")).collect::<Vec<_>>().join(", ")
+            "  step {}: best {:.3}, elite mean {:.3}, det(Σ) {:.2e}",
+            r.iteration, r.best_score, r.mean_elite_score, r.det
+        );
+    }
+    let z = update.latent;
+    println!("  latent z = [{:.3}, {:.3}, {:.3}, {:.3}]", z[0], z[1], z[2], z[3]);
+
+    let found =
+        engine.match_template(&frame, &TemplateSpec::Latent(update.latent), &MatchParams::default())?;
+    let on_target = |b: &BBox| {
+        let (cx, cy) = b.center();
+        graspable.iter().any(|t| {
+            ((t.grasp_px[0] as f32 - cx).powi(2) + (t.grasp_px[1] as f32 - cy).powi(2)).sqrt() <= 8.0
+        })
+    };
+    let hits = found.detections.iter().filter(|d| on_target(&d.bbox)).count();
+    println!(
+        "\nfull-frame matching (threshold 0.68): {} peaks, {hits} within 8 px of a graspable nut's grasp point",
+        found.detections.len()
+    );
+    if let Some(best) = found.detections.first() {
+        let (x, y) = best.center();
+        let verdict = if on_target(&best.bbox) { "a graspable nut" } else { "not a graspable nut" };
+        println!("  pick target: ({x:.0}, {y:.0}), score {:.3}: {verdict}", best.score);
+    }
+
+    let truth_boxes: Vec<BBox> = graspable
+        .iter()
+        .filter_map(|t| t.visible_box)
+        .map(|[x1, y1, x2, y2]| BBox::new(x1 as f32, y1 as f32, x2 as f32, y2 as f32))
+        .collect();
+    println!("\nhybrid refinement of YOLO proposals (threshold 0.1, accept at 0.5), AP at IoU 0.5 on graspable nuts:");
+    for strategy in
+        [RefineStrategy::None, RefineStrategy::Reconstruction, RefineStrategy::CemWarm, RefineStrategy::Cem]
+    {
+        let params = RefineParams { strategy, seed: args.seed, ..RefineParams::default() };
+        let outcome = engine.refine(&frame, &params)?;
+        let kept: Vec<(BBox, f32)> = outcome.accepted().iter().map(|d| (d.bbox, d.score)).collect();
+        let image = ImageResult { detections: kept.clone(), ground_truth: truth_boxes.clone() };
+        let ap = average_precision(&[image], 0.5).map_or(f64::NAN, |c| c.ap);
+        println!(
+            "  {:15} AP {ap:.3}: {} proposals, {} accepted, {:.0} ms (detect {:.0}, decode {:.0}, match {:.0}, encode {:.0})",
+            format!("{strategy:?}"),
+            outcome.detections.len(),
+            kept.len(),
+            ms(outcome.timings.total),
+            ms(outcome.timings.detect),
+            ms(outcome.timings.decode),
+            ms(outcome.timings.matching),
+            ms(outcome.timings.encode)
         );
     }
 
-    let mut template = vec![0.0f32; TEMPLATE * TEMPLATE];
-    render_template(&outcome.mean, &mut template);
-    let template = GrayImage::new(TEMPLATE, TEMPLATE, template)?;
-    let map = ctx.score_map(template.view())?;
-    let peaks = find_peaks(
-        &map,
-        &PeakParams { threshold: args.threshold, ..PeakParams::for_template(TEMPLATE, TEMPLATE) },
-    );
-    let best = map.best();
-    println!(
-        "\nfinal template (decoded from the mean): best score {:.3} at ({}, {})",
-        best.score, best.x, best.y
-    );
-
-    let truth: Vec<BBox> = scene
-        .centres
-        .iter()
-        .map(|&(x, y)| BBox::from_center(x, y, TEMPLATE as f32, TEMPLATE as f32))
-        .collect();
-    let detections: Vec<(BBox, f32)> = peaks.iter().map(|p| (p.bbox(TEMPLATE, TEMPLATE), p.score)).collect();
-    let curve = average_precision(&[ImageResult { detections, ground_truth: truth }], 0.5)
-        .context("no part could be placed in the frame, so AP is undefined")?;
-    println!(
-        "matching (threshold {}): {} detections, {} of {} parts found, AP@0.5 = {:.3}",
-        args.threshold,
-        peaks.len(),
-        curve.true_positives,
-        curve.ground_truth,
-        curve.ap
-    );
-    if let Some(pick) = peaks.first() {
-        let (cx, cy) = pick.center(TEMPLATE, TEMPLATE);
-        println!("pick target (best peak): centre ({cx:.1}, {cy:.1}) px, score {:.3}", pick.score);
-    }
-
-    if let Some(dir) = &args.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        crate::imageio::save_gray(&scene.frame, &dir.join("frame.png"))?;
-        crate::imageio::save_gray(&template, &dir.join("template.png"))?;
-        println!("wrote frame.png and template.png to {}", dir.display());
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+        let (w, h) = (rendered.width as u32, rendered.height as u32);
+        image::RgbImage::from_raw(w, h, rendered.rgb.clone())
+            .context("frame size")?
+            .save(out.join("frame.png"))?;
+        crate::imageio::save_gray(&update.template, &out.join("template.png"))?;
+        println!("\nwrote frame.png and template.png to {}", out.display());
     }
     Ok(())
 }

@@ -1,16 +1,16 @@
 //! `latentpick`: the command line of the latentpick detection service.
 //!
-//! Subcommands today: `demo` (the default job: the kernels on a synthetic
-//! bin) and `match` (ZNCC of a template over an image, with its score map
-//! as `.npy`), `sim render` (a simulated bin scene and its ground truth).
-//! `serve` and `eval` join as their crates land.
+//! Subcommands today: `demo` (the default job: the shipped models and the
+//! engine on one simulated bin), `match` (ZNCC of a template over an image,
+//! with its score map as `.npy`), and `sim render` / `sim export` (simulated
+//! bin scenes, their ground truth, and training data). `serve` and `eval`
+//! join as their crates land.
 
 mod demo;
 mod imageio;
 mod matching;
 mod npy;
 mod simulate;
-mod synthetic;
 
 use clap::{Parser, Subcommand};
 
@@ -24,7 +24,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Search a template for a synthetic bin with CEM + ZNCC and report detections.
+    /// Update a template by CEM, match it, and refine YOLO proposals on a simulated bin.
     Demo(demo::DemoArgs),
     /// Match a template image over a frame image (OpenCV TM_CCOEFF_NORMED).
     Match(matching::MatchArgs),

@@ -65,7 +65,8 @@ pub struct RenderArgs {
     truth: Option<PathBuf>,
 }
 
-fn parse_preset(name: &str) -> Result<Preset, String> {
+/// Parses a preset name for clap.
+pub fn parse_preset(name: &str) -> Result<Preset, String> {
     Preset::from_name(name).ok_or_else(|| {
         let names: Vec<_> = Preset::ALL.iter().map(|p| p.name()).collect();
         format!("unknown preset {name:?}: use one of {}", names.join(", "))

@@ -254,13 +254,37 @@ impl Cem {
         R: Rng + ?Sized,
         F: FnMut(Samples<'_>) -> Result<Vec<f64>, E>,
     {
+        let points = self.ask(state, rng);
+        let scores =
+            objective(Samples { dim: self.params.dim, data: &points }).map_err(CemError::Objective)?;
+        self.tell(state, &points, &scores)
+    }
+
+    /// The first half of a step: `samples` points drawn from the current
+    /// distribution, row-major `samples x dim`. Score them (for several
+    /// searches at once, if that is cheaper) and hand them to [`Cem::tell`].
+    pub fn ask<R: Rng + ?Sized>(&self, state: &CemState, rng: &mut R) -> Vec<f64> {
         let (d, k) = (self.params.dim, self.params.samples);
         let mut points = vec![0.0; k * d];
         let mut z = vec![0.0; d];
         for point in points.chunks_exact_mut(d) {
             state.distribution.sample_into(rng, &mut z, point);
         }
-        let scores = objective(Samples { dim: d, data: &points }).map_err(CemError::Objective)?;
+        points
+    }
+
+    /// The second half of a step: selects the elites of `points` by
+    /// `scores` (one per point), refits the distribution and records the step.
+    pub fn tell<E>(
+        &self,
+        state: &mut CemState,
+        points: &[f64],
+        scores: &[f64],
+    ) -> Result<IterationRecord, CemError<E>> {
+        let (d, k) = (self.params.dim, self.params.samples);
+        if points.len() != k * d {
+            return Err(CemError::ScoreCount { expected: k, actual: points.len() / d });
+        }
         if scores.len() != k {
             return Err(CemError::ScoreCount { expected: k, actual: scores.len() });
         }
@@ -272,7 +296,7 @@ impl Cem {
             state.best =
                 Some(Candidate { point: points[top * d..(top + 1) * d].to_vec(), score: scores[top] });
         }
-        state.distribution = self.refit(&points, elites)?;
+        state.distribution = self.refit(points, elites)?;
         state.iteration += 1;
         let mean_elite_score = elites.iter().map(|&i| scores[i]).sum::<f64>() / elites.len() as f64;
         Ok(IterationRecord {

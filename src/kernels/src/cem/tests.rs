@@ -150,3 +150,40 @@ fn samples_view_exposes_rows() {
     assert_eq!(s.get(3), None);
     assert_eq!(s.iter().count(), 3);
 }
+
+#[test]
+fn interleaved_ask_tell_searches_match_separate_runs() {
+    // Two searches stepped in lockstep through ask/tell (as the engine does to
+    // decode several candidates' samples in one batch) end exactly where each
+    // would have ended alone.
+    let cem = Cem::new(CemParams::default()).expect("params");
+    let targets = [[0.5, -0.2, 0.1, 0.0], [-1.0, 0.3, 0.0, 0.4]];
+    let score = |t: &[f64; 4], p: &[f64]| -distance(t, p);
+    let alone: Vec<_> = targets
+        .iter()
+        .map(|t| {
+            cem.run_seeded::<Infallible, _>(None, 9, |s| Ok(s.iter().map(|p| score(t, p)).collect()))
+                .expect("run")
+        })
+        .collect();
+    let mut states: Vec<_> = (0..2).map(|_| cem.init::<Infallible>(None).expect("init")).collect();
+    let mut rngs: Vec<_> = (0..2).map(|_| <ChaCha8Rng as SeedableRng>::seed_from_u64(9)).collect();
+    let mut done = [false; 2];
+    while !done.iter().all(|&d| d) {
+        for i in 0..2 {
+            if done[i] {
+                continue;
+            }
+            let points = cem.ask(&states[i], &mut rngs[i]);
+            let scores: Vec<f64> = points.chunks_exact(4).map(|p| score(&targets[i], p)).collect();
+            cem.tell::<Infallible>(&mut states[i], &points, &scores).expect("tell");
+            done[i] = cem.stop_reason(&states[i]).is_some();
+        }
+    }
+    for (state, outcome) in states.iter().zip(&alone) {
+        assert_eq!(state.distribution.mean(), outcome.mean.as_slice());
+        assert_eq!(state.iteration, outcome.iterations);
+    }
+    let wrong = cem.tell::<Infallible>(&mut states[0], &[0.0; 8], &[0.0; 2]);
+    assert!(wrong.is_err());
+}

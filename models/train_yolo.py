@@ -1,0 +1,169 @@
+"""Trains the detector: YOLOv8n from `yolov8n.yaml` (no pretrained weights), one class `nut`.
+
+    .venv-train/bin/python models/train_yolo.py            # the shipped model
+    .venv-train/bin/python models/train_yolo.py --smoke    # tiny data, one epoch
+
+Training frames come from the nut-only presets (no coins, no washers: the
+detector never sees the distractors, as in the paper); the held-out frames use
+other seeds of the same presets. Writes `models/detector.onnx`, its reference
+input and outputs under `models/reference/`, and its manifest entry.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("YOLO_OFFLINE", "1")  # never reach a model hub
+os.environ.setdefault("YOLO_VERBOSE", "False")
+
+import numpy as np  # noqa: E402
+
+from simdata import BUILD, MODELS, NUT_ONLY_PRESETS, export, sha256, update_manifest  # noqa: E402
+
+HELD_OUT_SEED = 100_000
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seed", type=int, default=0, help="first scene seed and the training seed")
+    parser.add_argument("--scenes", type=int, default=70, help="training scenes per preset")
+    parser.add_argument("--held-out", type=int, default=20, help="held-out scenes per preset")
+    parser.add_argument("--epochs", type=int, default=120)
+    parser.add_argument("--imgsz", type=int, default=320, help="network input side (multiple of 32)")
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--smoke", action="store_true", help="tiny data and one epoch; writes under models/build/smoke")
+    parser.add_argument("--reference-only", action="store_true",
+                        help="only regenerate models/reference/detector_* from models/detector.onnx")
+    args = parser.parse_args()
+    if args.reference_only:
+        reference_only(args.imgsz, args.seed, args.held_out)
+        return
+    if args.smoke:
+        args.scenes, args.held_out, args.epochs = 2, 1, 1
+
+    from ultralytics import YOLO
+    import torch
+
+    torch.set_num_threads(max(1, os.cpu_count() or 1))
+    work = BUILD / ("smoke" if args.smoke else "yolo")
+    train_dir = export(work / "train", NUT_ONLY_PRESETS, args.seed, args.scenes)
+    val_dir = export(work / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + args.seed, args.held_out)
+    data_yaml = work / "data.yaml"
+    data_yaml.write_text(
+        f"path: {work}\ntrain: {train_dir / 'images'}\nval: {val_dir / 'images'}\nnames:\n  0: nut\n"
+    )
+    n_train = len(list((train_dir / "images").glob("*.png")))
+    n_boxes = sum(len(p.read_text().split("\n")) - 1 for p in (train_dir / "labels").glob("*.txt"))
+    print(f"training on {n_train} frames with {n_boxes} labelled graspable nuts", file=sys.stderr)
+
+    model = YOLO("yolov8n.yaml")
+    started = time.time()
+    model.train(
+        data=str(data_yaml), epochs=args.epochs, imgsz=args.imgsz, batch=args.batch,
+        device="cpu", workers=0, pretrained=False, amp=False, plots=False,
+        seed=args.seed, deterministic=True, project=str(work), name="run", exist_ok=True,
+        cache="ram", verbose=False, patience=0,
+    )
+    train_seconds = time.time() - started
+    metrics = model.val(data=str(data_yaml), imgsz=args.imgsz, batch=args.batch, device="cpu",
+                        plots=False, workers=0, split="val", verbose=False)
+    map50, map50_95 = float(metrics.box.map50), float(metrics.box.map)
+    print(f"held-out mAP50 {map50:.3f}, mAP50-95 {map50_95:.3f}", file=sys.stderr)
+
+    exported = Path(model.export(format="onnx", imgsz=args.imgsz, dynamic=False, simplify=False,
+                                 opset=17, half=False, device="cpu"))
+    out_dir = work if args.smoke else MODELS
+    target = out_dir / "detector.onnx"
+    shutil.copyfile(exported, target)
+    reference = write_reference(target, val_dir, args.imgsz, out_dir / "reference")
+
+    if args.smoke:
+        print(f"smoke run done: {target}", file=sys.stderr)
+        return
+    update_manifest("detector", {
+        "path": "detector.onnx",
+        "sha256": sha256(target),
+        "architecture": "YOLOv8n from yolov8n.yaml, no pretrained weights",
+        "classes": ["nut"],
+        "inputs": [{"name": "images", "shape": [1, 3, args.imgsz, args.imgsz], "type": "float32",
+                    "layout": "RGB, 0..1, letterboxed with gray 114"}],
+        "outputs": [{"name": "output0", "shape": [1, 5, anchors(args.imgsz)], "type": "float32",
+                     "layout": "rows cx, cy, w, h (input pixels), then one score per class"}],
+        "command": "models/train_yolo.py " + " ".join(
+            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k not in ("smoke", "reference_only")),
+        "data": {"presets": list(NUT_ONLY_PRESETS), "train_seeds": [args.seed, args.seed + args.scenes],
+                 "held_out_seeds": [HELD_OUT_SEED + args.seed, HELD_OUT_SEED + args.seed + args.held_out],
+                 "train_frames": n_train, "train_boxes": n_boxes},
+        "held_out": {"map50": round(map50, 4), "map50_95": round(map50_95, 4)},
+        "train_seconds": round(train_seconds),
+        "reference": reference,
+    })
+
+
+def anchors(imgsz: int) -> int:
+    """Number of YOLOv8 anchor points at strides 8, 16 and 32."""
+    return sum((imgsz // s) ** 2 for s in (8, 16, 32))
+
+
+def write_reference(onnx_path: Path, val_dir: Path, imgsz: int, ref_dir: Path) -> dict:
+    """Runs ultralytics' own predictor on held-out frames with the exported ONNX file.
+
+    Saves, for the Rust tests: the first frame, ultralytics' letterboxed input
+    for it (PNG), the raw network output for that input, and the boxes after
+    NMS (frame pixels) of ultralytics' predictor for three frames.
+    """
+    import json
+
+    import onnxruntime as ort
+    from PIL import Image
+    from ultralytics import YOLO
+    from ultralytics.data.augment import LetterBox
+
+    ref_dir.mkdir(parents=True, exist_ok=True)
+    frames = sorted((val_dir / "images").glob("*.png"))
+    frames = [frames[0], frames[len(frames) // 2], frames[-1]]
+    rgb = np.asarray(Image.open(frames[0]).convert("RGB"))
+    boxed = LetterBox((imgsz, imgsz), auto=False, center=True)(image=rgb[:, :, ::-1].copy())[:, :, ::-1]
+    Image.fromarray(np.ascontiguousarray(boxed)).save(ref_dir / "detector_input.png")
+    tensor = boxed.astype(np.float32).transpose(2, 0, 1)[None] / 255.0
+    session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    (output,) = session.run(None, {"images": np.ascontiguousarray(tensor)})
+    np.save(ref_dir / "detector_output.npy", output.astype(np.float32))
+
+    model = YOLO(str(onnx_path), task="detect")
+    conf, iou = 0.25, 0.7
+    cases = []
+    for k, frame in enumerate(frames):
+        name = f"detector_frame_{k}.png"
+        shutil.copyfile(frame, ref_dir / name)
+        (result,) = model.predict(str(frame), imgsz=imgsz, conf=conf, iou=iou, device="cpu", verbose=False)
+        boxes = result.boxes
+        cases.append({"frame": f"reference/{name}",
+                      "boxes_xyxy": [[round(float(v), 3) for v in b] for b in boxes.xyxy.tolist()],
+                      "scores": [round(float(v), 5) for v in boxes.conf.tolist()]})
+    (ref_dir / "detector_boxes.json").write_text(json.dumps(
+        {"confidence": conf, "iou": iou, "imgsz": imgsz, "cases": cases}, indent=1) + "\n")
+    return {"input": "reference/detector_input.png", "output": "reference/detector_output.npy",
+            "boxes": "reference/detector_boxes.json"}
+
+
+def reference_only(imgsz: int, seed: int, held_out: int) -> None:
+    """Regenerates the reference files of the committed detector and its manifest entry."""
+    import json
+
+    val_dir = export(BUILD / "yolo" / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + seed, held_out)
+    reference = write_reference(MODELS / "detector.onnx", val_dir, imgsz, MODELS / "reference")
+    manifest = json.loads((MODELS / "manifest.json").read_text())
+    (entry,) = [m for m in manifest["models"] if m["role"] == "detector"]
+    entry.pop("role")
+    entry["reference"] = reference
+    update_manifest("detector", entry)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,185 @@
+//! Full-frame template matching (paper §4.1).
+
+use std::time::Instant;
+
+use kernels::boxes::BBox;
+use kernels::image::GrayImage;
+use kernels::peaks::{find_peaks, PeakParams};
+use kernels::zncc::MatchContext;
+use vision::{FrameView, Latent, TEMPLATE_SIDE};
+
+use crate::frame::{check_scale, to_gray, to_template_scale};
+use crate::timing::{self, Timings};
+use crate::{Engine, EngineError, MATCH_THRESHOLD};
+
+/// A template as a request names it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TemplateSpec {
+    /// A point of the latent space, decoded by the VAE (how templates travel).
+    Latent(Latent),
+    /// Stored crop `i` of the template library.
+    Library(usize),
+    /// Explicit 64×64 gray pixels in 0..1.
+    Pixels(GrayImage),
+}
+
+/// Settings of a match.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchParams {
+    /// Lowest score reported (the paper's 0.68).
+    pub threshold: f32,
+    /// At most this many detections.
+    pub max_detections: usize,
+    /// Frame pixels per template pixel: the frame is resampled by `1/scale`
+    /// before matching and boxes are mapped back. 1 for frames at the scale
+    /// of the training crops (the simulator's 640×480).
+    pub scale: f32,
+}
+
+impl Default for MatchParams {
+    fn default() -> Self {
+        Self { threshold: MATCH_THRESHOLD, max_detections: 64, scale: 1.0 }
+    }
+}
+
+impl MatchParams {
+    pub(crate) fn validate(&self) -> Result<(), EngineError> {
+        if !(-1.0..=1.0).contains(&self.threshold) {
+            return Err(EngineError::Input(format!("threshold {} is outside -1..=1", self.threshold)));
+        }
+        if self.max_detections == 0 || self.max_detections > 4096 {
+            return Err(EngineError::Input("max_detections must be 1..=4096".into()));
+        }
+        check_scale(self.scale)
+    }
+}
+
+/// One peak: where the template fits and how well.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchDetection {
+    /// The template's footprint in frame pixels.
+    pub bbox: BBox,
+    /// ZNCC score in `[-1, 1]`.
+    pub score: f32,
+}
+
+impl MatchDetection {
+    /// The pick target: the footprint's centre (the crops are grasp-centred).
+    pub fn center(&self) -> (f32, f32) {
+        self.bbox.center()
+    }
+}
+
+/// The answer of [`Engine::match_template`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MatchOutcome {
+    /// Every peak at or above the threshold, best first.
+    pub detections: Vec<MatchDetection>,
+    /// The best score anywhere in the frame (even below the threshold).
+    pub best_score: f32,
+    /// The 64×64 template that was matched.
+    pub template: GrayImage,
+    /// Where the time went.
+    pub timings: Timings,
+}
+
+/// A frame prepared for matching: gray at template scale, with its ZNCC context.
+pub(crate) struct PreparedFrame {
+    pub gray: GrayImage,
+    pub context: MatchContext,
+    pub scale: f32,
+}
+
+impl PreparedFrame {
+    pub(crate) fn new(frame: &FrameView<'_>, scale: f32, timings: &mut Timings) -> Result<Self, EngineError> {
+        check_scale(scale)?;
+        let gray = to_template_scale(&to_gray(frame)?, scale);
+        let context = timings
+            .time(timing::matching, || MatchContext::new(gray.view(), TEMPLATE_SIDE, TEMPLATE_SIDE))?;
+        Ok(Self { gray, context, scale })
+    }
+
+    /// Peaks of one template, in frame pixels, with the best score anywhere.
+    pub(crate) fn detections(
+        &self,
+        template: &GrayImage,
+        threshold: f32,
+        max_detections: usize,
+    ) -> Result<(Vec<MatchDetection>, f32), EngineError> {
+        let map = self.context.score_map(template.view())?;
+        let best = map.best().score;
+        let params = PeakParams {
+            threshold,
+            max_peaks: max_detections,
+            ..PeakParams::for_template(TEMPLATE_SIDE, TEMPLATE_SIDE)
+        };
+        let s = self.scale;
+        let detections = find_peaks(&map, &params)
+            .into_iter()
+            .map(|p| {
+                let b = p.bbox(TEMPLATE_SIDE, TEMPLATE_SIDE);
+                MatchDetection { bbox: BBox::new(b.x1 * s, b.y1 * s, b.x2 * s, b.y2 * s), score: p.score }
+            })
+            .collect();
+        Ok((detections, best))
+    }
+}
+
+impl Engine {
+    /// The 64×64 pixels of a template spec.
+    pub fn template_pixels(
+        &self,
+        spec: &TemplateSpec,
+        timings: &mut Timings,
+    ) -> Result<GrayImage, EngineError> {
+        match spec {
+            TemplateSpec::Latent(z) => {
+                let templates =
+                    timings.time(timing::decode, || self.models().decoder.decode(std::slice::from_ref(z)))?;
+                Ok(GrayImage::new(TEMPLATE_SIDE, TEMPLATE_SIDE, templates.pixels().to_vec())?)
+            }
+            TemplateSpec::Library(i) => {
+                let library = &self.models().library;
+                if *i >= library.len() {
+                    return Err(EngineError::Input(format!(
+                        "library template {i} does not exist (the library holds {})",
+                        library.len()
+                    )));
+                }
+                let batch = library.first(i + 1)?;
+                let view = batch.views()[*i];
+                Ok(GrayImage::new(TEMPLATE_SIDE, TEMPLATE_SIDE, view.pixels().to_vec())?)
+            }
+            TemplateSpec::Pixels(image) => {
+                if (image.width(), image.height()) != (TEMPLATE_SIDE, TEMPLATE_SIDE) {
+                    return Err(EngineError::Input(format!(
+                        "template pixels are {}x{}, expected {TEMPLATE_SIDE}x{TEMPLATE_SIDE}",
+                        image.width(),
+                        image.height()
+                    )));
+                }
+                Ok(image.clone())
+            }
+        }
+    }
+
+    /// Every peak of `template` over `frame` at or above the threshold, best first;
+    /// the first is the pick target.
+    pub fn match_template(
+        &self,
+        frame: &FrameView<'_>,
+        template: &TemplateSpec,
+        params: &MatchParams,
+    ) -> Result<MatchOutcome, EngineError> {
+        let start = Instant::now();
+        params.validate()?;
+        let mut timings = Timings::default();
+        let pixels = self.template_pixels(template, &mut timings)?;
+        let prepared = PreparedFrame::new(frame, params.scale, &mut timings)?;
+        let (detections, best_score) = timings.time(timing::matching, || {
+            prepared.detections(&pixels, params.threshold, params.max_detections)
+        })?;
+        timings.total = start.elapsed();
+        Ok(MatchOutcome { detections, best_score, template: pixels, timings })
+    }
+}

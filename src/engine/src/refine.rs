@@ -1,0 +1,344 @@
+//! Hybrid refinement of YOLO proposals (paper §4.2) and its baselines.
+//!
+//! Each proposal above a low YOLO threshold gets a window of the gray frame
+//! centred on its box, at the templates' scale: 64×64 pixels plus `margin`
+//! on every side. A template is found for that window and its ZNCC (the best
+//! over the margin's positions) replaces the YOLO confidence; boxes scoring
+//! at least the acceptance threshold are kept. The CEM searches of all
+//! proposals step in lockstep, so each step decodes every proposal's samples
+//! in one decoder call.
+
+use std::time::Instant;
+
+use kernels::boxes::{BBox, Detection};
+use kernels::cem::{Cem, CemParams, CemState, Gaussian};
+use kernels::image::GrayImage;
+use kernels::zncc::MatchContext;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use vision::{DecodeParams, FrameView, Latent, TEMPLATE_SIDE};
+
+use crate::frame::{check_scale, to_gray, window};
+use crate::timing::{self, Timings};
+use crate::update::{to_latent, to_latents, WarmStart};
+use crate::{Engine, EngineError, ACCEPT_THRESHOLD};
+
+/// How each proposal is scored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RefineStrategy {
+    /// CEM from N(0, I) with the paper's settings, against the proposal's window.
+    Cem,
+    /// CEM started at the encoder's latent of the window, with a smaller Σ₀ and fewer samples.
+    CemWarm,
+    /// The paper's §4.2.2 baseline: encode the window, decode μ, score that.
+    Reconstruction,
+    /// YOLO alone: the confidence is the score.
+    None,
+}
+
+/// Settings of a refinement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RefineParams {
+    /// How proposals are scored.
+    pub strategy: RefineStrategy,
+    /// YOLO confidence from which a box becomes a proposal (0.1).
+    pub proposal_threshold: f32,
+    /// YOLO NMS IoU.
+    pub nms_iou: f32,
+    /// At most this many proposals, best YOLO confidence first.
+    pub max_proposals: usize,
+    /// Score from which a refined box is accepted (the paper's 0.5).
+    pub accept_threshold: f32,
+    /// Extra template pixels around the 64×64 window on each side; the score is
+    /// the best over the `(2·margin + 1)²` positions.
+    pub margin: usize,
+    /// Frame pixels per template pixel (see [`crate::MatchParams::scale`]).
+    pub scale: f32,
+    /// CEM settings of the cold search (the paper's).
+    pub cem: CemParams,
+    /// How the warm start departs from `cem`.
+    pub warm: WarmStart,
+    /// Seed; proposal `i` uses `seed + i`.
+    pub seed: u64,
+}
+
+impl Default for RefineParams {
+    fn default() -> Self {
+        Self {
+            strategy: RefineStrategy::CemWarm,
+            proposal_threshold: 0.1,
+            nms_iou: 0.7,
+            max_proposals: 100,
+            accept_threshold: ACCEPT_THRESHOLD,
+            margin: 0,
+            scale: 1.0,
+            cem: CemParams::default(),
+            warm: WarmStart::default(),
+            seed: 0,
+        }
+    }
+}
+
+impl RefineParams {
+    fn validate(&self) -> Result<(), EngineError> {
+        for (name, v) in [("proposal_threshold", self.proposal_threshold), ("nms_iou", self.nms_iou)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(EngineError::Input(format!("{name} {v} is outside 0..=1")));
+            }
+        }
+        if !(-1.0..=1.0).contains(&self.accept_threshold) {
+            return Err(EngineError::Input(format!(
+                "accept_threshold {} is outside -1..=1",
+                self.accept_threshold
+            )));
+        }
+        if self.margin > 32 {
+            return Err(EngineError::Input(format!("margin {} is above 32 pixels", self.margin)));
+        }
+        if self.max_proposals == 0 || self.max_proposals > 1000 {
+            return Err(EngineError::Input("max_proposals must be 1..=1000".into()));
+        }
+        if !(self.warm.variance.is_finite() && self.warm.variance > 0.0) {
+            return Err(EngineError::Input(format!(
+                "warm-start variance {} must be positive",
+                self.warm.variance
+            )));
+        }
+        check_scale(self.scale)
+    }
+}
+
+/// One proposal after refinement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefinedDetection {
+    /// YOLO's box in frame pixels.
+    pub bbox: BBox,
+    /// YOLO's confidence.
+    pub yolo_confidence: f32,
+    /// The best template's ZNCC against the window (`None` for [`RefineStrategy::None`]).
+    pub match_score: Option<f32>,
+    /// The score that decides: the match score, or YOLO's confidence without one.
+    pub score: f32,
+    /// Whether `score` reaches the acceptance threshold.
+    pub accepted: bool,
+    /// The template's latent (`None` for [`RefineStrategy::None`]).
+    pub latent: Option<Latent>,
+    /// CEM steps taken for this proposal.
+    pub iterations: usize,
+}
+
+/// The answer of [`Engine::refine`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RefineOutcome {
+    /// Every proposal, best YOLO confidence first.
+    pub detections: Vec<RefinedDetection>,
+    /// Decoder calls made (all proposals share each CEM step's call).
+    pub decoder_calls: usize,
+    /// Where the time went.
+    pub timings: Timings,
+}
+
+impl RefineOutcome {
+    /// The accepted detections, best score first.
+    pub fn accepted(&self) -> Vec<&RefinedDetection> {
+        let mut kept: Vec<_> = self.detections.iter().filter(|d| d.accepted).collect();
+        kept.sort_by(|a, b| b.score.total_cmp(&a.score));
+        kept
+    }
+}
+
+/// One proposal's window and its matching context.
+struct Window {
+    context: MatchContext,
+    pixels: GrayImage,
+}
+
+impl Engine {
+    /// Detects with YOLO and re-scores every proposal.
+    pub fn refine(&self, frame: &FrameView<'_>, params: &RefineParams) -> Result<RefineOutcome, EngineError> {
+        let start = Instant::now();
+        params.validate()?;
+        let mut timings = Timings::default();
+        let decode = DecodeParams {
+            confidence: params.proposal_threshold,
+            iou: params.nms_iou,
+            max_detections: params.max_proposals,
+        };
+        let proposals = timings.time(timing::detect, || self.models().detector.detect(frame, &decode))?;
+        let mut outcome = self.refine_proposals(frame, &proposals, params)?;
+        outcome.timings.detect = timings.detect;
+        outcome.timings.total = start.elapsed();
+        Ok(outcome)
+    }
+
+    /// Re-scores given proposals (YOLO's, or a caller's own boxes with their confidences).
+    pub fn refine_proposals(
+        &self,
+        frame: &FrameView<'_>,
+        proposals: &[Detection],
+        params: &RefineParams,
+    ) -> Result<RefineOutcome, EngineError> {
+        let start = Instant::now();
+        params.validate()?;
+        let mut timings = Timings::default();
+        if let Some(bad) = proposals
+            .iter()
+            .find(|p| ![p.bbox.x1, p.bbox.y1, p.bbox.x2, p.bbox.y2, p.score].iter().all(|v| v.is_finite()))
+        {
+            return Err(EngineError::Input(format!("proposal {bad:?} has a non-finite value")));
+        }
+        let boxes: Vec<BBox> = proposals.iter().map(|d| d.bbox).collect();
+        let (scores, latents, iterations, decoder_calls) = match params.strategy {
+            RefineStrategy::None => {
+                (vec![None; boxes.len()], vec![None; boxes.len()], vec![0; boxes.len()], 0)
+            }
+            strategy => {
+                let gray = to_gray(frame)?;
+                let windows = timings.time(timing::matching, || self.windows(&gray, &boxes, params))?;
+                self.score_windows(&windows, strategy, params, &mut timings)?
+            }
+        };
+        let detections = proposals
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let score = scores[i].unwrap_or(p.score);
+                RefinedDetection {
+                    bbox: p.bbox,
+                    yolo_confidence: p.score,
+                    match_score: scores[i],
+                    score,
+                    accepted: score >= params.accept_threshold,
+                    latent: latents[i],
+                    iterations: iterations[i],
+                }
+            })
+            .collect();
+        timings.total = start.elapsed();
+        Ok(RefineOutcome { detections, decoder_calls, timings })
+    }
+
+    /// Windows centred on each box, at template scale.
+    fn windows(
+        &self,
+        gray: &GrayImage,
+        boxes: &[BBox],
+        params: &RefineParams,
+    ) -> Result<Vec<Window>, EngineError> {
+        let side = TEMPLATE_SIDE + 2 * params.margin;
+        boxes
+            .iter()
+            .map(|b| {
+                let (cx, cy) = b.center();
+                let half = side as f32 * params.scale / 2.0;
+                let pixels = window(gray.view(), cx - half, cy - half, side, side, params.scale);
+                let context = MatchContext::new(pixels.view(), TEMPLATE_SIDE, TEMPLATE_SIDE)?;
+                Ok(Window { context, pixels })
+            })
+            .collect()
+    }
+
+    /// The best score of each window's template, its latent, and the CEM steps taken.
+    #[allow(clippy::type_complexity)]
+    fn score_windows(
+        &self,
+        windows: &[Window],
+        strategy: RefineStrategy,
+        params: &RefineParams,
+        timings: &mut Timings,
+    ) -> Result<(Vec<Option<f32>>, Vec<Option<Latent>>, Vec<usize>, usize), EngineError> {
+        let n = windows.len();
+        if n == 0 {
+            return Ok((Vec::new(), Vec::new(), Vec::new(), 0));
+        }
+        let margin = params.margin;
+        let centre = |w: &Window| -> Result<GrayImage, EngineError> {
+            Ok(w.pixels.crop(margin, margin, TEMPLATE_SIDE, TEMPLATE_SIDE)?)
+        };
+        let encode_all = |timings: &mut Timings| -> Result<Vec<Latent>, EngineError> {
+            let mut crops = Vec::with_capacity(n * TEMPLATE_SIDE * TEMPLATE_SIDE);
+            for w in windows {
+                crops.extend_from_slice(centre(w)?.pixels());
+            }
+            let posteriors = timings.time(timing::encode, || self.models().encoder.encode(&crops))?;
+            Ok(posteriors.iter().map(|p| p.mu).collect())
+        };
+        let mut decoder_calls = 0;
+        let (finals, iterations) = match strategy {
+            RefineStrategy::Reconstruction => (encode_all(timings)?, vec![0; n]),
+            RefineStrategy::Cem | RefineStrategy::CemWarm => {
+                let (cem_params, starts) = if strategy == RefineStrategy::CemWarm {
+                    let mus = encode_all(timings)?;
+                    let starts = mus
+                        .iter()
+                        .map(|mu| {
+                            Gaussian::isotropic(
+                                mu.iter().map(|&v| f64::from(v)).collect(),
+                                params.warm.variance,
+                            )
+                            .map(Some)
+                            .map_err(|e| EngineError::Search(e.to_string()))
+                        })
+                        .collect::<Result<Vec<_>, _>>()?;
+                    (CemParams { samples: params.warm.samples, ..params.cem }, starts)
+                } else {
+                    (params.cem, vec![None; n])
+                };
+                let (means, steps, calls) =
+                    self.lockstep_cem(windows, cem_params, starts, params.seed, timings)?;
+                decoder_calls += calls;
+                (means, steps)
+            }
+            RefineStrategy::None => unreachable!("handled by the caller"),
+        };
+        let templates = timings.time(timing::decode, || self.models().decoder.decode(&finals))?;
+        decoder_calls += 1;
+        let batch = templates.batch()?;
+        let views = batch.views();
+        let mut scores = Vec::with_capacity(n);
+        for (w, view) in windows.iter().zip(&views) {
+            let best = timings.time(timing::matching, || w.context.best(*view))?;
+            scores.push(Some(best.score));
+        }
+        Ok((scores, finals.into_iter().map(Some).collect(), iterations, decoder_calls))
+    }
+
+    /// Runs one CEM search per window, all stepping together: each step's
+    /// samples of every unfinished search go to the decoder in one call.
+    /// Returns the final means, the steps of each search and the decoder calls.
+    fn lockstep_cem(
+        &self,
+        windows: &[Window],
+        params: CemParams,
+        starts: Vec<Option<Gaussian>>,
+        seed: u64,
+        timings: &mut Timings,
+    ) -> Result<(Vec<Latent>, Vec<usize>, usize), EngineError> {
+        let cem = Cem::new(params).map_err(|e| EngineError::Input(e.to_string()))?;
+        let mut states: Vec<CemState> =
+            starts.into_iter().map(|s| cem.init::<EngineError>(s)).collect::<Result<_, _>>()?;
+        let mut rngs: Vec<ChaCha8Rng> =
+            (0..windows.len()).map(|i| ChaCha8Rng::seed_from_u64(seed.wrapping_add(i as u64))).collect();
+        let mut active: Vec<usize> = (0..windows.len()).collect();
+        let mut calls = 0;
+        let k = params.samples;
+        while !active.is_empty() {
+            let points: Vec<Vec<f64>> = active.iter().map(|&i| cem.ask(&states[i], &mut rngs[i])).collect();
+            let latents: Vec<Latent> = points.iter().flat_map(|p| to_latents(p)).collect();
+            let templates = timings.time(timing::decode, || self.models().decoder.decode(&latents))?;
+            calls += 1;
+            let batch = templates.batch()?;
+            let views = batch.views();
+            for (slot, &i) in active.iter().enumerate() {
+                let mine = &views[slot * k..(slot + 1) * k];
+                let best = timings.time(timing::matching, || windows[i].context.best_batch(mine))?;
+                let scores: Vec<f64> = best.iter().map(|b| f64::from(b.score)).collect();
+                cem.tell::<EngineError>(&mut states[i], &points[slot], &scores)?;
+            }
+            active.retain(|&i| cem.stop_reason(&states[i]).is_none());
+        }
+        let means = states.iter().map(|s| to_latent(s.distribution.mean())).collect();
+        let steps = states.iter().map(|s| s.iteration).collect();
+        Ok((means, steps, calls))
+    }
+}

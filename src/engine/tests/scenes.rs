@@ -1,0 +1,364 @@
+//! The engine on simulator scenes, with the committed models.
+//!
+//! Needs the ONNX Runtime library (`bash deploy/install-onnxruntime.sh`).
+
+use std::sync::LazyLock;
+
+use engine::{
+    Engine, FrameView, MatchParams, RefineParams, RefineStrategy, TemplateSpec, UpdateParams, UpdateStrategy,
+};
+use kernels::boxes::{BBox, Detection};
+use kernels::image::GrayImage;
+use sim::parts::PartClass;
+use sim::render::{render, Rendered};
+use sim::scene::{Preset, Scene, SceneConfig};
+use sim::truth::{ground_truth, PartTruth};
+use vision::models::default_models_dir;
+use vision::{Models, SessionOptions, TEMPLATE_SIDE};
+
+static ENGINE: LazyLock<Engine> = LazyLock::new(|| {
+    let models = Models::load(&default_models_dir(), SessionOptions::default())
+        .unwrap_or_else(|e| panic!("cannot load the committed models: {e}"));
+    Engine::new(models)
+});
+
+struct Shot {
+    frame: Rendered,
+    truth: Vec<PartTruth>,
+}
+
+fn shot(preset: Preset, seed: u64) -> Shot {
+    let scene = Scene::generate(SceneConfig::new(preset, seed));
+    let frame = render(&scene);
+    let truth = ground_truth(&scene, &frame);
+    Shot { frame, truth }
+}
+
+impl Shot {
+    fn view(&self) -> FrameView<'_> {
+        FrameView::rgb(self.frame.width, self.frame.height, &self.frame.rgb).expect("frame")
+    }
+
+    fn graspable(&self) -> Vec<&PartTruth> {
+        self.truth.iter().filter(|t| t.graspable).collect()
+    }
+
+    /// The 64×64 gray window centred on a part's grasp point.
+    fn crop_at(&self, t: &PartTruth) -> GrayImage {
+        let gray = GrayImage::from_rgb8(self.frame.width, self.frame.height, &self.frame.rgb).expect("gray");
+        let half = TEMPLATE_SIDE as f64 / 2.0;
+        let x = (t.grasp_px[0] - half).round().clamp(0.0, (self.frame.width - TEMPLATE_SIDE) as f64) as usize;
+        let y =
+            (t.grasp_px[1] - half).round().clamp(0.0, (self.frame.height - TEMPLATE_SIDE) as f64) as usize;
+        gray.crop(x, y, TEMPLATE_SIDE, TEMPLATE_SIDE).expect("crop")
+    }
+}
+
+fn near(bbox: &BBox, point: [f64; 2], tolerance: f32) -> bool {
+    let (cx, cy) = bbox.center();
+    ((cx - point[0] as f32).powi(2) + (cy - point[1] as f32).powi(2)).sqrt() <= tolerance
+}
+
+#[test]
+fn a_good_template_finds_the_graspable_nuts_of_an_easy_scene() {
+    let shot = shot(Preset::Poses, 3);
+    let graspable = shot.graspable();
+    assert!(graspable.len() >= 5, "scene should hold several graspable nuts");
+    // A good template: CEM on this very frame.
+    let update =
+        ENGINE.update_template(&shot.view(), &UpdateStrategy::Cem, &UpdateParams::default()).expect("update");
+    assert!(update.best_score >= 0.68, "update reached only {}", update.best_score);
+    let found = ENGINE
+        .match_template(&shot.view(), &TemplateSpec::Latent(update.latent), &MatchParams::default())
+        .expect("match");
+    let hits =
+        graspable.iter().filter(|t| found.detections.iter().any(|d| near(&d.bbox, t.grasp_px, 8.0))).count();
+    assert!(
+        hits * 10 >= graspable.len() * 8,
+        "found {hits} of {} graspable nuts with {} detections",
+        graspable.len(),
+        found.detections.len()
+    );
+    let best = found.detections.first().expect("a pick target");
+    assert!(
+        shot.truth.iter().any(|t| t.class == PartClass::Nut && near(&best.bbox, t.grasp_px, 8.0)),
+        "the pick target is not on a nut"
+    );
+    assert!(found.detections.windows(2).all(|w| w[0].score >= w[1].score), "best first");
+}
+
+#[test]
+fn a_stale_template_is_recovered_by_an_update() {
+    // The paper's Fig. 11: the template no longer fits (< 0.68); after the update it does (>= 0.68).
+    let shot = shot(Preset::Lighting, 5);
+    let stale = TemplateSpec::Latent([2.8, -2.8, 2.8, -2.8]);
+    let before = ENGINE.match_template(&shot.view(), &stale, &MatchParams::default()).expect("match");
+    assert!(before.best_score < 0.68, "the stale template still scores {}", before.best_score);
+    assert!(before.detections.is_empty());
+    for strategy in [
+        UpdateStrategy::Cem,
+        UpdateStrategy::CemWarm { previous: stale.clone() },
+        UpdateStrategy::Linear(300),
+    ] {
+        let after =
+            ENGINE.update_template(&shot.view(), &strategy, &UpdateParams::default()).expect("update");
+        assert!(after.best_score >= 0.68, "{strategy:?} reached only {}", after.best_score);
+        assert!(!after.detections.is_empty(), "{strategy:?} found no peak");
+        let again = ENGINE
+            .match_template(&shot.view(), &TemplateSpec::Latent(after.latent), &MatchParams::default())
+            .expect("rematch");
+        if !matches!(strategy, UpdateStrategy::Linear(_)) {
+            // The latent travels: decoding it again gives the same template and score.
+            assert!((again.best_score - after.best_score).abs() < 1e-4);
+        }
+    }
+}
+
+#[test]
+fn updates_are_deterministic_for_a_seed() {
+    let shot = shot(Preset::Poses, 8);
+    let params = UpdateParams { seed: 11, ..UpdateParams::default() };
+    let a = ENGINE.update_template(&shot.view(), &UpdateStrategy::Cem, &params).expect("a");
+    let b = ENGINE.update_template(&shot.view(), &UpdateStrategy::Cem, &params).expect("b");
+    assert_eq!(a.latent, b.latent);
+    assert_eq!(a.trace, b.trace);
+    let c = ENGINE
+        .update_template(&shot.view(), &UpdateStrategy::Cem, &UpdateParams { seed: 12, ..params })
+        .expect("c");
+    assert_ne!(a.latent, c.latent);
+}
+
+#[test]
+fn linear_search_cost_grows_with_the_library_draw() {
+    let shot = shot(Preset::Poses, 2);
+    let small = ENGINE
+        .update_template(&shot.view(), &UpdateStrategy::Linear(150), &UpdateParams::default())
+        .expect("150");
+    let large = ENGINE
+        .update_template(&shot.view(), &UpdateStrategy::Linear(600), &UpdateParams::default())
+        .expect("600");
+    assert_eq!((small.evaluations, large.evaluations), (150, 600));
+    // The 600 draw contains the 150 draw, so it can only do as well or better.
+    assert!(large.best_score >= small.best_score - 1e-6);
+    assert!(small.library_index.is_some_and(|i| i < 150));
+    assert!(ENGINE
+        .update_template(&shot.view(), &UpdateStrategy::Linear(100_000), &UpdateParams::default())
+        .is_err());
+}
+
+/// Indices of proposals lying on a part of `class` (IoU >= 0.5 with its visible box).
+fn proposals_on(shot: &Shot, outcome: &engine::RefineOutcome, class: PartClass) -> Vec<usize> {
+    outcome
+        .detections
+        .iter()
+        .enumerate()
+        .filter(|(_, d)| {
+            shot.truth.iter().any(|t| {
+                t.class == class
+                    && t.visible_box.is_some_and(|[x1, y1, x2, y2]| {
+                        d.bbox.iou(&BBox::new(x1 as f32, y1 as f32, x2 as f32, y2 as f32)) >= 0.5
+                    })
+            })
+        })
+        .map(|(i, _)| i)
+        .collect()
+}
+
+/// Indices of proposals on graspable nuts.
+fn proposals_on_graspable(shot: &Shot, outcome: &engine::RefineOutcome) -> Vec<usize> {
+    let graspable = shot.graspable();
+    (0..outcome.detections.len())
+        .filter(|&i| graspable.iter().any(|t| near(&outcome.detections[i].bbox, t.grasp_px, 10.0)))
+        .collect()
+}
+
+#[test]
+fn refinement_keeps_the_nuts_of_coin_scenes_and_rejects_any_coin_proposal() {
+    // Our detector has not been seen to propose a coin at all (40 coin scenes
+    // at threshold 0.1), so coin rejection proper is tested with injected
+    // proposals below; here any coin YOLO does propose must be rejected.
+    let params = RefineParams { strategy: RefineStrategy::CemWarm, ..RefineParams::default() };
+    for seed in 0..3 {
+        let shot = shot(Preset::Coins, seed);
+        let outcome = ENGINE.refine(&shot.view(), &params).expect("refine");
+        for i in proposals_on(&shot, &outcome, PartClass::Coin) {
+            let coin = &outcome.detections[i];
+            assert!(!coin.accepted, "seed {seed}: coin kept with match score {:?}", coin.match_score);
+        }
+        let nuts = proposals_on_graspable(&shot, &outcome);
+        assert!(nuts.len() >= 3, "seed {seed}: YOLO found only {} graspable nuts", nuts.len());
+        let kept = nuts.iter().filter(|&&i| outcome.detections[i].accepted).count();
+        assert_eq!(kept, nuts.len(), "seed {seed}: a graspable nut was rejected");
+    }
+}
+
+#[test]
+fn refinement_ranks_washers_that_yolo_scores_high_below_every_graspable_nut() {
+    // Washers are the look-alike YOLO does fire on (confidence up to ~0.87).
+    let params = RefineParams { strategy: RefineStrategy::CemWarm, ..RefineParams::default() };
+    let mut confident_washers = 0;
+    for seed in 0..3 {
+        let shot = shot(Preset::Washers, seed);
+        let outcome = ENGINE.refine(&shot.view(), &params).expect("refine");
+        let washers = proposals_on(&shot, &outcome, PartClass::Washer);
+        let nuts = proposals_on_graspable(&shot, &outcome);
+        confident_washers +=
+            washers.iter().filter(|&&i| outcome.detections[i].yolo_confidence >= 0.5).count();
+        let best_washer =
+            washers.iter().map(|&i| outcome.detections[i].score).fold(f32::NEG_INFINITY, f32::max);
+        let worst_nut = nuts.iter().map(|&i| outcome.detections[i].score).fold(f32::INFINITY, f32::min);
+        assert!(
+            best_washer < worst_nut,
+            "seed {seed}: a washer scores {best_washer}, a nut only {worst_nut}"
+        );
+        // A stricter acceptance threshold than the paper's 0.5 drops them all.
+        let strict = RefineParams { accept_threshold: 0.8, ..params };
+        let boxes: Vec<Detection> = outcome
+            .detections
+            .iter()
+            .map(|d| Detection { bbox: d.bbox, score: d.yolo_confidence, class: 0 })
+            .collect();
+        let strict_outcome = ENGINE.refine_proposals(&shot.view(), &boxes, &strict).expect("strict");
+        assert!(
+            washers.iter().all(|&i| !strict_outcome.detections[i].accepted),
+            "seed {seed}: washer kept at 0.8"
+        );
+        assert!(
+            nuts.iter().all(|&i| strict_outcome.detections[i].accepted),
+            "seed {seed}: nut dropped at 0.8"
+        );
+    }
+    assert!(confident_washers >= 1, "YOLO proposed no washer at >= 0.5 in 3 washer scenes");
+}
+
+#[test]
+fn an_injected_coin_proposal_is_rejected_and_true_nut_boxes_are_accepted() {
+    let shot = shot(Preset::Coins, 1);
+    let mut proposals = Vec::new();
+    for t in &shot.truth {
+        let Some([x1, y1, x2, y2]) = t.visible_box else { continue };
+        let bbox = BBox::new(x1 as f32, y1 as f32, x2 as f32, y2 as f32);
+        if t.class == PartClass::Coin && t.visible_fraction > 0.9 {
+            proposals.push((Detection { bbox, score: 0.9, class: 0 }, false));
+        } else if t.graspable {
+            proposals.push((Detection { bbox, score: 0.3, class: 0 }, true));
+        }
+    }
+    assert!(proposals.iter().any(|p| !p.1), "the scene should show a whole coin");
+    let boxes: Vec<Detection> = proposals.iter().map(|p| p.0).collect();
+    for strategy in [RefineStrategy::Cem, RefineStrategy::CemWarm] {
+        let params = RefineParams { strategy, ..RefineParams::default() };
+        let outcome = ENGINE.refine_proposals(&shot.view(), &boxes, &params).expect("refine");
+        assert!(outcome.decoder_calls >= 2, "decoding is batched per CEM step, plus the final means");
+        let mut nuts = (0, 0);
+        for (d, (_, is_nut)) in outcome.detections.iter().zip(&proposals) {
+            if *is_nut {
+                nuts.0 += usize::from(d.accepted);
+                nuts.1 += 1;
+            } else {
+                assert!(!d.accepted, "{strategy:?}: coin accepted with {:?}", d.match_score);
+            }
+        }
+        assert!(nuts.0 * 10 >= nuts.1 * 8, "{strategy:?}: accepted {} of {} nuts", nuts.0, nuts.1);
+    }
+    let none = RefineParams { strategy: RefineStrategy::None, ..RefineParams::default() };
+    let yolo_only = ENGINE.refine_proposals(&shot.view(), &boxes, &none).expect("none");
+    assert!(yolo_only.detections.iter().zip(&proposals).all(|(d, p)| d.accepted == (p.0.score >= 0.5)));
+    assert_eq!(yolo_only.decoder_calls, 0);
+}
+
+#[test]
+fn every_refine_result_carries_its_evidence() {
+    let shot = shot(Preset::Poses, 4);
+    for strategy in
+        [RefineStrategy::Cem, RefineStrategy::CemWarm, RefineStrategy::Reconstruction, RefineStrategy::None]
+    {
+        let outcome = ENGINE
+            .refine(&shot.view(), &RefineParams { strategy, ..RefineParams::default() })
+            .expect("refine");
+        assert!(!outcome.detections.is_empty(), "{strategy:?}: YOLO proposed nothing");
+        assert!(outcome.timings.detect > std::time::Duration::ZERO);
+        for d in &outcome.detections {
+            assert!(d.yolo_confidence >= 0.1);
+            match strategy {
+                RefineStrategy::None => assert!(d.match_score.is_none() && d.latent.is_none()),
+                _ => {
+                    let score = d.match_score.expect("match score");
+                    assert!((-1.0..=1.0).contains(&score));
+                    assert_eq!(d.score, score);
+                    assert!(d.latent.is_some());
+                }
+            }
+            assert_eq!(d.accepted, d.score >= 0.5);
+            if matches!(strategy, RefineStrategy::Cem | RefineStrategy::CemWarm) {
+                assert!(d.iterations >= 1);
+            }
+        }
+        if strategy != RefineStrategy::None {
+            assert!(outcome.timings.decode > std::time::Duration::ZERO);
+            assert!(outcome.timings.matching > std::time::Duration::ZERO);
+        }
+    }
+}
+
+#[test]
+fn frame_sizes_from_a_template_to_full_hd_in_gray_or_rgb() {
+    let shot = shot(Preset::Poses, 6);
+    let t = shot.graspable()[0];
+    let crop = shot.crop_at(t);
+    let template = TemplateSpec::Pixels(crop.clone());
+    // A frame that is exactly the template: a 1x1 score map of 1.
+    let luma = crop.to_luma8();
+    let tiny = FrameView::gray(TEMPLATE_SIDE, TEMPLATE_SIDE, &luma).expect("tiny");
+    let m = ENGINE.match_template(&tiny, &template, &MatchParams::default()).expect("tiny match");
+    assert!(m.best_score > 0.99 && m.detections.len() == 1);
+    // Gray and RGB copies of a frame give the same answer.
+    let gray_pixels =
+        GrayImage::from_rgb8(shot.frame.width, shot.frame.height, &shot.frame.rgb).expect("gray").to_luma8();
+    let gray = FrameView::gray(shot.frame.width, shot.frame.height, &gray_pixels).expect("gray frame");
+    let a = ENGINE.match_template(&gray, &template, &MatchParams::default()).expect("gray");
+    let b = ENGINE.match_template(&shot.view(), &template, &MatchParams::default()).expect("rgb");
+    assert!((a.best_score - b.best_score).abs() < 0.01);
+    // 1920x1080 of the same workspace: three frame pixels per template pixel.
+    let big = render(&Scene::generate(SceneConfig {
+        width: 1920,
+        height: 1080,
+        ..SceneConfig::new(Preset::Poses, 6)
+    }));
+    let big_view = FrameView::rgb(big.width, big.height, &big.rgb).expect("big");
+    let scale = 1920.0 / 640.0;
+    let hd = ENGINE
+        .match_template(&big_view, &template, &MatchParams { scale, ..MatchParams::default() })
+        .expect("hd");
+    let best = hd.detections.first().expect("found at full HD");
+    let expected = [t.grasp_px[0] * 3.0, t.grasp_px[1] * 3.0];
+    assert!(near(&best.bbox, expected, 40.0) || hd.detections.iter().any(|d| near(&d.bbox, expected, 24.0)));
+    let small = [0u8; 32 * 32];
+    assert!(ENGINE
+        .match_template(&FrameView::gray(32, 32, &small).expect("32"), &template, &MatchParams::default())
+        .is_err());
+}
+
+#[test]
+fn bad_requests_are_errors_not_panics() {
+    let shot = shot(Preset::Poses, 1);
+    let view = shot.view();
+    let nan = TemplateSpec::Latent([f32::NAN, 0.0, 0.0, 0.0]);
+    assert!(ENGINE.match_template(&view, &nan, &MatchParams::default()).is_err());
+    assert!(ENGINE.match_template(&view, &TemplateSpec::Library(1 << 30), &MatchParams::default()).is_err());
+    let wrong_size = TemplateSpec::Pixels(GrayImage::filled(10, 10, 0.5).expect("img"));
+    assert!(ENGINE.match_template(&view, &wrong_size, &MatchParams::default()).is_err());
+    let bad_threshold = MatchParams { threshold: f32::NAN, ..MatchParams::default() };
+    assert!(ENGINE.match_template(&view, &TemplateSpec::Latent([0.0; 4]), &bad_threshold).is_err());
+    let bad_scale = MatchParams { scale: 0.0, ..MatchParams::default() };
+    assert!(ENGINE.match_template(&view, &TemplateSpec::Latent([0.0; 4]), &bad_scale).is_err());
+    let bad_refine = RefineParams { proposal_threshold: 2.0, ..RefineParams::default() };
+    assert!(ENGINE.refine(&view, &bad_refine).is_err());
+    let nan_box = [Detection { bbox: BBox::new(f32::NAN, 0.0, 10.0, 10.0), score: 0.5, class: 0 }];
+    assert!(ENGINE.refine_proposals(&view, &nan_box, &RefineParams::default()).is_err());
+    let zero_k = UpdateParams {
+        cem: kernels::cem::CemParams { samples: 0, ..Default::default() },
+        ..UpdateParams::default()
+    };
+    assert!(ENGINE.update_template(&view, &UpdateStrategy::Cem, &zero_k).is_err());
+}
