@@ -91,9 +91,21 @@ fn a_good_template_finds_the_graspable_nuts_of_an_easy_scene() {
 fn a_stale_template_is_recovered_by_an_update() {
     // The paper's Fig. 11: the template no longer fits (< 0.68); after the update it does (>= 0.68).
     let shot = shot(Preset::Lighting, 5);
-    let stale = TemplateSpec::Latent([2.8, -2.8, 2.8, -2.8]);
-    let before = ENGINE.match_template(&shot.view(), &stale, &MatchParams::default()).expect("match");
-    assert!(before.best_score < 0.68, "the stale template still scores {}", before.best_score);
+    // A template gone stale: the first far corner of the latent space that no longer fits this frame.
+    let corners = (0..16u32).map(|bits| {
+        let mut z = [0.0f32; 4];
+        for (i, v) in z.iter_mut().enumerate() {
+            *v = if bits >> i & 1 == 1 { 3.0 } else { -3.0 };
+        }
+        TemplateSpec::Latent(z)
+    });
+    let (stale, before) = corners
+        .map(|t| {
+            let m = ENGINE.match_template(&shot.view(), &t, &MatchParams::default()).expect("match");
+            (t, m)
+        })
+        .find(|(_, m)| m.best_score < 0.68)
+        .expect("some far latent should no longer fit the frame");
     assert!(before.detections.is_empty());
     for strategy in [
         UpdateStrategy::Cem,
