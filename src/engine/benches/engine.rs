@@ -23,8 +23,17 @@ static ENGINE: LazyLock<Engine> = LazyLock::new(|| {
 static FRAME: LazyLock<Rendered> =
     LazyLock::new(|| render(&Scene::generate(SceneConfig::new(Preset::Poses, 0))));
 
+/// A fuller bin (40 nuts) of the same preset, for about 25 proposals.
+static DENSE: LazyLock<Rendered> = LazyLock::new(|| {
+    render(&Scene::generate(SceneConfig { nuts: 40, ..SceneConfig::new(Preset::Poses, 0) }))
+});
+
 fn view() -> FrameView<'static> {
     FrameView::rgb(FRAME.width, FRAME.height, &FRAME.rgb).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn dense_view() -> FrameView<'static> {
+    FrameView::rgb(DENSE.width, DENSE.height, &DENSE.rgb).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn ms(d: Duration) -> f64 {
@@ -68,18 +77,20 @@ fn report() {
             );
         }
     }
-    for strategy in
-        [RefineStrategy::Cem, RefineStrategy::CemWarm, RefineStrategy::Reconstruction, RefineStrategy::None]
+    let frames = [("25 nuts", view()), ("40 nuts", dense_view())];
+    let strategies =
+        [RefineStrategy::Cem, RefineStrategy::CemWarm, RefineStrategy::Reconstruction, RefineStrategy::None];
+    for ((frame_name, frame), strategy) in frames.iter().flat_map(|f| strategies.iter().map(move |s| (f, *s)))
     {
         let params = RefineParams { strategy, ..RefineParams::default() };
-        let r = ENGINE.refine(&view(), &params).unwrap_or_else(|e| panic!("{e}"));
+        let r = ENGINE.refine(frame, &params).unwrap_or_else(|e| panic!("{e}"));
         let n = r.detections.len();
         let iterations: usize = r.detections.iter().map(|d| d.iterations).sum();
         let scores: Vec<f32> = r.detections.iter().filter_map(|d| d.match_score).collect();
         let mean_score = scores.iter().sum::<f32>() / scores.len().max(1) as f32;
         let t = r.timings;
         println!(
-            "refine {strategy:?}: {n} proposals, {} accepted, mean {:.2} iterations, mean match score {mean_score:.3}, \
+            "refine {frame_name}, {strategy:?}: {n} proposals, {} accepted, mean {:.2} iterations, mean match score {mean_score:.3}, \
              {} decoder calls; total {:.0} ms = detect {:.0} + decode {:.0} + match {:.0} + encode {:.0}; \
              {:.1} ms per proposal after detection",
             r.accepted().len(), iterations as f64 / n.max(1) as f64, r.decoder_calls,
@@ -159,4 +170,11 @@ fn refine_frame(bencher: divan::Bencher, strategy: &str) {
     };
     let params = RefineParams { strategy, ..RefineParams::default() };
     bencher.bench(|| ENGINE.refine(&view(), &params).map(|r| r.detections.len()).ok());
+}
+
+#[divan::bench(args = ["cem", "cem_warm"], sample_count = 3)]
+fn refine_frame_40_nuts(bencher: divan::Bencher, strategy: &str) {
+    let strategy = if strategy == "cem" { RefineStrategy::Cem } else { RefineStrategy::CemWarm };
+    let params = RefineParams { strategy, ..RefineParams::default() };
+    bencher.bench(|| ENGINE.refine(&dense_view(), &params).map(|r| r.detections.len()).ok());
 }

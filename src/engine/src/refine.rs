@@ -36,6 +36,18 @@ pub enum RefineStrategy {
     None,
 }
 
+/// How a proposal's window is cut from the frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CropMode {
+    /// A square at the templates' scale ([`RefineParams::scale`]) centred on
+    /// the box: parts keep the size they have in the VAE's training crops,
+    /// whatever the box's size. The default.
+    TemplateScale,
+    /// The paper's rule: the box (as a square of its longer side, centred)
+    /// resized to 64×64, so the part fills the window.
+    Box,
+}
+
 /// Settings of a refinement.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RefineParams {
@@ -54,6 +66,8 @@ pub struct RefineParams {
     pub margin: usize,
     /// Frame pixels per template pixel (see [`crate::MatchParams::scale`]).
     pub scale: f32,
+    /// How windows are cut.
+    pub crop: CropMode,
     /// CEM settings of the cold search (the paper's).
     pub cem: CemParams,
     /// How the warm start departs from `cem`.
@@ -72,6 +86,7 @@ impl Default for RefineParams {
             accept_threshold: ACCEPT_THRESHOLD,
             margin: 0,
             scale: 1.0,
+            crop: CropMode::TemplateScale,
             cem: CemParams::default(),
             warm: WarmStart::default(),
             seed: 0,
@@ -230,8 +245,13 @@ impl Engine {
             .iter()
             .map(|b| {
                 let (cx, cy) = b.center();
-                let half = side as f32 * params.scale / 2.0;
-                let pixels = window(gray.view(), cx - half, cy - half, side, side, params.scale);
+                // Frame pixels per window pixel.
+                let step = match params.crop {
+                    CropMode::TemplateScale => params.scale,
+                    CropMode::Box => (b.width().max(b.height()) / TEMPLATE_SIDE as f32).max(1e-3),
+                };
+                let half = side as f32 * step / 2.0;
+                let pixels = window(gray.view(), cx - half, cy - half, side, side, step);
                 let context = MatchContext::new(pixels.view(), TEMPLATE_SIDE, TEMPLATE_SIDE)?;
                 Ok(Window { context, pixels })
             })

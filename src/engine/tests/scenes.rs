@@ -5,7 +5,8 @@
 use std::sync::LazyLock;
 
 use engine::{
-    Engine, FrameView, MatchParams, RefineParams, RefineStrategy, TemplateSpec, UpdateParams, UpdateStrategy,
+    CropMode, Engine, FrameView, MatchParams, RefineParams, RefineStrategy, TemplateSpec, UpdateParams,
+    UpdateStrategy,
 };
 use kernels::boxes::{BBox, Detection};
 use kernels::image::GrayImage;
@@ -373,4 +374,23 @@ fn bad_requests_are_errors_not_panics() {
         ..UpdateParams::default()
     };
     assert!(ENGINE.update_template(&view, &UpdateStrategy::Cem, &zero_k).is_err());
+}
+
+#[test]
+fn windows_at_template_scale_fit_the_vae_better_than_resized_boxes() {
+    // The VAE learned fixed-scale grasp-centred crops (a nut is ~44 of 64
+    // pixels); resizing the box to 64x64 (the paper's rule) magnifies the nut
+    // and the templates no longer fit it.
+    let shot = shot(Preset::Poses, 4);
+    let mean_nut_score = |crop: CropMode| {
+        let params =
+            RefineParams { strategy: RefineStrategy::Reconstruction, crop, ..RefineParams::default() };
+        let outcome = ENGINE.refine(&shot.view(), &params).expect("refine");
+        let nuts = proposals_on_graspable(&shot, &outcome);
+        assert!(!nuts.is_empty());
+        nuts.iter().filter_map(|&i| outcome.detections[i].match_score).sum::<f32>() / nuts.len() as f32
+    };
+    let (template_scale, boxed) = (mean_nut_score(CropMode::TemplateScale), mean_nut_score(CropMode::Box));
+    assert!(template_scale > 0.9, "template-scale windows score {template_scale}");
+    assert!(template_scale > boxed + 0.2, "template scale {template_scale} vs resized boxes {boxed}");
 }
