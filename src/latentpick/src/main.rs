@@ -3,8 +3,8 @@
 //! Subcommands today: `demo` (the default job: the shipped models and the
 //! engine on one simulated bin), `match` (ZNCC of a template over an image,
 //! with its score map as `.npy`), and `sim render` / `sim export` (simulated
-//! bin scenes, their ground truth, and training data). `serve` and `eval`
-//! join as their crates land.
+//! bin scenes, their ground truth, and training data), and `serve` (the
+//! HTTP server). `eval` joins with its issue.
 
 mod demo;
 mod imageio;
@@ -31,6 +31,8 @@ enum Command {
     /// The bin-scene simulator.
     #[command(subcommand)]
     Sim(simulate::SimCommand),
+    /// Serve the engine over HTTP.
+    Serve(server::ServeArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -39,5 +41,9 @@ fn main() -> anyhow::Result<()> {
         Command::Demo(args) => demo::run(&args),
         Command::Match(args) => matching::run(&args),
         Command::Sim(command) => simulate::run(&command),
+        Command::Serve(args) => {
+            let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+            runtime.block_on(server::serve(args))
+        }
     }
 }

@@ -1,0 +1,213 @@
+//! Wire parameters to engine parameters, and engine results to wire answers.
+
+use api::{MatchPeak, SearchStep, SearchSummary, Timings as WireTimings};
+use engine::{
+    CropMode, MatchDetection, MatchParams, RefineParams, RefineStrategy, Timings, UpdateParams,
+    UpdateStrategy,
+};
+use kernels::boxes::BBox;
+use kernels::cem::{CemParams, StopReason};
+
+use crate::error::ApiError;
+
+/// Milliseconds of a duration.
+pub fn ms(d: std::time::Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// The engine's stage timings on the wire (queue, image and totals filled in by the caller).
+pub fn wire_timings(t: &Timings) -> WireTimings {
+    WireTimings {
+        detect_ms: ms(t.detect),
+        decode_ms: ms(t.decode),
+        encode_ms: ms(t.encode),
+        match_ms: ms(t.matching),
+        compute_ms: ms(t.total),
+        ..WireTimings::default()
+    }
+}
+
+/// A box moved by the region-of-interest offset.
+pub fn offset_box(b: &BBox, (dx, dy): (f32, f32)) -> [f32; 4] {
+    [b.x1 + dx, b.y1 + dy, b.x2 + dx, b.y2 + dy]
+}
+
+/// A matching peak on the wire, in frame pixels.
+pub fn wire_peak(d: &MatchDetection, offset: (f32, f32)) -> MatchPeak {
+    let (cx, cy) = d.center();
+    MatchPeak { bbox: offset_box(&d.bbox, offset), center: [cx + offset.0, cy + offset.1], score: d.score }
+}
+
+fn unit(name: &str, v: Option<f32>, default: f32) -> Result<f32, ApiError> {
+    let v = v.unwrap_or(default);
+    if !(0.0..=1.0).contains(&v) {
+        return Err(ApiError::invalid_params(format!("{name} {v} must be within 0..=1")));
+    }
+    Ok(v)
+}
+
+fn cem_params(
+    samples: Option<u32>,
+    det_ratio: Option<f64>,
+    max_iterations: Option<u32>,
+    default_samples: usize,
+) -> Result<CemParams, ApiError> {
+    let samples = samples.map_or(default_samples, |s| s as usize);
+    if !(2..=2000).contains(&samples) {
+        return Err(ApiError::invalid_params(format!("samples {samples} must be within 2..=2000")));
+    }
+    let det_ratio = det_ratio.unwrap_or(0.2);
+    if !(det_ratio > 0.0 && det_ratio < 1.0) {
+        return Err(ApiError::invalid_params(format!("det_ratio {det_ratio} must be within (0, 1)")));
+    }
+    let max_iterations = max_iterations.map_or(50, |m| m as usize);
+    if !(1..=200).contains(&max_iterations) {
+        return Err(ApiError::invalid_params(format!(
+            "max_iterations {max_iterations} must be within 1..=200"
+        )));
+    }
+    Ok(CemParams { samples, det_ratio, max_iterations, ..CemParams::default() })
+}
+
+/// `/v1/refine` parameters for the engine.
+pub fn refine_params(p: &api::RefineParams) -> Result<RefineParams, ApiError> {
+    let strategy = match p.strategy.as_deref().unwrap_or("cem_warm") {
+        "cem" => RefineStrategy::Cem,
+        "cem_warm" => RefineStrategy::CemWarm,
+        "reconstruction" => RefineStrategy::Reconstruction,
+        "none" => RefineStrategy::None,
+        other => {
+            return Err(ApiError::invalid_params(format!(
+                "strategy {other:?}: use cem_warm, cem, reconstruction or none"
+            )))
+        }
+    };
+    let crop = match p.crop.as_deref().unwrap_or("template_scale") {
+        "template_scale" => CropMode::TemplateScale,
+        "box" => CropMode::Box,
+        other => return Err(ApiError::invalid_params(format!("crop {other:?}: use template_scale or box"))),
+    };
+    let defaults = RefineParams::default();
+    let warm_samples = p.samples.map_or(defaults.warm.samples, |s| s as usize);
+    let cem = cem_params(p.samples, p.det_ratio, p.max_iterations, 150)?;
+    let accept = p.accept_threshold.unwrap_or(defaults.accept_threshold);
+    if !(-1.0..=1.0).contains(&accept) {
+        return Err(ApiError::invalid_params(format!("accept_threshold {accept} must be within -1..=1")));
+    }
+    Ok(RefineParams {
+        strategy,
+        proposal_threshold: unit("proposal_threshold", p.proposal_threshold, defaults.proposal_threshold)?,
+        nms_iou: unit("nms_iou", p.nms_iou, defaults.nms_iou)?,
+        accept_threshold: accept,
+        margin: p.margin.map_or(0, |m| m as usize),
+        scale: p.frame.scale.unwrap_or(1.0),
+        crop,
+        cem,
+        warm: engine::WarmStart { samples: warm_samples, ..defaults.warm },
+        seed: p.frame.seed.unwrap_or(0),
+        ..defaults
+    })
+}
+
+/// `/v1/template` parameters for the engine.
+pub fn update_params(p: &api::TemplateParams) -> Result<(UpdateStrategy, UpdateParams, String), ApiError> {
+    let name = p.strategy.clone().unwrap_or_else(|| "cem".to_string());
+    let strategy = match name.as_str() {
+        "cem" => UpdateStrategy::Cem,
+        "cem_warm" => {
+            let previous = p.latent.ok_or_else(|| {
+                ApiError::invalid_params("strategy cem_warm starts from the current template: give latent")
+            })?;
+            UpdateStrategy::CemWarm { previous: engine::TemplateSpec::Latent(previous) }
+        }
+        other => match other.strip_prefix("linear:").map(str::parse::<usize>) {
+            Some(Ok(n)) if n > 0 => UpdateStrategy::Linear(n),
+            _ => {
+                return Err(ApiError::invalid_params(format!(
+                    "strategy {other:?}: use cem, cem_warm or linear:N (e.g. linear:150)"
+                )))
+            }
+        },
+    };
+    let defaults = UpdateParams::default();
+    let warm_samples = p.samples.map_or(defaults.warm.samples, |s| s as usize);
+    let threshold = p.threshold.unwrap_or(defaults.threshold);
+    if !(-1.0..=1.0).contains(&threshold) {
+        return Err(ApiError::invalid_params(format!("threshold {threshold} must be within -1..=1")));
+    }
+    let params = UpdateParams {
+        cem: cem_params(p.samples, p.det_ratio, p.max_iterations, 150)?,
+        warm: engine::WarmStart { samples: warm_samples, ..defaults.warm },
+        threshold,
+        scale: p.frame.scale.unwrap_or(1.0),
+        seed: p.frame.seed.unwrap_or(0),
+    };
+    Ok((strategy, params, name))
+}
+
+/// `/v1/match` parameters for the engine.
+pub fn match_params(p: &api::MatchParams) -> Result<(engine::Latent, MatchParams), ApiError> {
+    let latent = p.latent.ok_or_else(|| ApiError::invalid_params("give latent: the template to match"))?;
+    let defaults = MatchParams::default();
+    let params = MatchParams {
+        threshold: p.threshold.unwrap_or(defaults.threshold),
+        max_detections: p.max_detections.map_or(defaults.max_detections, |m| m as usize),
+        scale: p.frame.scale.unwrap_or(1.0),
+    };
+    Ok((latent, params))
+}
+
+/// `/v1/detect` parameters for the detector.
+pub fn detect_params(p: &api::DetectParams) -> Result<vision::DecodeParams, ApiError> {
+    let defaults = vision::DecodeParams::default();
+    let max = p.max_detections.map_or(defaults.max_detections, |m| m as usize);
+    if !(1..=1000).contains(&max) {
+        return Err(ApiError::invalid_params(format!("max_detections {max} must be within 1..=1000")));
+    }
+    Ok(vision::DecodeParams {
+        confidence: unit("confidence", p.confidence, defaults.confidence)?,
+        iou: unit("nms_iou", p.nms_iou, defaults.iou)?,
+        max_detections: max,
+    })
+}
+
+/// The search summary of an update.
+pub fn search_summary(strategy: String, u: &engine::UpdateOutcome) -> SearchSummary {
+    SearchSummary {
+        strategy,
+        iterations: u.iterations as u32,
+        evaluations: u.evaluations as u32,
+        stop: u.stop.map(|s| match s {
+            StopReason::Converged => "converged".to_string(),
+            StopReason::IterationCap => "iteration_cap".to_string(),
+        }),
+        library_index: u.library_index.map(|i| i as u32),
+        trace: u
+            .trace
+            .iter()
+            .map(|r| SearchStep {
+                iteration: r.iteration as u32,
+                best_score: r.best_score,
+                mean_elite_score: r.mean_elite_score,
+                det: r.det,
+            })
+            .collect(),
+    }
+}
+
+/// A 64×64 gray template as PNG bytes.
+pub fn template_png(template: &kernels::image::GrayImage) -> Result<Vec<u8>, ApiError> {
+    let (w, h) = (template.width() as u32, template.height() as u32);
+    let img = image::GrayImage::from_raw(w, h, template.to_luma8())
+        .ok_or_else(|| ApiError::internal("template buffer size"))?;
+    let mut out = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
+        .map_err(|e| ApiError::internal(format!("PNG encoding: {e}")))?;
+    Ok(out)
+}
+
+/// PNG bytes as base64 text.
+pub fn base64_png(png: &[u8]) -> String {
+    use base64::Engine as _;
+    base64::engine::general_purpose::STANDARD.encode(png)
+}

@@ -1,0 +1,217 @@
+//! latentpick's detection server: the engine behind HTTP.
+//!
+//! - [`routes`]: `/v1/refine`, `/v1/template`, `/v1/match`, `/v1/detect`,
+//!   `/v1/template.png`, `/healthz`, `/readyz`, `/metrics`, `/openapi.json`.
+//! - [`input`]: body and query decoding with limits (pure; tested on its own).
+//! - [`workers`]: the bounded CPU pool; a full queue answers 503 at once.
+//! - [`state`]: the engine once loaded and warmed, API keys, metrics.
+//!
+//! The server keeps no per-cell state: a template travels as its latent.
+
+pub mod convert;
+pub mod error;
+pub mod input;
+pub mod metrics;
+pub mod routes;
+pub mod state;
+pub mod workers;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::Context;
+use axum::extract::DefaultBodyLimit;
+use axum::routing::{get, post};
+use axum::Router;
+use engine::Engine;
+use vision::{Models, SessionOptions};
+
+use crate::input::Limits;
+use crate::state::{ApiKeys, AppState};
+use crate::workers::WorkerPool;
+
+/// `latentpick serve` flags; each has a `LATENTPICK_*` environment fallback.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServeArgs {
+    /// HTTP listen address.
+    #[arg(long, env = "LATENTPICK_HTTP_ADDR", default_value = "0.0.0.0:8080")]
+    pub http_addr: SocketAddr,
+    /// Folder with manifest.json and the model files (default: the checkout's models/).
+    #[arg(long, env = "LATENTPICK_MODELS")]
+    pub models: Option<PathBuf>,
+    /// Worker threads running engine calls (default: one per core).
+    #[arg(long, env = "LATENTPICK_WORKERS")]
+    pub workers: Option<usize>,
+    /// Requests that may wait for a worker before new ones get 503.
+    #[arg(long, env = "LATENTPICK_QUEUE", default_value_t = 16)]
+    pub queue: usize,
+    /// ONNX Runtime threads per session (one session per worker and model).
+    #[arg(long, env = "LATENTPICK_INTRA_THREADS", default_value_t = 1)]
+    pub intra_threads: usize,
+    /// Largest request body, bytes.
+    #[arg(long, env = "LATENTPICK_MAX_BODY_BYTES", default_value_t = 16 << 20)]
+    pub max_body_bytes: usize,
+    /// Largest image side, pixels.
+    #[arg(long, env = "LATENTPICK_MAX_IMAGE_SIDE", default_value_t = 8192)]
+    pub max_image_side: u32,
+    /// Largest image area, pixels.
+    #[arg(long, env = "LATENTPICK_MAX_IMAGE_PIXELS", default_value_t = 40_000_000)]
+    pub max_image_pixels: u64,
+    /// File of API keys, `cell:token` per line; without it (and without LATENTPICK_API_KEYS) the API is open.
+    #[arg(long, env = "LATENTPICK_API_KEYS_FILE")]
+    pub api_keys_file: Option<PathBuf>,
+    /// Log format: text or json.
+    #[arg(long, env = "LATENTPICK_LOG_FORMAT", default_value = "text")]
+    pub log_format: String,
+}
+
+impl ServeArgs {
+    /// The request limits these flags set.
+    pub fn limits(&self) -> Limits {
+        Limits {
+            max_body_bytes: self.max_body_bytes,
+            max_side: self.max_image_side,
+            max_pixels: self.max_image_pixels,
+        }
+    }
+
+    /// API keys from the file, or from `LATENTPICK_API_KEYS` (`cell:token,cell:token`).
+    pub fn api_keys(&self) -> anyhow::Result<ApiKeys> {
+        let text = match &self.api_keys_file {
+            Some(path) => {
+                std::fs::read_to_string(path).with_context(|| format!("API keys file {}", path.display()))?
+            }
+            None => std::env::var("LATENTPICK_API_KEYS").unwrap_or_default(),
+        };
+        ApiKeys::parse(&text).map_err(|e| anyhow::anyhow!("API keys: {e}"))
+    }
+
+    /// Worker count: the flag, or one per core.
+    pub fn worker_count(&self) -> usize {
+        self.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from)).max(1)
+    }
+}
+
+/// The HTTP router over shared state.
+pub fn router(state: Arc<AppState>) -> Router {
+    let limit = state.limits.max_body_bytes;
+    Router::new()
+        .route("/v1/refine", post(routes::refine))
+        .route("/v1/template", post(routes::template))
+        .route("/v1/match", post(routes::match_latent))
+        .route("/v1/detect", post(routes::detect))
+        .route("/v1/template.png", get(routes::template_png))
+        .route("/healthz", get(routes::healthz))
+        .route("/readyz", get(routes::readyz))
+        .route("/metrics", get(routes::metrics))
+        .route("/openapi.json", get(routes::openapi))
+        .route_layer(axum::middleware::from_fn_with_state(Arc::clone(&state), routes::authenticate))
+        .route_layer(axum::middleware::from_fn_with_state(Arc::clone(&state), routes::observe))
+        .fallback(routes::not_found)
+        .layer(DefaultBodyLimit::max(limit.saturating_add(1)))
+        .with_state(state)
+}
+
+/// Runs every model once on a synthetic frame, so the first request pays no start-up cost.
+pub fn warm_up(engine: &Engine) -> Result<(), engine::EngineError> {
+    let (w, h) = (320usize, 240usize);
+    let frame: Vec<u8> =
+        (0..w * h).map(|i| if ((i % w) / 40 + (i / w) / 40) % 2 == 0 { 60 } else { 190 }).collect();
+    let view = vision::FrameView::gray(w, h, &frame)?;
+    let params =
+        engine::RefineParams { proposal_threshold: 0.0, max_proposals: 2, ..engine::RefineParams::default() };
+    engine.refine(&view, &params)?;
+    engine.update_template(&view, &engine::UpdateStrategy::Cem, &engine::UpdateParams::default())?;
+    Ok(())
+}
+
+/// Loads the models, warms them, and marks the state ready.
+pub fn load(state: &AppState, args: &ServeArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let dir = args.models.clone().unwrap_or_else(vision::models::default_models_dir);
+    let options = SessionOptions { sessions: args.worker_count(), intra_threads: args.intra_threads };
+    let models = Models::load(&dir, options).context("loading the models")?;
+    let versions = state::model_versions(&dir).context("reading model versions")?;
+    let engine = Arc::new(Engine::new(models));
+    warm_up(&engine).context("warming up the models")?;
+    tracing::info!(ms = started.elapsed().as_millis() as u64, models = %dir.display(), "models loaded and warmed");
+    state.install(engine, versions);
+    Ok(())
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! { _ = ctrl_c => {}, _ = terminate => {} }
+    tracing::info!("shutting down: finishing requests in flight");
+}
+
+/// Sets up logging in the requested format.
+pub fn init_logging(format: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter);
+    let _ = if format == "json" { builder.json().try_init() } else { builder.try_init() };
+}
+
+/// `latentpick serve`: binds, loads the models in the background (readiness
+/// turns on when they are warm), serves until SIGINT/SIGTERM, then finishes
+/// the requests in flight.
+pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    init_logging(&args.log_format);
+    let pool = WorkerPool::new(args.worker_count(), args.queue);
+    let state = AppState::new(pool, args.limits(), args.api_keys()?);
+    let listener = tokio::net::TcpListener::bind(args.http_addr)
+        .await
+        .with_context(|| format!("cannot listen on {}", args.http_addr))?;
+    tracing::info!(addr = %listener.local_addr()?, workers = args.worker_count(), queue = args.queue, "HTTP listening");
+    // Models load beside the listener: /healthz answers at once, /readyz once they are warm.
+    let (failed_tx, failed_rx) = tokio::sync::oneshot::channel::<anyhow::Error>();
+    {
+        let (state, args) = (Arc::clone(&state), args.clone());
+        tokio::task::spawn_blocking(move || {
+            if let Err(e) = load(&state, &args) {
+                tracing::error!("{e:#}");
+                let _ = failed_tx.send(e);
+            }
+        });
+    }
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<Option<anyhow::Error>>();
+    tokio::spawn(async move {
+        tokio::select! {
+            _ = shutdown_signal() => { let _ = stop_tx.send(None); }
+            Ok(e) = failed_rx => { let _ = stop_tx.send(Some(e)); }
+        }
+    });
+    let (error_tx, error_rx) = tokio::sync::oneshot::channel::<anyhow::Error>();
+    let stopping = async move {
+        if let Ok(Some(e)) = stop_rx.await {
+            let _ = error_tx.send(e);
+        }
+    };
+    axum::serve(listener, router(Arc::clone(&state)))
+        .with_graceful_shutdown(stopping)
+        .await
+        .context("HTTP server")?;
+    if let Ok(e) = error_rx.await {
+        state.pool.close();
+        return Err(e.context("the models could not be loaded"));
+    }
+    state.pool.close();
+    Ok(())
+}
