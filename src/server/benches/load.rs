@@ -1,0 +1,162 @@
+//! Load benchmark: 1, 4 and 16 concurrent clients posting simulator frames
+//! to `/v1/refine` over loopback sockets, against the real server started in
+//! this process.
+//!
+//! `cargo bench -p server --bench load` — prints, per level: throughput,
+//! p50/p99 latency, the share of 503s, the share of time spent outside the
+//! engine (HTTP, body and image decoding), and the process RSS before and
+//! after. Settings from the environment: `LOAD_SECONDS` per level (10),
+//! `LOAD_STRATEGY` (cem_warm), `LOAD_WORKERS` (cores), `LOAD_QUEUE` (16).
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use server::input::Limits;
+use server::state::{model_versions, ApiKeys, AppState};
+use server::workers::WorkerPool;
+use sim::render::render;
+use sim::scene::{Preset, Scene, SceneConfig};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use vision::models::default_models_dir;
+use vision::{Models, SessionOptions};
+
+fn env<T: std::str::FromStr>(key: &str, default: T) -> T {
+    std::env::var(key).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+fn rss_mib() -> f64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let kib = status
+        .lines()
+        .find(|l| l.starts_with("VmRSS:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|v| v.parse::<f64>().ok())
+        .unwrap_or(0.0);
+    kib / 1024.0
+}
+
+struct Sample {
+    status: u16,
+    latency: Duration,
+    /// Server-side engine time (compute) plus queue wait, from the JSON timings.
+    engine_ms: f64,
+}
+
+async fn one_request(addr: SocketAddr, path: &str, body: &[u8]) -> Sample {
+    let started = Instant::now();
+    let mut reply = Vec::new();
+    if let Ok(mut stream) = tokio::net::TcpStream::connect(addr).await {
+        let head = format!(
+            "POST {path} HTTP/1.1\r\nHost: bench\r\nContent-Type: image/png\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
+            body.len()
+        );
+        let _ = stream.write_all(head.as_bytes()).await;
+        let _ = stream.write_all(body).await;
+        let _ = stream.read_to_end(&mut reply).await;
+    }
+    let latency = started.elapsed();
+    let text = String::from_utf8_lossy(&reply);
+    let status = text.split_whitespace().nth(1).and_then(|s| s.parse().ok()).unwrap_or(0);
+    let engine_ms = text
+        .split("\r\n\r\n")
+        .nth(1)
+        .and_then(|b| serde_json::from_str::<serde_json::Value>(b).ok())
+        .map_or(0.0, |v| {
+            v["timings"]["compute_ms"].as_f64().unwrap_or(0.0)
+                + v["timings"]["queue_ms"].as_f64().unwrap_or(0.0)
+        });
+    Sample { status, latency, engine_ms }
+}
+
+fn percentile(sorted: &[Duration], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[i].as_secs_f64() * 1e3
+}
+
+fn main() -> anyhow::Result<()> {
+    let seconds: u64 = env("LOAD_SECONDS", 10);
+    let strategy: String = env("LOAD_STRATEGY", "cem_warm".to_string());
+    let workers: usize = env("LOAD_WORKERS", std::thread::available_parallelism().map_or(1, usize::from));
+    let queue: usize = env("LOAD_QUEUE", 16);
+    let frames: Vec<Vec<u8>> = (0..8)
+        .map(|seed| {
+            let r = render(&Scene::generate(SceneConfig::new(Preset::Poses, 500 + seed)));
+            let rgb = image::RgbImage::from_raw(r.width as u32, r.height as u32, r.rgb).expect("frame");
+            let mut png = Vec::new();
+            rgb.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).expect("png");
+            png
+        })
+        .collect();
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let rss_start = rss_mib();
+    let state = AppState::new(WorkerPool::new(workers, queue), Limits::default(), ApiKeys::default());
+    let models = Models::load(&default_models_dir(), SessionOptions { sessions: workers, intra_threads: 1 })?;
+    let engine = Arc::new(engine::Engine::new(models));
+    server::warm_up(&engine)?;
+    state.install(engine, model_versions(&default_models_dir())?);
+    println!(
+        "server: {workers} workers, queue {queue}, 1 ONNX Runtime thread per session; /v1/refine?strategy={strategy}; \
+         {} frames of 640x480 PNG ({} KiB each); {seconds} s per level",
+        frames.len(),
+        frames[0].len() / 1024
+    );
+    println!("RSS: {rss_start:.0} MiB before loading, {:.0} MiB loaded and warmed", rss_mib());
+    println!(
+        "\n| clients | requests | throughput | p50 | p99 | 503 share | outside the engine | RSS after |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+        let addr = listener.local_addr()?;
+        tokio::spawn(async move { axum::serve(listener, server::router(state)).await });
+        let path = format!("/v1/refine?strategy={strategy}");
+        let frames = Arc::new(frames);
+        for clients in [1usize, 4, 16] {
+            let until = Instant::now() + Duration::from_secs(seconds);
+            let tasks: Vec<_> = (0..clients)
+                .map(|c| {
+                    let (frames, path) = (Arc::clone(&frames), path.clone());
+                    tokio::spawn(async move {
+                        let mut samples = Vec::new();
+                        let mut k = c;
+                        while Instant::now() < until {
+                            let s = one_request(addr, &path, &frames[k % frames.len()]).await;
+                            if s.status == 503 {
+                                tokio::time::sleep(Duration::from_millis(50)).await;
+                            }
+                            samples.push(s);
+                            k += 1;
+                        }
+                        samples
+                    })
+                })
+                .collect();
+            let mut samples = Vec::new();
+            for t in tasks {
+                samples.extend(t.await.unwrap_or_default());
+            }
+            let ok: Vec<&Sample> = samples.iter().filter(|s| s.status == 200).collect();
+            let shed = samples.iter().filter(|s| s.status == 503).count();
+            let mut latencies: Vec<Duration> = ok.iter().map(|s| s.latency).collect();
+            latencies.sort();
+            let total_ms: f64 = ok.iter().map(|s| s.latency.as_secs_f64() * 1e3).sum();
+            let engine_ms: f64 = ok.iter().map(|s| s.engine_ms).sum();
+            println!(
+                "| {clients} | {} | {:.2} req/s | {:.0} ms | {:.0} ms | {:.1} % | {:.1} % | {:.0} MiB |",
+                samples.len(),
+                ok.len() as f64 / seconds as f64,
+                percentile(&latencies, 0.5),
+                percentile(&latencies, 0.99),
+                100.0 * shed as f64 / samples.len().max(1) as f64,
+                100.0 * (total_ms - engine_ms).max(0.0) / total_ms.max(1e-9),
+                rss_mib()
+            );
+        }
+        anyhow::Ok(())
+    })?;
+    Ok(())
+}
