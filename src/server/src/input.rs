@@ -283,6 +283,18 @@ pub async fn decode_request<P: DeserializeOwned + Serialize + Default>(
     body: bytes::Bytes,
     limits: &Limits,
 ) -> Result<(OwnedFrame, P), ApiError> {
+    decode_request_with(content_type, query, Map::new(), body, limits).await
+}
+
+/// [`decode_request`] with parameters given beside the query (the gRPC front's `params_json`);
+/// they win over the query, and a multipart `params` part wins over both.
+pub async fn decode_request_with<P: DeserializeOwned + Serialize + Default>(
+    content_type: Option<&str>,
+    query: Option<&str>,
+    extra: Map<String, Value>,
+    body: bytes::Bytes,
+    limits: &Limits,
+) -> Result<(OwnedFrame, P), ApiError> {
     if body.len() > limits.max_body_bytes {
         return Err(ApiError::too_large(
             "payload_too_large",
@@ -290,6 +302,7 @@ pub async fn decode_request<P: DeserializeOwned + Serialize + Default>(
         ));
     }
     let mut params = query_object(query)?;
+    params.extend(extra);
     let content_type = content_type.ok_or_else(|| {
         ApiError::new(StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type", "no Content-Type header")
     })?;

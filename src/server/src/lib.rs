@@ -5,11 +5,13 @@
 //! - [`input`]: body and query decoding with limits (pure; tested on its own).
 //! - [`workers`]: the bounded CPU pool; a full queue answers 503 at once.
 //! - [`state`]: the engine once loaded and warmed, API keys, metrics.
+//! - [`grpc`]: the same operations over gRPC (tonic), from `api/latentpick.proto`.
 //!
 //! The server keeps no per-cell state: a template travels as its latent.
 
 pub mod convert;
 pub mod error;
+pub mod grpc;
 pub mod input;
 pub mod metrics;
 pub mod routes;
@@ -38,6 +40,9 @@ pub struct ServeArgs {
     /// HTTP listen address.
     #[arg(long, env = "LATENTPICK_HTTP_ADDR", default_value = "0.0.0.0:8080")]
     pub http_addr: SocketAddr,
+    /// gRPC listen address.
+    #[arg(long, env = "LATENTPICK_GRPC_ADDR", default_value = "0.0.0.0:50051")]
+    pub grpc_addr: SocketAddr,
     /// Folder with manifest.json and the model files (default: the checkout's models/).
     #[arg(long, env = "LATENTPICK_MODELS")]
     pub models: Option<PathBuf>,
@@ -169,9 +174,9 @@ pub fn init_logging(format: &str) {
     let _ = if format == "json" { builder.json().try_init() } else { builder.try_init() };
 }
 
-/// `latentpick serve`: binds, loads the models in the background (readiness
-/// turns on when they are warm), serves until SIGINT/SIGTERM, then finishes
-/// the requests in flight.
+/// `latentpick serve`: binds HTTP and gRPC, loads the models in the
+/// background (readiness turns on when they are warm), serves until
+/// SIGINT/SIGTERM, then finishes the requests in flight.
 pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     init_logging(&args.log_format);
     let pool = WorkerPool::new(args.worker_count(), args.queue);
@@ -179,39 +184,50 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     let listener = tokio::net::TcpListener::bind(args.http_addr)
         .await
         .with_context(|| format!("cannot listen on {}", args.http_addr))?;
-    tracing::info!(addr = %listener.local_addr()?, workers = args.worker_count(), queue = args.queue, "HTTP listening");
-    // Models load beside the listener: /healthz answers at once, /readyz once they are warm.
-    let (failed_tx, failed_rx) = tokio::sync::oneshot::channel::<anyhow::Error>();
+    let grpc_listener = tokio::net::TcpListener::bind(args.grpc_addr)
+        .await
+        .with_context(|| format!("cannot listen on {}", args.grpc_addr))?;
+    tracing::info!(
+        http = %listener.local_addr()?, grpc = %grpc_listener.local_addr()?,
+        workers = args.worker_count(), queue = args.queue, "listening"
+    );
+    // Models load beside the listeners: /healthz answers at once, /readyz once they are warm.
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let load_error = Arc::new(std::sync::Mutex::new(None::<anyhow::Error>));
     {
-        let (state, args) = (Arc::clone(&state), args.clone());
+        let (state, args, stop_tx, load_error) =
+            (Arc::clone(&state), args.clone(), stop_tx.clone(), Arc::clone(&load_error));
         tokio::task::spawn_blocking(move || {
             if let Err(e) = load(&state, &args) {
                 tracing::error!("{e:#}");
-                let _ = failed_tx.send(e);
+                if let Ok(mut slot) = load_error.lock() {
+                    *slot = Some(e);
+                }
+                let _ = stop_tx.send(true);
             }
         });
     }
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<Option<anyhow::Error>>();
     tokio::spawn(async move {
-        tokio::select! {
-            _ = shutdown_signal() => { let _ = stop_tx.send(None); }
-            Ok(e) = failed_rx => { let _ = stop_tx.send(Some(e)); }
-        }
+        shutdown_signal().await;
+        let _ = stop_tx.send(true);
     });
-    let (error_tx, error_rx) = tokio::sync::oneshot::channel::<anyhow::Error>();
-    let stopping = async move {
-        if let Ok(Some(e)) = stop_rx.await {
-            let _ = error_tx.send(e);
-        }
+    let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
+        let _ = rx.wait_for(|stop| *stop).await;
     };
-    axum::serve(listener, router(Arc::clone(&state)))
-        .with_graceful_shutdown(stopping)
-        .await
-        .context("HTTP server")?;
-    if let Ok(e) = error_rx.await {
-        state.pool.close();
+    let http =
+        axum::serve(listener, router(Arc::clone(&state))).with_graceful_shutdown(stopped(stop_rx.clone()));
+    let grpc = tonic::transport::Server::builder()
+        .add_service(grpc::Service::server(Arc::clone(&state)))
+        .serve_with_incoming_shutdown(
+            tokio_stream::wrappers::TcpListenerStream::new(grpc_listener),
+            stopped(stop_rx),
+        );
+    let (http, grpc) = tokio::join!(http, grpc);
+    state.pool.close();
+    http.context("HTTP server")?;
+    grpc.context("gRPC server")?;
+    if let Some(e) = load_error.lock().ok().and_then(|mut slot| slot.take()) {
         return Err(e.context("the models could not be loaded"));
     }
-    state.pool.close();
     Ok(())
 }

@@ -20,7 +20,7 @@ use utoipa::OpenApi;
 
 use crate::convert::{self, ms, offset_box, wire_peak, wire_timings};
 use crate::error::ApiError;
-use crate::input::{decode_request, OwnedFrame};
+use crate::input::OwnedFrame;
 use crate::state::AppState;
 use crate::workers::Refusal;
 
@@ -75,25 +75,51 @@ async fn read_body(state: &AppState, headers: &HeaderMap, body: Body) -> Result<
     axum::body::to_bytes(body, limit).await.map_err(|_| too_large())
 }
 
+/// The raw parts of a frame request, from either front.
+pub struct FrameInput {
+    /// The media type of the body.
+    pub content_type: Option<String>,
+    /// The query string (HTTP only).
+    pub query: Option<String>,
+    /// Parameters given outside the query (gRPC's `params_json`).
+    pub extra: serde_json::Map<String, serde_json::Value>,
+    /// The body.
+    pub body: bytes::Bytes,
+}
+
 async fn decode<P>(
     state: &AppState,
-    headers: &HeaderMap,
-    query: Option<String>,
-    body: Body,
+    input: FrameInput,
     roi: impl Fn(&P) -> Option<[f32; 4]>,
 ) -> Result<Decoded<P>, ApiError>
 where
     P: DeserializeOwned + Serialize + Default,
 {
     let started = Instant::now();
-    let bytes = read_body(state, headers, body).await?;
-    let content_type = headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok());
-    let (frame, params) = decode_request::<P>(content_type, query.as_deref(), bytes, &state.limits).await?;
+    let (frame, params) = crate::input::decode_request_with::<P>(
+        input.content_type.as_deref(),
+        input.query.as_deref(),
+        input.extra,
+        input.body,
+        &state.limits,
+    )
+    .await?;
     let (frame, offset) = match roi(&params) {
         Some(r) => frame.crop(r)?,
         None => (frame, (0.0, 0.0)),
     };
     Ok(Decoded { frame, offset, params, decode_image: started.elapsed() })
+}
+
+async fn http_input(
+    state: &AppState,
+    headers: &HeaderMap,
+    query: Option<String>,
+    body: Body,
+) -> Result<FrameInput, ApiError> {
+    let body = read_body(state, headers, body).await?;
+    let content_type = headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).map(str::to_string);
+    Ok(FrameInput { content_type, query, extra: serde_json::Map::new(), body })
 }
 
 /// Runs an engine call on the worker pool, recording queue and compute time.
@@ -154,15 +180,23 @@ pub async fn refine(
     RawQuery(query): RawQuery,
     body: Body,
 ) -> Result<Response, ApiError> {
+    let input = http_input(&state, &headers, query, body).await?;
+    let response = refine_core(&state, input).await?;
+    let timings = response.timings;
+    Ok(answer(response, &timings))
+}
+
+/// The work of `refine`, shared by the HTTP and gRPC fronts.
+pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<RefineResponse, ApiError> {
     let started = Instant::now();
-    let (engine, models) = engine_of(&state)?;
-    let d = decode::<api::RefineParams>(&state, &headers, query, body, |p| p.frame.roi).await?;
+    let (engine, models) = engine_of(state)?;
+    let d = decode::<api::RefineParams>(state, input, |p| p.frame.roi).await?;
     let params = convert::refine_params(&d.params)?;
     let with_templates = d.params.return_templates.unwrap_or(false);
     let (frame, offset) = (d.frame, d.offset);
     let image = size(&frame);
     let ((outcome, templates), queued) =
-        on_worker(&state, "/v1/refine", d.params.frame.deadline_ms, move || {
+        on_worker(state, "/v1/refine", d.params.frame.deadline_ms, move || {
             let outcome = engine.refine(&frame.view()?, &params)?;
             let mut templates = Vec::new();
             if with_templates {
@@ -197,7 +231,7 @@ pub async fn refine(
         })
         .collect();
     let timings = finish(wire_timings(&outcome.timings), started, queued, d.decode_image);
-    Ok(answer(RefineResponse { image, detections, timings, models }, &timings))
+    Ok(RefineResponse { image, detections, timings, models })
 }
 
 /// Template update on the frame (paper §3.5).
@@ -212,14 +246,22 @@ pub async fn template(
     RawQuery(query): RawQuery,
     body: Body,
 ) -> Result<Response, ApiError> {
+    let input = http_input(&state, &headers, query, body).await?;
+    let response = template_core(&state, input).await?;
+    let timings = response.timings;
+    Ok(answer(response, &timings))
+}
+
+/// The work of `template`, shared by the HTTP and gRPC fronts.
+pub async fn template_core(state: &Arc<AppState>, input: FrameInput) -> Result<TemplateResponse, ApiError> {
     let started = Instant::now();
-    let (engine, models) = engine_of(&state)?;
-    let d = decode::<api::TemplateParams>(&state, &headers, query, body, |p| p.frame.roi).await?;
+    let (engine, models) = engine_of(state)?;
+    let d = decode::<api::TemplateParams>(state, input, |p| p.frame.roi).await?;
     let (strategy, params, name) = convert::update_params(&d.params)?;
     let with_png = d.params.return_template.unwrap_or(false);
     let (frame, offset) = (d.frame, d.offset);
     let image = size(&frame);
-    let ((update, png), queued) = on_worker(&state, "/v1/template", d.params.frame.deadline_ms, move || {
+    let ((update, png), queued) = on_worker(state, "/v1/template", d.params.frame.deadline_ms, move || {
         let update = engine.update_template(&frame.view()?, &strategy, &params)?;
         let png = if with_png {
             Some(convert::base64_png(&convert::template_png(&update.template)?))
@@ -240,7 +282,7 @@ pub async fn template(
         timings,
         models,
     };
-    Ok(answer(response, &timings))
+    Ok(response)
 }
 
 /// Full-frame matching of a given latent (paper §4.1).
@@ -255,13 +297,21 @@ pub async fn match_latent(
     RawQuery(query): RawQuery,
     body: Body,
 ) -> Result<Response, ApiError> {
+    let input = http_input(&state, &headers, query, body).await?;
+    let response = match_core(&state, input).await?;
+    let timings = response.timings;
+    Ok(answer(response, &timings))
+}
+
+/// The work of `match_latent`, shared by the HTTP and gRPC fronts.
+pub async fn match_core(state: &Arc<AppState>, input: FrameInput) -> Result<MatchResponse, ApiError> {
     let started = Instant::now();
-    let (engine, models) = engine_of(&state)?;
-    let d = decode::<api::MatchParams>(&state, &headers, query, body, |p| p.frame.roi).await?;
+    let (engine, models) = engine_of(state)?;
+    let d = decode::<api::MatchParams>(state, input, |p| p.frame.roi).await?;
     let (latent, params) = convert::match_params(&d.params)?;
     let (frame, offset) = (d.frame, d.offset);
     let image = size(&frame);
-    let (outcome, queued) = on_worker(&state, "/v1/match", d.params.frame.deadline_ms, move || {
+    let (outcome, queued) = on_worker(state, "/v1/match", d.params.frame.deadline_ms, move || {
         Ok(engine.match_template(&frame.view()?, &TemplateSpec::Latent(latent), &params)?)
     })
     .await?;
@@ -273,7 +323,7 @@ pub async fn match_latent(
         timings,
         models,
     };
-    Ok(answer(response, &timings))
+    Ok(response)
 }
 
 /// YOLO alone.
@@ -288,13 +338,21 @@ pub async fn detect(
     RawQuery(query): RawQuery,
     body: Body,
 ) -> Result<Response, ApiError> {
+    let input = http_input(&state, &headers, query, body).await?;
+    let response = detect_core(&state, input).await?;
+    let timings = response.timings;
+    Ok(answer(response, &timings))
+}
+
+/// The work of `detect`, shared by the HTTP and gRPC fronts.
+pub async fn detect_core(state: &Arc<AppState>, input: FrameInput) -> Result<DetectResponse, ApiError> {
     let started = Instant::now();
-    let (engine, models) = engine_of(&state)?;
-    let d = decode::<api::DetectParams>(&state, &headers, query, body, |p| p.frame.roi).await?;
+    let (engine, models) = engine_of(state)?;
+    let d = decode::<api::DetectParams>(state, input, |p| p.frame.roi).await?;
     let params = convert::detect_params(&d.params)?;
     let (frame, offset) = (d.frame, d.offset);
     let image = size(&frame);
-    let ((boxes, spent), queued) = on_worker(&state, "/v1/detect", d.params.frame.deadline_ms, move || {
+    let ((boxes, spent), queued) = on_worker(state, "/v1/detect", d.params.frame.deadline_ms, move || {
         let t = Instant::now();
         let boxes =
             engine.models().detector.detect(&frame.view()?, &params).map_err(engine::EngineError::from)?;
@@ -307,7 +365,7 @@ pub async fn detect(
         .iter()
         .map(|b| DetectedBox { bbox: offset_box(&b.bbox, offset), confidence: b.score })
         .collect();
-    Ok(answer(DetectResponse { image, detections, timings, models }, &timings))
+    Ok(DetectResponse { image, detections, timings, models })
 }
 
 /// Query of `GET /v1/template.png`.
@@ -330,13 +388,21 @@ pub async fn template_png(
     let params: api::MatchParams =
         serde_json::from_value(object).map_err(|e| ApiError::invalid_params(e.to_string()))?;
     let latent = params.latent.ok_or_else(|| ApiError::invalid_params("give z=a,b,c,d"))?;
-    let (png, _) = on_worker(&state, "/v1/template.png", None, move || {
+    drop(engine);
+    let png = render_core(&state, latent).await?;
+    Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
+}
+
+/// A latent decoded and encoded as PNG, on a worker.
+pub async fn render_core(state: &Arc<AppState>, latent: engine::Latent) -> Result<Vec<u8>, ApiError> {
+    let (engine, _) = engine_of(state)?;
+    let (png, _) = on_worker(state, "/v1/template.png", None, move || {
         let mut t = engine::Timings::default();
         let pixels = engine.template_pixels(&TemplateSpec::Latent(latent), &mut t)?;
         convert::template_png(&pixels)
     })
     .await?;
-    Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
+    Ok(png)
 }
 
 /// Alive: the process answers.
