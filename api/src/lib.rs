@@ -114,6 +114,9 @@ pub struct FrameParams {
     pub roi: Option<BoxXyxy>,
     /// Give up with 504 if the work has not started within this many milliseconds.
     pub deadline_ms: Option<u64>,
+    /// With `deadline_ms`: once the deadline passes mid-search, stop and answer
+    /// with the best so far (`partial: true`) instead of running to the end.
+    pub best_so_far: Option<bool>,
     /// Frame pixels per template pixel (1 for the training scale, 3 for 1920-wide frames of the same workspace).
     pub scale: Option<f32>,
     /// Seed of the search (0).
@@ -179,6 +182,8 @@ pub struct RefineResponse {
     pub image: ImageSize,
     /// Every proposal, best YOLO confidence first.
     pub detections: Vec<RefinedDetection>,
+    /// Whether the deadline cut the searches short (`best_so_far`).
+    pub partial: bool,
     /// Where the time went.
     pub timings: Timings,
     /// Which models answered.
@@ -269,6 +274,8 @@ pub struct TemplateResponse {
     pub search: SearchSummary,
     /// The template, PNG, base64 (when asked for).
     pub template_png: Option<String>,
+    /// Whether the deadline cut the search short (`best_so_far`).
+    pub partial: bool,
     /// Where the time went.
     pub timings: Timings,
     /// Which models answered.

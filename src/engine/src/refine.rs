@@ -74,6 +74,9 @@ pub struct RefineParams {
     pub warm: WarmStart,
     /// Seed; proposal `i` uses `seed + i`.
     pub seed: u64,
+    /// Stop the CEM searches between steps once this instant passes and
+    /// answer with the best so far (the current means), flagged `partial`.
+    pub deadline: Option<std::time::Instant>,
 }
 
 impl Default for RefineParams {
@@ -90,6 +93,7 @@ impl Default for RefineParams {
             cem: CemParams::default(),
             warm: WarmStart::default(),
             seed: 0,
+            deadline: None,
         }
     }
 }
@@ -149,6 +153,8 @@ pub struct RefineOutcome {
     pub detections: Vec<RefinedDetection>,
     /// Decoder calls made (all proposals share each CEM step's call).
     pub decoder_calls: usize,
+    /// Whether the deadline cut the searches short (the scores are the best so far).
+    pub partial: bool,
     /// Where the time went.
     pub timings: Timings,
 }
@@ -203,6 +209,7 @@ impl Engine {
             return Err(EngineError::Input(format!("proposal {bad:?} has a non-finite value")));
         }
         let boxes: Vec<BBox> = proposals.iter().map(|d| d.bbox).collect();
+        let mut partial = false;
         let (scores, latents, iterations, decoder_calls) = match params.strategy {
             RefineStrategy::None => {
                 (vec![None; boxes.len()], vec![None; boxes.len()], vec![0; boxes.len()], 0)
@@ -210,7 +217,7 @@ impl Engine {
             strategy => {
                 let gray = to_gray(frame)?;
                 let windows = timings.time(timing::matching, || self.windows(&gray, &boxes, params))?;
-                self.score_windows(&windows, strategy, params, &mut timings)?
+                self.score_windows(&windows, strategy, params, &mut timings, &mut partial)?
             }
         };
         let detections = proposals
@@ -230,7 +237,7 @@ impl Engine {
             })
             .collect();
         timings.total = start.elapsed();
-        Ok(RefineOutcome { detections, decoder_calls, timings })
+        Ok(RefineOutcome { detections, decoder_calls, partial, timings })
     }
 
     /// Windows centred on each box, at template scale.
@@ -266,6 +273,7 @@ impl Engine {
         strategy: RefineStrategy,
         params: &RefineParams,
         timings: &mut Timings,
+        partial: &mut bool,
     ) -> Result<(Vec<Option<f32>>, Vec<Option<Latent>>, Vec<usize>, usize), EngineError> {
         let n = windows.len();
         if n == 0 {
@@ -304,8 +312,9 @@ impl Engine {
                 } else {
                     (params.cem, vec![None; n])
                 };
-                let (means, steps, calls) =
-                    self.lockstep_cem(windows, cem_params, starts, params.seed, timings)?;
+                let (means, steps, calls, cut) =
+                    self.lockstep_cem(windows, cem_params, starts, params.seed, params.deadline, timings)?;
+                *partial = cut;
                 decoder_calls += calls;
                 (means, steps)
             }
@@ -325,15 +334,17 @@ impl Engine {
 
     /// Runs one CEM search per window, all stepping together: each step's
     /// samples of every unfinished search go to the decoder in one call.
-    /// Returns the final means, the steps of each search and the decoder calls.
+    /// Returns the final means, the steps of each search, the decoder calls,
+    /// and whether the deadline stopped them early.
     fn lockstep_cem(
         &self,
         windows: &[Window],
         params: CemParams,
         starts: Vec<Option<Gaussian>>,
         seed: u64,
+        deadline: Option<Instant>,
         timings: &mut Timings,
-    ) -> Result<(Vec<Latent>, Vec<usize>, usize), EngineError> {
+    ) -> Result<(Vec<Latent>, Vec<usize>, usize, bool), EngineError> {
         let cem = Cem::new(params).map_err(|e| EngineError::Input(e.to_string()))?;
         let mut states: Vec<CemState> =
             starts.into_iter().map(|s| cem.init::<EngineError>(s)).collect::<Result<_, _>>()?;
@@ -342,7 +353,12 @@ impl Engine {
         let mut active: Vec<usize> = (0..windows.len()).collect();
         let mut calls = 0;
         let k = params.samples;
+        let mut cut = false;
         while !active.is_empty() {
+            if deadline.is_some_and(|d| Instant::now() >= d) {
+                cut = true;
+                break;
+            }
             let points: Vec<Vec<f64>> = active.iter().map(|&i| cem.ask(&states[i], &mut rngs[i])).collect();
             let latents: Vec<Latent> = points.iter().flat_map(|p| to_latents(p)).collect();
             let templates = timings.time(timing::decode, || self.models().decoder.decode(&latents))?;
@@ -359,6 +375,6 @@ impl Engine {
         }
         let means = states.iter().map(|s| to_latent(s.distribution.mean())).collect();
         let steps = states.iter().map(|s| s.iteration).collect();
-        Ok((means, steps, calls))
+        Ok((means, steps, calls, cut))
     }
 }

@@ -55,6 +55,9 @@ pub struct UpdateParams {
     pub scale: f32,
     /// Seed of the search's random numbers.
     pub seed: u64,
+    /// Stop CEM between steps once this instant passes and answer with the
+    /// best so far (the current mean), flagged `partial`.
+    pub deadline: Option<std::time::Instant>,
 }
 
 impl Default for UpdateParams {
@@ -65,6 +68,7 @@ impl Default for UpdateParams {
             threshold: MATCH_THRESHOLD,
             scale: 1.0,
             seed: 0,
+            deadline: None,
         }
     }
 }
@@ -86,10 +90,12 @@ pub struct UpdateOutcome {
     pub trace: Vec<IterationRecord>,
     /// CEM steps taken (0 for linear search).
     pub iterations: usize,
-    /// Why the search stopped (`None` for linear search).
+    /// Why the search stopped (`None` for linear search, or when the deadline cut it).
     pub stop: Option<StopReason>,
     /// Templates scored.
     pub evaluations: usize,
+    /// Whether the deadline cut the search short.
+    pub partial: bool,
     /// Where the time went.
     pub timings: Timings,
 }
@@ -122,12 +128,12 @@ impl Engine {
         let prepared = PreparedFrame::new(frame, params.scale, &mut timings)?;
         let mut outcome = match strategy {
             UpdateStrategy::Cem => {
-                self.update_by_cem(&prepared, params.cem, None, params.seed, &mut timings)?
+                self.update_by_cem(&prepared, params.cem, None, params.seed, params.deadline, &mut timings)?
             }
             UpdateStrategy::CemWarm { previous } => {
                 let begin = self.warm_start(&prepared, previous, params.warm, &mut timings)?;
                 let cem = CemParams { samples: params.warm.samples, ..params.cem };
-                self.update_by_cem(&prepared, cem, Some(begin), params.seed, &mut timings)?
+                self.update_by_cem(&prepared, cem, Some(begin), params.seed, params.deadline, &mut timings)?
             }
             UpdateStrategy::Linear(n) => self.update_by_library(&prepared, *n, &mut timings)?,
         };
@@ -174,6 +180,7 @@ impl Engine {
         params: CemParams,
         begin: Option<Gaussian>,
         seed: u64,
+        deadline: Option<std::time::Instant>,
         timings: &mut Timings,
     ) -> Result<UpdateOutcome, EngineError> {
         if params.dim != LATENT_DIM {
@@ -184,14 +191,31 @@ impl Engine {
         }
         let cem = Cem::new(params).map_err(|e| EngineError::Input(e.to_string()))?;
         let decoder = &self.models().decoder;
-        let outcome = cem.run_seeded(begin, seed, |samples| -> Result<Vec<f64>, EngineError> {
+        let mut objective = |samples: kernels::cem::Samples<'_>| -> Result<Vec<f64>, EngineError> {
             let latents = to_latents(samples.as_flat());
             let templates = timings.time(timing::decode, || decoder.decode(&latents))?;
             let batch = templates.batch()?;
             let best = timings.time(timing::matching, || prepared.context.best_batch(&batch.views()))?;
             Ok(best.iter().map(|b| f64::from(b.score)).collect())
-        })?;
-        let latent = to_latent(&outcome.mean);
+        };
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+        let mut state = cem.init::<EngineError>(begin)?;
+        let mut trace = Vec::new();
+        let mut partial = false;
+        let stop = loop {
+            if deadline.is_some_and(|d| std::time::Instant::now() >= d) {
+                partial = true;
+                break None;
+            }
+            trace.push(cem.step(&mut state, &mut rng, &mut objective)?);
+            if let Some(reason) = cem.stop_reason(&state) {
+                break Some(reason);
+            }
+        };
+        let evaluations = trace.len() * params.samples;
+        let outcome = (state.distribution.mean().to_vec(), trace, stop, evaluations);
+        let (mean, trace, stop, evaluations) = outcome;
+        let latent = to_latent(&mean);
         let template = self.template_pixels(&TemplateSpec::Latent(latent), timings)?;
         Ok(UpdateOutcome {
             latent,
@@ -199,10 +223,11 @@ impl Engine {
             template,
             best_score: f32::NAN,
             detections: Vec::new(),
-            trace: outcome.trace,
-            iterations: outcome.iterations,
-            stop: Some(outcome.stop),
-            evaluations: outcome.evaluations,
+            iterations: trace.len(),
+            trace,
+            stop,
+            evaluations,
+            partial,
             timings: Timings::default(),
         })
     }
@@ -235,6 +260,7 @@ impl Engine {
             iterations: 0,
             stop: None,
             evaluations: n,
+            partial: false,
             timings: Timings::default(),
         })
     }

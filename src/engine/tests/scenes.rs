@@ -394,3 +394,23 @@ fn windows_at_template_scale_fit_the_vae_better_than_resized_boxes() {
     assert!(template_scale > 0.9, "template-scale windows score {template_scale}");
     assert!(template_scale > boxed + 0.2, "template scale {template_scale} vs resized boxes {boxed}");
 }
+
+#[test]
+fn a_passed_deadline_answers_with_the_best_so_far_flagged_partial() {
+    let shot = shot(Preset::Poses, 4);
+    let past = Some(std::time::Instant::now());
+    let params = RefineParams { strategy: RefineStrategy::Cem, deadline: past, ..RefineParams::default() };
+    let cut = ENGINE.refine(&shot.view(), &params).expect("refine");
+    assert!(cut.partial);
+    assert!(cut.detections.iter().all(|d| d.iterations == 0 && d.match_score.is_some()));
+    let full = ENGINE.refine(&shot.view(), &RefineParams { deadline: None, ..params }).expect("refine");
+    assert!(!full.partial && full.detections.iter().all(|d| d.iterations >= 1));
+    let update = ENGINE
+        .update_template(
+            &shot.view(),
+            &UpdateStrategy::Cem,
+            &UpdateParams { deadline: past, ..UpdateParams::default() },
+        )
+        .expect("update");
+    assert!(update.partial && update.iterations == 0 && update.stop.is_none());
+}

@@ -141,6 +141,7 @@ pub fn update_params(p: &api::TemplateParams) -> Result<(UpdateStrategy, UpdateP
         threshold,
         scale: p.frame.scale.unwrap_or(1.0),
         seed: p.frame.seed.unwrap_or(0),
+        deadline: None,
     };
     Ok((strategy, params, name))
 }

@@ -171,6 +171,7 @@ impl Latentpick for Service {
                     .collect(),
                 timings: Some(timings(&r.timings)),
                 models: Some(models(&r.models)),
+                partial: r.partial,
             })
         })
         .await
@@ -208,6 +209,7 @@ impl Latentpick for Service {
                 template_png: png_bytes(t.template_png.as_ref()),
                 timings: Some(timings(&t.timings)),
                 models: Some(models(&t.models)),
+                partial: t.partial,
             })
         })
         .await

@@ -143,6 +143,14 @@ async fn on_worker<T: Send + 'static>(
     }
 }
 
+/// The instant a best-so-far search must stop, when the request asks for one.
+fn best_so_far_deadline(frame: &api::FrameParams, started: Instant) -> Option<Instant> {
+    match (frame.best_so_far, frame.deadline_ms) {
+        (Some(true), Some(ms)) => Some(started + Duration::from_millis(ms)),
+        _ => None,
+    }
+}
+
 fn size(frame: &OwnedFrame) -> ImageSize {
     ImageSize { width: frame.width as u32, height: frame.height as u32 }
 }
@@ -191,7 +199,8 @@ pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<Ref
     let started = Instant::now();
     let (engine, models) = engine_of(state)?;
     let d = decode::<api::RefineParams>(state, input, |p| p.frame.roi).await?;
-    let params = convert::refine_params(&d.params)?;
+    let mut params = convert::refine_params(&d.params)?;
+    params.deadline = best_so_far_deadline(&d.params.frame, started);
     let with_templates = d.params.return_templates.unwrap_or(false);
     let (frame, offset) = (d.frame, d.offset);
     let image = size(&frame);
@@ -231,7 +240,7 @@ pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<Ref
         })
         .collect();
     let timings = finish(wire_timings(&outcome.timings), started, queued, d.decode_image);
-    Ok(RefineResponse { image, detections, timings, models })
+    Ok(RefineResponse { image, detections, partial: outcome.partial, timings, models })
 }
 
 /// Template update on the frame (paper §3.5).
@@ -257,7 +266,8 @@ pub async fn template_core(state: &Arc<AppState>, input: FrameInput) -> Result<T
     let started = Instant::now();
     let (engine, models) = engine_of(state)?;
     let d = decode::<api::TemplateParams>(state, input, |p| p.frame.roi).await?;
-    let (strategy, params, name) = convert::update_params(&d.params)?;
+    let (strategy, mut params, name) = convert::update_params(&d.params)?;
+    params.deadline = best_so_far_deadline(&d.params.frame, started);
     let with_png = d.params.return_template.unwrap_or(false);
     let (frame, offset) = (d.frame, d.offset);
     let image = size(&frame);
@@ -279,6 +289,7 @@ pub async fn template_core(state: &Arc<AppState>, input: FrameInput) -> Result<T
         detections: update.detections.iter().map(|p| wire_peak(p, offset)).collect(),
         search: convert::search_summary(name, &update),
         template_png: png,
+        partial: update.partial,
         timings,
         models,
     };

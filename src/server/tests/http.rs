@@ -373,6 +373,22 @@ async fn a_request_that_cannot_start_before_its_deadline_gets_504() {
     assert_eq!(slow.await.expect("join"), StatusCode::OK);
 }
 
+#[tokio::test]
+async fn best_so_far_answers_200_with_partial_results_when_the_deadline_passes_mid_search() {
+    let state = ready_state();
+    let (status, v) =
+        json(&state, post("/v1/refine?strategy=cem&deadline_ms=1&best_so_far=true", "image/png", png()))
+            .await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    assert_eq!(v["partial"], true);
+    let (status, v) =
+        json(&state, post("/v1/template?deadline_ms=1&best_so_far=true", "image/png", png())).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    assert_eq!(v["partial"], true);
+    let (status, v) = json(&state, post("/v1/refine?strategy=reconstruction", "image/png", png())).await;
+    assert_eq!((status, &v["partial"]), (StatusCode::OK, &Value::Bool(false)));
+}
+
 /// Sends one HTTP/1.1 request over a socket and returns the status code and body.
 async fn over_socket(addr: std::net::SocketAddr, path: &str, body: &[u8]) -> (u16, String) {
     let mut stream = tokio::net::TcpStream::connect(addr).await.expect("connect");
