@@ -194,6 +194,32 @@ pub async fn refine(
     Ok(answer(response, &timings))
 }
 
+/// Each refined detection's template as base64 PNG (`None` without a latent),
+/// decoded in one decoder call.
+fn template_pngs(
+    engine: &engine::Engine,
+    outcome: &engine::RefineOutcome,
+) -> Result<Vec<Option<String>>, ApiError> {
+    let latents: Vec<engine::Latent> = outcome.detections.iter().filter_map(|d| d.latent).collect();
+    let decoded = engine.models().decoder.decode(&latents).map_err(engine::EngineError::from)?;
+    let mut next = 0;
+    outcome
+        .detections
+        .iter()
+        .map(|d| {
+            if d.latent.is_none() {
+                return Ok(None);
+            }
+            let view =
+                decoded.get(next).ok_or_else(|| ApiError::internal("decoder returned too few templates"))?;
+            next += 1;
+            let pixels = kernels::image::GrayImage::new(view.width(), view.height(), view.pixels().to_vec())
+                .map_err(|e| ApiError::internal(e.to_string()))?;
+            Ok(Some(convert::base64_png(&convert::template_png(&pixels)?)))
+        })
+        .collect()
+}
+
 /// The work of `refine`, shared by the HTTP and gRPC fronts.
 pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<RefineResponse, ApiError> {
     let started = Instant::now();
@@ -207,20 +233,7 @@ pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<Ref
     let ((outcome, templates), queued) =
         on_worker(state, "/v1/refine", d.params.frame.deadline_ms, move || {
             let outcome = engine.refine(&frame.view()?, &params)?;
-            let mut templates = Vec::new();
-            if with_templates {
-                for det in &outcome.detections {
-                    let png = match det.latent {
-                        Some(z) => {
-                            let mut t = engine::Timings::default();
-                            let pixels = engine.template_pixels(&TemplateSpec::Latent(z), &mut t)?;
-                            Some(convert::base64_png(&convert::template_png(&pixels)?))
-                        }
-                        None => None,
-                    };
-                    templates.push(png);
-                }
-            }
+            let templates = if with_templates { template_pngs(&engine, &outcome)? } else { Vec::new() };
             Ok((outcome, templates))
         })
         .await?;
@@ -393,13 +406,12 @@ pub async fn template_png(
     State(state): State<Arc<AppState>>,
     query: Result<Query<LatentQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Response, ApiError> {
-    let (engine, _) = engine_of(&state)?;
+    engine_of(&state)?;
     let Query(q) = query.map_err(|e| ApiError::invalid_params(format!("give z=a,b,c,d: {e}")))?;
     let object = serde_json::json!({ "latent": q.z });
     let params: api::MatchParams =
         serde_json::from_value(object).map_err(|e| ApiError::invalid_params(e.to_string()))?;
     let latent = params.latent.ok_or_else(|| ApiError::invalid_params("give z=a,b,c,d"))?;
-    drop(engine);
     let png = render_core(&state, latent).await?;
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
 }

@@ -46,11 +46,6 @@ impl Templates {
         TemplateBatch::new(TEMPLATE_SIDE, TEMPLATE_SIDE, &self.pixels)
             .map_err(|e| VisionError::Output { model: "decoder", reason: e.to_string() })
     }
-
-    /// Template `i` as 8-bit gray (for PNG output), if it exists.
-    pub fn to_luma8(&self, i: usize) -> Option<Vec<u8>> {
-        self.get(i).map(|v| v.pixels().iter().map(|&p| (p * 255.0).round().clamp(0.0, 255.0) as u8).collect())
-    }
 }
 
 /// The decoder network behind a session pool.
