@@ -1,151 +1,129 @@
-//! `latentpick demo`: the paper's procedures with the shipped models on one
-//! simulated bin. Template update by CEM (§3.5), full-frame matching (§4.1),
-//! and hybrid YOLO refinement (§4.2) against YOLO alone, scored against the
-//! simulator's ground truth.
+//! `latentpick demo`, the default job: the server with the shipped models
+//! on a local port, and one simulated cell (camera, Dobot Magician over its
+//! serial protocol, a bin of 25 nuts) picking against it over HTTP until
+//! the paper's halt rule stops it. Prints success rate, percent cleared and
+//! picks per hour.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::Context;
 use clap::Args;
-use engine::{
-    Engine, FrameView, MatchParams, RefineParams, RefineStrategy, TemplateSpec, UpdateParams, UpdateStrategy,
-};
-use kernels::ap::{average_precision, ImageResult};
-use kernels::boxes::BBox;
-use sim::parts::PartClass;
-use sim::render::render;
-use sim::scene::{Preset, Scene, SceneConfig};
-use sim::truth::ground_truth;
-use vision::models::default_models_dir;
-use vision::{Models, SessionOptions};
 
 /// Arguments of `latentpick demo`.
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 pub struct DemoArgs {
-    /// Scene condition: poses, overlap, lighting, coins or washers.
-    #[arg(long, default_value = "coins", value_parser = crate::simulate::parse_preset)]
-    preset: Preset,
-    /// Seed of the scene and of the searches.
-    #[arg(long, default_value_t = 0)]
+    /// template (paper §4.1) or hybrid (§4.2).
+    #[arg(long, value_enum, default_value = "template")]
+    mode: cell::pick::Mode,
+    /// Scene preset of the bin.
+    #[arg(long, default_value = "lighting")]
+    preset: String,
+    /// Seed of the bin.
+    #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Nuts in the bin.
+    #[arg(long, default_value_t = 25)]
+    nuts: usize,
+    /// The simulated arm runs this many times faster than real (robot time is scaled back for picks per hour).
+    #[arg(long, default_value_t = 20.0)]
+    speedup: f64,
+    /// Record the trial (data engine) under this folder.
+    #[arg(long)]
+    record_dir: Option<PathBuf>,
+    /// Serve the cell's /status and /metrics here (e.g. 127.0.0.1:9090).
+    #[arg(long)]
+    status_addr: Option<std::net::SocketAddr>,
     /// Folder holding manifest.json and the model files.
     #[arg(long)]
     models: Option<PathBuf>,
-    /// Write frame.png and template.png into this folder.
-    #[arg(long)]
-    out: Option<PathBuf>,
 }
 
 impl Default for DemoArgs {
     fn default() -> Self {
-        Self { preset: Preset::Coins, seed: 0, models: None, out: None }
+        Self {
+            mode: cell::pick::Mode::Template,
+            preset: "lighting".into(),
+            seed: 1,
+            nuts: 25,
+            speedup: 20.0,
+            record_dir: None,
+            status_addr: None,
+            models: None,
+        }
     }
-}
-
-fn ms(d: std::time::Duration) -> f64 {
-    d.as_secs_f64() * 1e3
 }
 
 /// Runs the demo.
-pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
-    let dir = args.models.clone().unwrap_or_else(default_models_dir);
+pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
+    server::init_logging("text");
     let started = Instant::now();
-    let models = Models::load(&dir, SessionOptions::default()).context("loading the models")?;
-    let engine = Engine::new(models);
-    println!("latentpick demo: {} scene, seed {}", args.preset.name(), args.seed);
-    println!("models from {} loaded in {:.0} ms", dir.display(), ms(started.elapsed()));
-
-    let scene = Scene::generate(SceneConfig::new(args.preset, args.seed));
-    let rendered = render(&scene);
-    let truth = ground_truth(&scene, &rendered);
-    let frame = FrameView::rgb(rendered.width, rendered.height, &rendered.rgb)?;
-    let graspable: Vec<_> = truth.iter().filter(|t| t.graspable).collect();
-    let distractors = truth.iter().filter(|t| t.class != PartClass::Nut).count();
-    println!(
-        "frame {}x{}: {} parts, {} graspable nuts, {} distractors",
-        rendered.width,
-        rendered.height,
-        truth.len(),
-        graspable.len(),
-        distractors
-    );
-
-    let params = UpdateParams { seed: args.seed, ..UpdateParams::default() };
-    let update = engine.update_template(&frame, &UpdateStrategy::Cem, &params)?;
-    println!(
-        "\ntemplate update (CEM, K = 150, paper's det-ratio rule): {} iterations, {} templates, best ZNCC {:.3}, {:.0} ms \
-         (decode {:.0}, match {:.0})",
-        update.iterations,
-        update.evaluations,
-        update.best_score,
-        ms(update.timings.total),
-        ms(update.timings.decode),
-        ms(update.timings.matching)
-    );
-    for r in &update.trace {
-        println!(
-            "  step {}: best {:.3}, elite mean {:.3}, det(Σ) {:.2e}",
-            r.iteration, r.best_score, r.mean_elite_score, r.det
-        );
+    // The server's defaults (and its LATENTPICK_* environment), as `serve` would take them.
+    #[derive(clap::Parser)]
+    struct ServeDefaults {
+        #[command(flatten)]
+        serve: server::ServeArgs,
     }
-    let z = update.latent;
-    println!("  latent z = [{:.3}, {:.3}, {:.3}, {:.3}]", z[0], z[1], z[2], z[3]);
-
-    let found =
-        engine.match_template(&frame, &TemplateSpec::Latent(update.latent), &MatchParams::default())?;
-    let on_target = |b: &BBox| {
-        let (cx, cy) = b.center();
-        graspable.iter().any(|t| {
-            ((t.grasp_px[0] as f32 - cx).powi(2) + (t.grasp_px[1] as f32 - cy).powi(2)).sqrt() <= 8.0
-        })
-    };
-    let hits = found.detections.iter().filter(|d| on_target(&d.bbox)).count();
-    println!(
-        "\nfull-frame matching (threshold 0.68): {} peaks, {hits} within 8 px of a graspable nut's grasp point",
-        found.detections.len()
-    );
-    if let Some(best) = found.detections.first() {
-        let (x, y) = best.center();
-        let verdict = if on_target(&best.bbox) { "a graspable nut" } else { "not a graspable nut" };
-        println!("  pick target: ({x:.0}, {y:.0}), score {:.3}: {verdict}", best.score);
+    let mut serve_args = <ServeDefaults as clap::Parser>::try_parse_from(["latentpick-demo"])?.serve;
+    if args.models.is_some() {
+        serve_args.models = args.models.clone();
     }
-
-    let truth_boxes: Vec<BBox> = graspable
-        .iter()
-        .filter_map(|t| t.visible_box)
-        .map(|[x1, y1, x2, y2]| BBox::new(x1 as f32, y1 as f32, x2 as f32, y2 as f32))
-        .collect();
-    println!("\nhybrid refinement of YOLO proposals (threshold 0.1, accept at 0.5), AP at IoU 0.5 on graspable nuts:");
-    for strategy in
-        [RefineStrategy::None, RefineStrategy::Reconstruction, RefineStrategy::CemWarm, RefineStrategy::Cem]
+    let pool = server::workers::WorkerPool::new(serve_args.worker_count(), serve_args.queue);
+    let state = server::state::AppState::new(pool, serve_args.limits(), server::state::ApiKeys::default());
     {
-        let params = RefineParams { strategy, seed: args.seed, ..RefineParams::default() };
-        let outcome = engine.refine(&frame, &params)?;
-        let kept: Vec<(BBox, f32)> = outcome.accepted().iter().map(|d| (d.bbox, d.score)).collect();
-        let image = ImageResult { detections: kept.clone(), ground_truth: truth_boxes.clone() };
-        let ap = average_precision(&[image], 0.5).map_or(f64::NAN, |c| c.ap);
-        println!(
-            "  {:15} AP {ap:.3}: {} proposals, {} accepted, {:.0} ms (detect {:.0}, decode {:.0}, match {:.0}, encode {:.0})",
-            format!("{strategy:?}"),
-            outcome.detections.len(),
-            kept.len(),
-            ms(outcome.timings.total),
-            ms(outcome.timings.detect),
-            ms(outcome.timings.decode),
-            ms(outcome.timings.matching),
-            ms(outcome.timings.encode)
-        );
+        let (state, serve_args) = (Arc::clone(&state), serve_args.clone());
+        tokio::task::spawn_blocking(move || server::load(&state, &serve_args)).await??;
     }
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+    let addr = listener.local_addr()?;
+    let router = server::router(Arc::clone(&state));
+    tokio::spawn(async move { axum::serve(listener, router).await });
+    println!(
+        "latentpick demo: server on http://{addr} (models loaded in {:.1} s)",
+        started.elapsed().as_secs_f64()
+    );
 
-    if let Some(out) = &args.out {
-        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-        let (w, h) = (rendered.width as u32, rendered.height as u32);
-        image::RgbImage::from_raw(w, h, rendered.rgb.clone())
-            .context("frame size")?
-            .save(out.join("frame.png"))?;
-        crate::imageio::save_gray(&update.template, &out.join("template.png"))?;
-        println!("\nwrote frame.png and template.png to {}", out.display());
+    let mut config = cell::config::CellConfig::default();
+    config.server.url = format!("http://{addr}");
+    config.pick.mode = args.mode;
+    config.pick.seed = Some(args.seed);
+    config.sim.speedup = args.speedup;
+    config.sim.bin.preset = args.preset.clone();
+    config.sim.bin.seed = args.seed;
+    config.sim.bin.nuts = args.nuts;
+    config.record.dir = args.record_dir.clone();
+    config.status.addr = args.status_addr;
+    println!(
+        "simulated cell: {} bin of {} nuts (seed {}), {} mode, Magician over its serial protocol at {}x speed",
+        args.preset,
+        args.nuts,
+        args.seed,
+        args.mode.name(),
+        args.speedup
+    );
+    let trial = cell::daemon::run(&config, Arc::default()).await?;
+    let r = &trial.report;
+    let pct = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.1} %"));
+    println!("\ntrial {}: stopped after {} ({:.1} s wall)", r.trial, r.stopped, r.wall_s);
+    println!(
+        "  attempts {}, successes {}, frames {}, template updates {}",
+        r.attempts, r.successes, r.frames, r.template_updates
+    );
+    println!("  success rate   {}", pct(r.success_rate.map(|v| v * 100.0)));
+    println!("  percent cleared {}", pct(r.percent_cleared));
+    println!(
+        "  picks per hour {} (sense {:.1} s + compute {:.1} s + robot {:.1} s at real arm speed)",
+        r.picks_per_hour.map_or("n/a".into(), |v| format!("{v:.0}")),
+        r.t_sense_s,
+        r.t_compute_s,
+        r.t_robot_s
+    );
+    println!("  paper (25 nuts, 5 trials): success 90–100 %, cleared 100 %, 205–224 picks per hour");
+    if let Some(dir) = &args.record_dir {
+        println!("  records under {}", dir.join(&r.trial).display());
     }
-    Ok(())
+    match trial.error {
+        Some(e) => Err(e.into()),
+        None => Ok(()),
+    }
 }

@@ -1,7 +1,8 @@
 //! `latentpick`: the command line of the latentpick detection service.
 //!
-//! Subcommands today: `demo` (the default job: the shipped models and the
-//! engine on one simulated bin), `match` (ZNCC of a template over an image,
+//! Subcommands today: `demo` (the default job: the server and one
+//! simulated cell clearing a bin), `tour` (the engine's procedures on one
+//! simulated frame), `match` (ZNCC of a template over an image,
 //! with its score map as `.npy`), and `sim render` / `sim export` (simulated
 //! bin scenes, their ground truth, and training data), and `serve` (the
 //! HTTP server). `eval` joins with its issue.
@@ -11,6 +12,7 @@ mod imageio;
 mod matching;
 mod npy;
 mod simulate;
+mod tour;
 
 use clap::{Parser, Subcommand};
 
@@ -24,8 +26,10 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Update a template by CEM, match it, and refine YOLO proposals on a simulated bin.
+    /// The default job: the server and one simulated cell clearing a bin of 25 nuts.
     Demo(demo::DemoArgs),
+    /// Update a template by CEM, match it, and refine YOLO proposals on one simulated frame.
+    Tour(tour::TourArgs),
     /// Match a template image over a frame image (OpenCV TM_CCOEFF_NORMED).
     Match(matching::MatchArgs),
     /// The bin-scene simulator.
@@ -38,7 +42,11 @@ enum Command {
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command.unwrap_or(Command::Demo(demo::DemoArgs::default())) {
-        Command::Demo(args) => demo::run(&args),
+        Command::Demo(args) => {
+            let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+            runtime.block_on(demo::run(args))
+        }
+        Command::Tour(args) => tour::run(&args),
         Command::Match(args) => matching::run(&args),
         Command::Sim(command) => simulate::run(&command),
         Command::Serve(args) => {

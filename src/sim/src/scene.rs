@@ -219,6 +219,24 @@ impl Scene {
         None
     }
 
+    /// Pushes part `index` by `(dx, dy)` mm (kept inside the bin) and lets it
+    /// settle again on what lies there, the way a cup coming down on a
+    /// stack shoves the top part off. Parts resting on it are left as they
+    /// are. An index past the end changes nothing.
+    pub fn nudge(&mut self, index: usize, dx: f64, dy: f64, rng: &mut impl Rng) {
+        if index >= self.parts.len() {
+            return;
+        }
+        let part = self.parts.remove(index);
+        let ppm = self.config.pixels_per_mm();
+        let (w_mm, h_mm) = (self.config.width as f64 / ppm, self.config.height as f64 / ppm);
+        let x = keep_within(part.pose.position.x + dx, 9.0, w_mm - 9.0);
+        let y = keep_within(part.pose.position.y + dy, 9.0, h_mm - 9.0);
+        let mut chacha = ChaCha8Rng::seed_from_u64(rng.random());
+        let moved = Self::drop_part(&mut chacha, &self.parts, part.kind, x, y, self.config.preset);
+        self.parts.push(moved);
+    }
+
     /// Rests a part of `kind` at `(x, y)` on what is already there.
     fn drop_part(
         rng: &mut ChaCha8Rng,
@@ -315,6 +333,22 @@ mod tests {
         });
         assert!(far.count() > 10, "parts far away stay put");
         assert!(scene.pick(999, true, &mut rng).is_none());
+    }
+
+    #[test]
+    fn a_nudged_part_moves_by_the_push_and_settles_on_top() {
+        let mut scene = Scene::generate(SceneConfig::new(Preset::Overlap, 4));
+        let before = scene.parts[5];
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        scene.nudge(5, 10.0, -3.0, &mut rng);
+        assert_eq!(scene.parts.len(), 25);
+        let after = *scene.parts.last().expect("re-dropped last");
+        assert_eq!(after.kind, before.kind);
+        assert!((after.pose.position.x - before.pose.position.x - 10.0).abs() < 1e-9);
+        assert!((after.pose.position.y - before.pose.position.y + 3.0).abs() < 1e-9);
+        assert!(!scene.parts[..24].contains(&before), "taken out of its old place");
+        scene.nudge(99, 1.0, 1.0, &mut rng);
+        assert_eq!(scene.parts.len(), 25);
     }
 
     #[test]

@@ -1,0 +1,360 @@
+//! The cell's configuration: a TOML file (every key optional, unknown keys
+//! refused) that command-line flags override. `deploy/cell.toml` is a
+//! commented example.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use crate::client::Backoff;
+use crate::dobot::{Effector, MotionParams};
+use crate::pick::{LoopConfig, Mode};
+use crate::simbin::SimBinConfig;
+
+/// The whole configuration.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CellConfig {
+    /// The server to ask.
+    pub server: ServerSection,
+    /// The camera.
+    pub camera: CameraSection,
+    /// The arm.
+    pub robot: RobotSection,
+    /// The calibration file.
+    pub calibration: CalibrationSection,
+    /// The loop.
+    pub pick: PickSection,
+    /// The data engine's records.
+    pub record: RecordSection,
+    /// The cell's status endpoint.
+    pub status: StatusSection,
+    /// The simulated bin and arm (camera `sim`, robot port `sim`).
+    pub sim: SimSection,
+}
+
+/// `[server]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServerSection {
+    /// Base URL.
+    pub url: String,
+    /// Bearer token (or set `LATENTPICK_API_KEY`).
+    pub api_key: Option<String>,
+    /// Per-request timeout, ms.
+    pub timeout_ms: u64,
+    /// First retry delay, ms.
+    pub backoff_initial_ms: u64,
+    /// Longest retry delay, ms.
+    pub backoff_max_ms: u64,
+    /// Longest wait for a server that is away before failing, s.
+    pub patience_s: u64,
+}
+
+impl Default for ServerSection {
+    fn default() -> Self {
+        Self {
+            url: "http://127.0.0.1:8080".into(),
+            api_key: None,
+            timeout_ms: 15_000,
+            backoff_initial_ms: 100,
+            backoff_max_ms: 5_000,
+            patience_s: 300,
+        }
+    }
+}
+
+/// `[camera]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraSection {
+    /// `sim`, `replay:<dir>` or `v4l2:<device>`.
+    pub source: String,
+    /// Requested capture width (V4L2).
+    pub width: u32,
+    /// Requested capture height (V4L2).
+    pub height: u32,
+    /// Keep the left half of side-by-side stereo frames (the ZED 2i).
+    pub side_by_side: bool,
+    /// Start a replay over at its end.
+    pub repeat: bool,
+    /// Workspace crop `[x, y, width, height]` of the frame.
+    pub crop: Option<[u32; 4]>,
+}
+
+impl Default for CameraSection {
+    fn default() -> Self {
+        Self { source: "sim".into(), width: 2560, height: 720, side_by_side: true, repeat: false, crop: None }
+    }
+}
+
+/// `[robot]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotSection {
+    /// `sim` or a serial device such as `/dev/ttyUSB0`.
+    pub port: String,
+    /// Baud rate.
+    pub baud: u32,
+    /// `suction` or `gripper`.
+    pub effector: Effector,
+    /// Home at start-up.
+    pub home_on_start: bool,
+    /// Pick height, robot z mm.
+    pub pick_z_mm: f64,
+    /// Place pose x, y, z, r.
+    pub place: [f64; 4],
+    /// Longest one pick-and-place may take, s.
+    pub motion_timeout_s: u64,
+    /// Reply timeout before a resend, ms (the vendor's 3000).
+    pub reply_timeout_ms: u64,
+    /// Attempts per command.
+    pub attempts: u32,
+    /// Speeds and accelerations.
+    pub motion: MotionParams,
+}
+
+impl Default for RobotSection {
+    fn default() -> Self {
+        Self {
+            port: "sim".into(),
+            baud: 115_200,
+            effector: Effector::Suction,
+            home_on_start: true,
+            pick_z_mm: -50.0,
+            place: [150.0, 200.0, 0.0, 0.0],
+            motion_timeout_s: 60,
+            reply_timeout_ms: 3000,
+            attempts: 3,
+            motion: MotionParams::default(),
+        }
+    }
+}
+
+/// `[calibration]`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationSection {
+    /// Calibration JSON from `latentpick-cell calibrate`; the simulated
+    /// cell calibrates itself when unset.
+    pub file: Option<PathBuf>,
+}
+
+/// `[pick]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PickSection {
+    /// `template` (§4.1) or `hybrid` (§4.2).
+    pub mode: Mode,
+    /// Score needed to pick; the paper's 0.68 (template) or 0.5 (hybrid) when unset.
+    pub threshold: Option<f32>,
+    /// Frames in a row below threshold before halting.
+    pub halt_after: u32,
+    /// Most attempts per trial.
+    pub max_attempts: u32,
+    /// Template update strategy.
+    pub update_strategy: String,
+    /// Hybrid refine strategy.
+    pub refine_strategy: String,
+    /// Oldest frame an answer may be acted on, ms.
+    pub max_frame_age_ms: u64,
+    /// Seed for the server's searches.
+    pub seed: Option<u64>,
+    /// Pass over spots where an attempt failed recently, pixels.
+    pub avoid_repeat_px: f32,
+    /// Frames a failed spot is passed over (0: never, the paper's loop).
+    pub avoid_repeat_frames: u64,
+    /// Frames in a row below threshold before a sweep spreads the pile.
+    pub sweep_after: u32,
+    /// Most sweeps per trial (0: never sweep, the paper's loop).
+    pub max_sweeps: u32,
+    /// Sweep stroke length, mm.
+    pub sweep_length_mm: f64,
+}
+
+impl Default for PickSection {
+    fn default() -> Self {
+        Self {
+            mode: Mode::Template,
+            threshold: None,
+            halt_after: 5,
+            max_attempts: 100,
+            update_strategy: "cem".into(),
+            refine_strategy: "cem_warm".into(),
+            max_frame_age_ms: 3000,
+            seed: None,
+            avoid_repeat_px: 15.0,
+            avoid_repeat_frames: 3,
+            sweep_after: 2,
+            max_sweeps: 6,
+            sweep_length_mm: 40.0,
+        }
+    }
+}
+
+/// `[record]`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordSection {
+    /// Where trials are recorded; nothing is recorded when unset.
+    pub dir: Option<PathBuf>,
+}
+
+/// `[status]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StatusSection {
+    /// Address of `/status` and `/metrics`; off when unset.
+    pub addr: Option<SocketAddr>,
+}
+
+impl Default for StatusSection {
+    fn default() -> Self {
+        Self { addr: Some(SocketAddr::from(([0, 0, 0, 0], 9090))) }
+    }
+}
+
+/// `[sim]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSection {
+    /// The simulated bin.
+    pub bin: SimBinConfig,
+    /// The simulated arm runs this many times faster than real; robot
+    /// times are scaled back for picks per hour.
+    pub speedup: f64,
+}
+
+impl Default for SimSection {
+    fn default() -> Self {
+        Self { bin: SimBinConfig::default(), speedup: 20.0 }
+    }
+}
+
+impl CellConfig {
+    /// Reads a TOML file.
+    pub fn load(path: &Path) -> anyhow::Result<CellConfig> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("cannot read the config {}: {e}", path.display()))?;
+        Self::parse(&text).map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))
+    }
+
+    /// Parses TOML text.
+    pub fn parse(text: &str) -> Result<CellConfig, toml::de::Error> {
+        toml::from_str(text)
+    }
+
+    /// Whether the camera and the arm are the simulated ones.
+    pub fn simulated(&self) -> bool {
+        self.camera.source == "sim" && self.robot.port == "sim"
+    }
+
+    /// The loop settings this configuration gives.
+    pub fn loop_config(&self) -> LoopConfig {
+        let mode = self.pick.mode;
+        let simulated = self.simulated();
+        LoopConfig {
+            mode,
+            threshold: self.pick.threshold.unwrap_or(mode.default_threshold()),
+            halt_after: self.pick.halt_after.max(1),
+            max_attempts: self.pick.max_attempts,
+            update_strategy: self.pick.update_strategy.clone(),
+            refine_strategy: self.pick.refine_strategy.clone(),
+            pick_z_mm: self.robot.pick_z_mm,
+            place: self.robot.place,
+            crop: self.camera.crop,
+            max_frame_age: Duration::from_millis(self.pick.max_frame_age_ms),
+            backoff: Backoff {
+                initial: Duration::from_millis(self.server.backoff_initial_ms.max(1)),
+                max: Duration::from_millis(
+                    self.server.backoff_max_ms.max(self.server.backoff_initial_ms.max(1)),
+                ),
+            },
+            server_patience: Duration::from_secs(self.server.patience_s),
+            camera_retries: 5,
+            camera_retry_delay: Duration::from_millis(200),
+            robot_time_scale: if simulated { self.sim.speedup.max(1e-3) } else { 1.0 },
+            seed: self.pick.seed,
+            avoid_repeat_px: self.pick.avoid_repeat_px,
+            avoid_repeat_frames: self.pick.avoid_repeat_frames,
+            sweep_after: self.pick.sweep_after,
+            max_sweeps: self.pick.max_sweeps,
+            sweep_length_mm: self.pick.sweep_length_mm,
+        }
+    }
+
+    /// Checks values that parse but cannot work.
+    pub fn validate(&self) -> anyhow::Result<()> {
+        let bad = |m: String| Err(anyhow::anyhow!(m));
+        if !(self.server.url.starts_with("http://") || self.server.url.starts_with("https://")) {
+            return bad(format!("server.url {:?} must start with http:// or https://", self.server.url));
+        }
+        if let Some(t) = self.pick.threshold {
+            if !(t.is_finite() && (-1.0..=1.0).contains(&t)) {
+                return bad(format!("pick.threshold {t} must lie in -1..=1"));
+            }
+        }
+        if !self.robot.place.iter().chain([&self.robot.pick_z_mm]).all(|v| v.is_finite()) {
+            return bad("robot.place and robot.pick_z_mm must be finite".into());
+        }
+        let sources = ["sim", "replay:", "v4l2:"];
+        if !sources
+            .iter()
+            .any(|s| self.camera.source == *s || (s.ends_with(':') && self.camera.source.starts_with(s)))
+        {
+            return bad(format!(
+                "camera.source {:?}: use sim, replay:<dir> or v4l2:<device>",
+                self.camera.source
+            ));
+        }
+        if (self.camera.source == "sim") != (self.robot.port == "sim") {
+            return bad("the simulated camera and the simulated arm go together: set both camera.source and robot.port to \"sim\", or neither".into());
+        }
+        if self.sim.speedup.is_nan() || self.sim.speedup <= 0.0 {
+            return bad("sim.speedup must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_example_config_parses_and_validates() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/cell.toml");
+        let c = CellConfig::load(&path).expect("example parses");
+        c.validate().expect("example is valid");
+        assert_eq!(c.pick.mode, Mode::Template);
+    }
+
+    #[test]
+    fn defaults_are_the_papers_and_unknown_keys_are_refused() {
+        let c = CellConfig::parse("").expect("empty is all defaults");
+        assert_eq!(c.loop_config().threshold, 0.68);
+        assert_eq!(c.loop_config().halt_after, 5);
+        let h = CellConfig::parse("[pick]\nmode = \"hybrid\"\n").expect("hybrid");
+        assert_eq!(h.loop_config().threshold, 0.5);
+        let e = CellConfig::parse("[pick]\nmodee = \"hybrid\"\n").expect_err("typo");
+        assert!(e.to_string().contains("modee"), "{e}");
+        assert!(CellConfig::parse("[pick]\nmode = \"both\"\n").is_err());
+    }
+
+    #[test]
+    fn validation_catches_what_parses_but_cannot_work() {
+        let mut c = CellConfig::default();
+        c.validate().expect("defaults are valid");
+        c.server.url = "localhost:8080".into();
+        assert!(c.validate().is_err());
+        let mut c = CellConfig::default();
+        c.camera.source = "replay:/tmp/x".into();
+        assert!(c.validate().is_err(), "a replay camera with the simulated arm");
+        c.robot.port = "/dev/ttyUSB0".into();
+        c.validate().expect("replay with a real port");
+        c.pick.threshold = Some(f32::NAN);
+        assert!(c.validate().is_err());
+    }
+}

@@ -1,0 +1,153 @@
+//! Running a cell from its configuration: builds the camera, the arm, the
+//! calibration, the recorder and the status endpoint, and runs one trial.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context;
+
+use crate::calibration::Calibration;
+use crate::camera::{Camera, ReplayCamera, V4l2Camera};
+use crate::client::ServerClient;
+use crate::config::CellConfig;
+use crate::dobot::simulated::SimArmConfig;
+use crate::dobot::{DriverTimeouts, Magician};
+use crate::pick::{PickLoop, Trial, Unverified};
+use crate::record::Recorder;
+use crate::robot::{MagicianArm, PickMotion};
+use crate::status::StatusBoard;
+
+/// The driver timeouts a configuration gives.
+pub fn timeouts(config: &CellConfig) -> DriverTimeouts {
+    DriverTimeouts {
+        reply: Duration::from_millis(config.robot.reply_timeout_ms.max(1)),
+        attempts: config.robot.attempts.max(1),
+        ..DriverTimeouts::default()
+    }
+}
+
+/// The pick motion a configuration gives.
+pub fn pick_motion(config: &CellConfig) -> PickMotion {
+    PickMotion {
+        effector: config.robot.effector,
+        motion: config.robot.motion,
+        home_on_start: config.robot.home_on_start,
+        motion_timeout: Duration::from_secs(config.robot.motion_timeout_s.max(1)),
+    }
+}
+
+/// A trial id from the mode and the clock.
+pub fn trial_id(config: &CellConfig) -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis())
+        .unwrap_or(0);
+    format!("{}-{secs}", config.pick.mode.name())
+}
+
+/// Serves `/status` and `/metrics` on `addr` in the background.
+pub async fn serve_status(
+    addr: std::net::SocketAddr,
+    board: StatusBoard,
+) -> anyhow::Result<std::net::SocketAddr> {
+    let listener = tokio::net::TcpListener::bind(addr)
+        .await
+        .with_context(|| format!("cannot listen on {addr} for /status"))?;
+    let bound = listener.local_addr()?;
+    tokio::spawn(async move {
+        if let Err(e) = axum::serve(listener, crate::status::router(board)).await {
+            tracing::error!("status endpoint: {e}");
+        }
+    });
+    Ok(bound)
+}
+
+/// Runs one trial as `config` says, with `board` for status.
+pub async fn run(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Trial> {
+    config.validate()?;
+    if let Some(addr) = config.status.addr {
+        let bound = serve_status(addr, Arc::clone(&board)).await?;
+        tracing::info!("cell status on http://{bound}/status");
+    }
+    let api_key = config.server.api_key.clone().or_else(|| std::env::var("LATENTPICK_API_KEY").ok());
+    let server = ServerClient::new(
+        &config.server.url,
+        api_key,
+        Duration::from_millis(config.server.timeout_ms.max(1)),
+    )?;
+    let trial = trial_id(config);
+    let recorder = match &config.record.dir {
+        Some(dir) => Some(
+            Recorder::create(dir, &trial)
+                .with_context(|| format!("cannot record under {}", dir.display()))?,
+        ),
+        None => None,
+    };
+    let calibration_file = match &config.calibration.file {
+        Some(path) => Some(Calibration::load(path)?),
+        None => None,
+    };
+    let loop_config = config.loop_config();
+    if config.simulated() {
+        let arm = SimArmConfig { speedup: config.sim.speedup, ..SimArmConfig::default() };
+        let cell = crate::simcell::build(config.sim.bin.clone(), arm, pick_motion(config), timeouts(config))
+            .map_err(|e| anyhow::anyhow!("simulated cell: {e}"))?;
+        let r = &cell.calibration.residuals;
+        tracing::info!(rms_mm = r.rms_mm, max_mm = r.max_mm, held_out_mm = ?r.held_out_max_mm, "simulated cell calibrated from 16 markers");
+        let calibration = calibration_file.unwrap_or(cell.calibration);
+        let mut pick = PickLoop::new(
+            loop_config,
+            cell.camera,
+            cell.arm,
+            server,
+            calibration,
+            Box::new(cell.judge),
+            recorder,
+            board,
+            trial,
+        );
+        return Ok(pick.run().await);
+    }
+    let calibration = calibration_file.context(
+        "a real cell needs a calibration: run `latentpick-cell calibrate` and set calibration.file",
+    )?;
+    let camera: Box<dyn Camera> = if let Some(dir) = config.camera.source.strip_prefix("replay:") {
+        Box::new(ReplayCamera::open(std::path::Path::new(dir), config.camera.repeat)?)
+    } else if let Some(device) = config.camera.source.strip_prefix("v4l2:") {
+        Box::new(V4l2Camera::open(
+            std::path::Path::new(device),
+            config.camera.width,
+            config.camera.height,
+            config.camera.side_by_side,
+        )?)
+    } else {
+        anyhow::bail!("camera.source {:?} needs robot.port = \"sim\"", config.camera.source);
+    };
+    tracing::info!(camera = camera.describe(), port = config.robot.port, "opening the arm");
+    let port = open_serial(&config.robot.port, config.robot.baud)?;
+    let arm = MagicianArm::new(Magician::new(port, timeouts(config)), pick_motion(config));
+    let mut pick = PickLoop::new(
+        loop_config,
+        camera,
+        arm,
+        server,
+        calibration,
+        Box::new(Unverified),
+        recorder,
+        board,
+        trial,
+    );
+    Ok(pick.run().await)
+}
+
+/// Opens a serial port at 115200 8N1 without flow control.
+pub fn open_serial(path: &str, baud: u32) -> anyhow::Result<tokio_serial::SerialStream> {
+    use tokio_serial::SerialPortBuilderExt;
+    tokio_serial::new(path, baud)
+        .data_bits(tokio_serial::DataBits::Eight)
+        .parity(tokio_serial::Parity::None)
+        .stop_bits(tokio_serial::StopBits::One)
+        .flow_control(tokio_serial::FlowControl::None)
+        .open_native_async()
+        .with_context(|| format!("cannot open the arm's serial port {path}"))
+}

@@ -1,0 +1,10 @@
+//! The Dobot Magician: its serial frame, commands, the driver, and a
+//! simulated arm that speaks the same protocol.
+
+pub mod client;
+pub mod codec;
+pub mod protocol;
+pub mod simulated;
+
+pub use client::{DriverTimeouts, Effector, LinkStats, Magician, RobotError};
+pub use protocol::{MotionParams, Pose, PtpMode};

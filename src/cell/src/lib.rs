@@ -1,0 +1,29 @@
+//! latentpick's cell daemon: a light process on each picking cell that owns
+//! the camera and the Dobot Magician and runs the pick loop against the
+//! shared server. No ONNX Runtime and no model files: it only speaks HTTP.
+//!
+//! - [`camera`]: camera sources (replay, V4L2 / ZED 2i, simulated bin).
+//! - [`dobot`]: the Magician's serial protocol, driver and a simulated arm.
+//! - [`robot`]: the arm behind one trait; the JUMP pick.
+//! - [`calibration`]: pixel → robot homography or affine map, workspace limits.
+//! - [`client`]: the HTTP client of the server, with backoff.
+//! - [`pick`]: the pick loop (template and hybrid modes) and trial figures.
+//! - [`record`]: the data engine's records.
+//! - [`status`]: `/status` and `/metrics` of the cell.
+//! - [`simbin`]: the simulated bin that the simulated camera and arm share.
+//! - [`config`]: the TOML configuration.
+//! - [`simcell`]: a whole simulated cell wired together.
+//! - [`daemon`]: running a cell from its configuration.
+
+pub mod calibration;
+pub mod camera;
+pub mod client;
+pub mod config;
+pub mod daemon;
+pub mod dobot;
+pub mod pick;
+pub mod record;
+pub mod robot;
+pub mod simbin;
+pub mod simcell;
+pub mod status;

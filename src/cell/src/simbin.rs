@@ -1,0 +1,435 @@
+//! The simulated bin: a [`sim`] scene that the simulated camera renders and
+//! the simulated arm picks from. It knows the true camera-to-robot map (so
+//! it can lay out calibration markers), decides each grasp from the
+//! scene's ground truth, and counts what reached the container.
+
+use image::GrayImage;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use sim::render::{render, Rendered, NO_PART};
+use sim::scene::{Preset, Scene, SceneConfig};
+use sim::truth::ground_truth;
+
+use crate::calibration::PointPair;
+use crate::dobot::simulated::Workcell;
+
+/// Height of the table (the bin's floor) in robot z, mm.
+pub const TABLE_Z_MM: f64 = -55.0;
+
+/// How the simulated bin is set up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimBinConfig {
+    /// The scene preset (`poses`, `overlap`, `lighting`, `coins`, `washers`).
+    pub preset: String,
+    /// Seed of the scene and of grasp outcomes.
+    pub seed: u64,
+    /// Nuts in the bin.
+    pub nuts: usize,
+    /// Frame size.
+    pub width: usize,
+    /// Frame height.
+    pub height: usize,
+    /// Largest distance from a nut's grasp point that still grasps it, mm.
+    pub grasp_tolerance_mm: f64,
+    /// Chance that a grasp on a graspable nut fails anyway.
+    pub slip_probability: f64,
+}
+
+impl Default for SimBinConfig {
+    fn default() -> Self {
+        Self {
+            preset: String::new(),
+            seed: 1,
+            nuts: 25,
+            width: 640,
+            height: 480,
+            grasp_tolerance_mm: 4.0,
+            slip_probability: 0.02,
+        }
+    }
+}
+
+impl SimBinConfig {
+    /// The preset, `lighting` (nuts scattered, an extra coloured light) when unset.
+    pub fn preset(&self) -> Result<Preset, String> {
+        let name = if self.preset.is_empty() { "lighting" } else { self.preset.as_str() };
+        Preset::from_name(name).ok_or_else(|| format!("unknown preset {name:?}"))
+    }
+}
+
+/// Radius of the suction cup's seal on a part's face, mm.
+pub const CUP_SEAL_RADIUS_MM: f64 = 6.0;
+
+/// Largest share of the seal area that another part may cover.
+pub const MAX_COVERED_SEAL: f64 = 0.1;
+
+/// What happened at the last grasp.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraspOutcome {
+    /// Whether a part was taken.
+    pub success: bool,
+    /// Why, in words.
+    pub reason: String,
+    /// Distance from the part's grasp point, mm, when a part was under the cup.
+    pub distance_mm: Option<f64>,
+}
+
+/// The simulated bin.
+#[derive(Debug)]
+pub struct SimBin {
+    scene: Scene,
+    rendered: Option<Rendered>,
+    rng: ChaCha8Rng,
+    config: SimBinConfig,
+    initial_nuts: usize,
+    held: Option<sim::parts::Part>,
+    moved: usize,
+    last: Option<GraspOutcome>,
+    frames: u64,
+}
+
+/// The true map from workspace millimetres (the scene's frame) to robot
+/// millimetres: the bin centred 220 mm in front of the arm, turned 92°.
+pub fn workspace_to_robot(config: &SceneConfig, [x, y]: [f64; 2]) -> [f64; 2] {
+    let ppm = config.pixels_per_mm();
+    let (cx, cy) = (config.width as f64 / ppm / 2.0, config.height as f64 / ppm / 2.0);
+    let (dx, dy) = (x - cx, y - cy);
+    let t = 92f64.to_radians();
+    [220.0 + t.cos() * dx - t.sin() * dy, t.sin() * dx + t.cos() * dy]
+}
+
+/// The inverse of [`workspace_to_robot`].
+pub fn robot_to_workspace(config: &SceneConfig, [x, y]: [f64; 2]) -> [f64; 2] {
+    let ppm = config.pixels_per_mm();
+    let (cx, cy) = (config.width as f64 / ppm / 2.0, config.height as f64 / ppm / 2.0);
+    let (dx, dy) = (x - 220.0, y);
+    let t = 92f64.to_radians();
+    [cx + t.cos() * dx + t.sin() * dy, cy - t.sin() * dx + t.cos() * dy]
+}
+
+impl SimBin {
+    /// A freshly filled bin.
+    pub fn new(config: SimBinConfig) -> Result<Self, String> {
+        let preset = config.preset()?;
+        if config.width < 64 || config.height < 64 || config.width > 4096 || config.height > 4096 {
+            return Err(format!("frame {}x{} outside 64..=4096", config.width, config.height));
+        }
+        let scene_config = SceneConfig {
+            nuts: config.nuts,
+            width: config.width,
+            height: config.height,
+            ..SceneConfig::new(preset, config.seed)
+        };
+        let scene = Scene::generate(scene_config);
+        let initial_nuts = Self::count_nuts(&scene);
+        Ok(Self {
+            scene,
+            rendered: None,
+            rng: ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed),
+            config,
+            initial_nuts,
+            held: None,
+            moved: 0,
+            last: None,
+            frames: 0,
+        })
+    }
+
+    fn count_nuts(scene: &Scene) -> usize {
+        scene.parts.iter().filter(|p| p.kind.class() == sim::parts::PartClass::Nut).count()
+    }
+
+    fn rendered(&mut self) -> &Rendered {
+        self.rendered.get_or_insert_with(|| render(&self.scene))
+    }
+
+    /// The frame the camera sees now.
+    pub fn capture(&mut self) -> GrayImage {
+        self.frames += 1;
+        let r = self.rendered();
+        let gray = sim::export::to_gray(r);
+        let (w, h) = (r.width as u32, r.height as u32);
+        GrayImage::from_raw(w, h, gray).unwrap_or_else(|| GrayImage::new(w, h))
+    }
+
+    /// Frames captured so far.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    /// Nuts still in the bin.
+    pub fn nuts_left(&self) -> usize {
+        Self::count_nuts(&self.scene)
+    }
+
+    /// Nuts in the bin at the start.
+    pub fn initial_nuts(&self) -> usize {
+        self.initial_nuts
+    }
+
+    /// Nuts that reached the container.
+    pub fn moved(&self) -> usize {
+        self.moved
+    }
+
+    /// The last grasp's outcome, taken (so each is read once).
+    pub fn take_outcome(&mut self) -> Option<GraspOutcome> {
+        self.last.take()
+    }
+
+    /// Robot XY of a pixel, by the true map.
+    pub fn pixel_to_robot(&self, [u, v]: [f64; 2]) -> [f64; 2] {
+        let ppm = self.scene.config.pixels_per_mm();
+        workspace_to_robot(&self.scene.config, [u / ppm, v / ppm])
+    }
+
+    /// Calibration markers on a `grid`×`grid` lattice inset `inset_px` from
+    /// the edges, with the robot XY read off a jogged arm (`noise_mm`
+    /// standard deviation per axis).
+    pub fn marker_pairs(&self, grid: usize, inset_px: f64, noise_mm: f64, seed: u64) -> Vec<PointPair> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let normal = Normal::new(0.0, noise_mm.max(0.0)).ok();
+        let (w, h) = (self.scene.config.width as f64, self.scene.config.height as f64);
+        let steps = grid.max(2);
+        let mut pairs = Vec::new();
+        for j in 0..steps {
+            for i in 0..steps {
+                let u = inset_px + (w - 2.0 * inset_px) * i as f64 / (steps - 1) as f64;
+                let v = inset_px + (h - 2.0 * inset_px) * j as f64 / (steps - 1) as f64;
+                let [x, y] = self.pixel_to_robot([u, v]);
+                let (nx, ny) = normal.map_or((0.0, 0.0), |n| (n.sample(&mut rng), n.sample(&mut rng)));
+                pairs.push(PointPair { pixel: [u, v], robot_mm: [x + nx, y + ny] });
+            }
+        }
+        pairs
+    }
+
+    fn grasp_at(&mut self, at: [f32; 3]) -> GraspOutcome {
+        let miss =
+            |reason: &str, distance_mm| GraspOutcome { success: false, reason: reason.into(), distance_mm };
+        if self.held.is_some() {
+            return miss("the effector already holds a part", None);
+        }
+        let config = self.scene.config;
+        let ppm = config.pixels_per_mm();
+        let [wx, wy] = robot_to_workspace(&config, [f64::from(at[0]), f64::from(at[1])]);
+        let (px, py) = ((wx * ppm).floor(), (wy * ppm).floor());
+        if px < 0.0 || py < 0.0 || px >= config.width as f64 || py >= config.height as f64 {
+            return miss("outside the bin", None);
+        }
+        let scene = self.scene.clone();
+        let rendered = self.rendered().clone();
+        let truth = ground_truth(&scene, &rendered);
+        let near = |t: &&sim::truth::PartTruth| {
+            t.visible_pixels > 0
+                && (t.grasp_mm[0] - wx).hypot(t.grasp_mm[1] - wy) <= self.config.grasp_tolerance_mm
+        };
+        // The highest part whose grasp point is within reach of the cup, else
+        // the part seen under it (a nut's grasp point is over its hole).
+        let under =
+            truth.iter().filter(near).max_by(|a, b| a.grasp_mm[2].total_cmp(&b.grasp_mm[2])).or_else(|| {
+                let id = rendered.part_ids[py as usize * config.width + px as usize];
+                (id != NO_PART).then(|| truth.get(id as usize)).flatten()
+            });
+        let Some(t) = under else { return miss("nothing under the cup", None) };
+        let id = t.index;
+        let distance = (t.grasp_mm[0] - wx).hypot(t.grasp_mm[1] - wy);
+        let top_z = TABLE_Z_MM + t.grasp_mm[2];
+        let z = f64::from(at[2]);
+        let outcome = if z > top_z + 2.0 {
+            miss("the cup stopped above the part", Some(distance))
+        } else if z < top_z - 25.0 {
+            miss("the cup pressed past its spring travel", Some(distance))
+        } else if t.class != sim::parts::PartClass::Nut {
+            miss("not a nut", Some(distance))
+        } else if t.tilt_deg > sim::truth::MAX_GRASP_TILT_DEG {
+            miss("the nut is tilted too far", Some(distance))
+        } else if self.covered_fraction(&rendered, t.index, [t.grasp_mm[0], t.grasp_mm[1]]) > MAX_COVERED_SEAL
+        {
+            miss("another part lies on it", Some(distance))
+        } else if distance > self.config.grasp_tolerance_mm {
+            miss("off the grasp point", Some(distance))
+        } else if self.rng.random_bool(self.config.slip_probability.clamp(0.0, 1.0)) {
+            miss("slipped", Some(distance))
+        } else {
+            GraspOutcome { success: true, reason: "grasped".into(), distance_mm: Some(distance) }
+        };
+        let index = id;
+        if outcome.success {
+            self.held = self.scene.pick(index, true, &mut self.rng);
+        } else if outcome.reason == "another part lies on it" {
+            // The cup comes down on the part on top and shoves it aside.
+            if let Some(top) = self.top_cover(&rendered, index, [t.grasp_mm[0], t.grasp_mm[1]]) {
+                let p = self.scene.parts[top].pose.position;
+                let (dx, dy) = (p.x - t.grasp_mm[0], p.y - t.grasp_mm[1]);
+                let norm = dx.hypot(dy).max(1e-6);
+                let push = self.rng.random_range(8.0..12.0);
+                self.scene.nudge(top, dx / norm * push, dy / norm * push, &mut self.rng);
+            }
+        } else {
+            self.scene.pick(index, false, &mut self.rng);
+        }
+        self.rendered = None;
+        outcome
+    }
+}
+
+impl SimBin {
+    /// The part seen most over part `index`'s face near `centre_mm`, if any.
+    fn top_cover(&self, rendered: &Rendered, index: usize, centre_mm: [f64; 2]) -> Option<usize> {
+        let part = self.scene.parts.get(index)?;
+        let ppm = self.scene.config.pixels_per_mm();
+        let w = rendered.width;
+        let r = CUP_SEAL_RADIUS_MM * ppm;
+        let (cx, cy) = (centre_mm[0] * ppm, centre_mm[1] * ppm);
+        let mut counts = std::collections::HashMap::<u32, usize>::new();
+        for py in (cy - r).floor().max(0.0) as usize..((cy + r).ceil().max(0.0) as usize).min(rendered.height)
+        {
+            for px in (cx - r).floor().max(0.0) as usize..((cx + r).ceil().max(0.0) as usize).min(w) {
+                let (u, v) = (px as f64 + 0.5, py as f64 + 0.5);
+                let id = rendered.part_ids[py * w + px];
+                if id != index as u32 && id != NO_PART && part.hit_from_above(u / ppm, v / ppm).is_some() {
+                    *counts.entry(id).or_default() += 1;
+                }
+            }
+        }
+        counts.into_iter().max_by_key(|(id, n)| (*n, *id)).map(|(id, _)| id as usize)
+    }
+
+    /// Share of part `index`'s face within the cup's seal radius of
+    /// `centre_mm` that another part covers (1.0 when none of it is face).
+    fn covered_fraction(&self, rendered: &Rendered, index: usize, centre_mm: [f64; 2]) -> f64 {
+        let Some(part) = self.scene.parts.get(index) else { return 1.0 };
+        let ppm = self.scene.config.pixels_per_mm();
+        let (w, h) = (rendered.width, rendered.height);
+        let r = CUP_SEAL_RADIUS_MM * ppm;
+        let (cx, cy) = (centre_mm[0] * ppm, centre_mm[1] * ppm);
+        let (mut face, mut covered) = (0usize, 0usize);
+        let (x0, x1) = ((cx - r).floor().max(0.0) as usize, ((cx + r).ceil().max(0.0) as usize).min(w));
+        let (y0, y1) = ((cy - r).floor().max(0.0) as usize, ((cy + r).ceil().max(0.0) as usize).min(h));
+        for py in y0..y1 {
+            for px in x0..x1 {
+                let (u, v) = (px as f64 + 0.5, py as f64 + 0.5);
+                if (u - cx).hypot(v - cy) > r || part.hit_from_above(u / ppm, v / ppm).is_none() {
+                    continue;
+                }
+                face += 1;
+                if rendered.part_ids[py * w + px] != index as u32 {
+                    covered += 1;
+                }
+            }
+        }
+        if face == 0 {
+            1.0
+        } else {
+            covered as f64 / face as f64
+        }
+    }
+}
+
+/// Half-width of the swath a sweeping tool clears, mm.
+pub const SWEEP_RADIUS_MM: f64 = 9.0;
+
+impl Workcell for SimBin {
+    fn swept(&mut self, from: [f32; 3], to: [f32; 3]) {
+        // Only a tool low enough to touch the parts pushes them.
+        if f64::from(from[2].max(to[2])) > TABLE_Z_MM + 25.0 {
+            return;
+        }
+        let config = self.scene.config;
+        let a = robot_to_workspace(&config, [f64::from(from[0]), f64::from(from[1])]);
+        let b = robot_to_workspace(&config, [f64::from(to[0]), f64::from(to[1])]);
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let length = dx.hypot(dy);
+        if length < 1e-6 {
+            return;
+        }
+        let (ux, uy) = (dx / length, dy / length);
+        // From the top of the pile down, so indices below stay valid.
+        for index in (0..self.scene.parts.len()).rev() {
+            let p = self.scene.parts[index].pose.position;
+            let (rx, ry) = (p.x - a[0], p.y - a[1]);
+            let along = rx * ux + ry * uy;
+            let across = rx * -uy + ry * ux;
+            if !(0.0..=length).contains(&along) || across.abs() > SWEEP_RADIUS_MM {
+                continue;
+            }
+            // Pushed out of the swath, to the side it was on, and a little along.
+            let side = if across >= 0.0 { 1.0 } else { -1.0 };
+            let out = SWEEP_RADIUS_MM - across.abs() + self.rng.random_range(2.0..6.0);
+            let forward = self.rng.random_range(0.0..4.0);
+            self.scene.nudge(
+                index,
+                -uy * side * out + ux * forward,
+                ux * side * out + uy * forward,
+                &mut self.rng,
+            );
+        }
+        self.rendered = None;
+    }
+
+    fn grasp(&mut self, at: [f32; 3]) {
+        let outcome = self.grasp_at(at);
+        tracing::debug!(?at, ?outcome, "simulated grasp");
+        self.last = Some(outcome);
+    }
+
+    fn release(&mut self, at: [f32; 3]) {
+        if let Some(part) = self.held.take() {
+            let [wx, wy] = robot_to_workspace(&self.scene.config, [f64::from(at[0]), f64::from(at[1])]);
+            let ppm = self.scene.config.pixels_per_mm();
+            let inside = wx >= 0.0
+                && wy >= 0.0
+                && wx * ppm < self.scene.config.width as f64
+                && wy * ppm < self.scene.config.height as f64;
+            if inside {
+                // Released over the bin: the part falls back in.
+                self.scene.parts.push(part);
+                self.rendered = None;
+            } else if part.kind.class() == sim::parts::PartClass::Nut {
+                self.moved += 1;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_true_map_round_trips_and_stays_in_reach() {
+        let config = SceneConfig::new(Preset::Overlap, 1);
+        for p in [[0.0, 0.0], [188.0, 141.0], [50.0, 100.0]] {
+            let back = robot_to_workspace(&config, workspace_to_robot(&config, p));
+            assert!((back[0] - p[0]).abs() < 1e-9 && (back[1] - p[1]).abs() < 1e-9);
+            let r = workspace_to_robot(&config, p);
+            assert!((130.0..320.0).contains(&r[0].hypot(r[1])), "{r:?} reachable");
+        }
+    }
+
+    #[test]
+    fn grasping_a_graspable_nut_on_its_grasp_point_takes_it_to_the_container() {
+        let mut bin =
+            SimBin::new(SimBinConfig { slip_probability: 0.0, ..SimBinConfig::default() }).expect("bin");
+        let scene = bin.scene.clone();
+        let rendered = bin.rendered().clone();
+        let t = ground_truth(&scene, &rendered).into_iter().find(|t| t.graspable).expect("a graspable nut");
+        let ppm = scene.config.pixels_per_mm();
+        let [x, y] = bin.pixel_to_robot([t.grasp_mm[0] * ppm, t.grasp_mm[1] * ppm]);
+        let z = (TABLE_Z_MM + t.grasp_mm[2] - 3.0) as f32;
+        bin.grasp([x as f32, y as f32, z]);
+        let outcome = bin.take_outcome().expect("an outcome");
+        assert!(outcome.success, "{outcome:?}");
+        assert_eq!(bin.nuts_left(), 24);
+        bin.release([200.0, 200.0, 0.0]);
+        assert_eq!(bin.moved(), 1);
+        // Nothing at the robot base's side of the table.
+        bin.grasp([140.0, -90.0, -50.0]);
+        assert!(!bin.take_outcome().expect("an outcome").success);
+    }
+}

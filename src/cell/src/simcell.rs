@@ -1,0 +1,96 @@
+//! A whole simulated cell: the bin, a camera on it, a simulated Magician
+//! over an in-memory pipe that picks from it, and a calibration measured
+//! from markers the way an integrator would (jogging to each, with reading
+//! noise).
+
+use std::sync::{Arc, Mutex};
+
+use tokio::io::DuplexStream;
+
+use crate::calibration::{Calibration, CalibrationError, MapKind};
+use crate::camera::SimCamera;
+use crate::dobot::simulated::{ArmCounters, Faults, SimArmConfig, SimulatedMagician, Workcell};
+use crate::dobot::{DriverTimeouts, Magician};
+use crate::pick::PickJudge;
+use crate::robot::{MagicianArm, PickMotion};
+use crate::simbin::{SimBin, SimBinConfig, TABLE_Z_MM};
+
+/// Judges picks by the simulated bin's truth.
+#[derive(Debug, Clone)]
+pub struct SimJudge {
+    bin: Arc<Mutex<SimBin>>,
+}
+
+impl SimJudge {
+    /// A judge of `bin`.
+    pub fn new(bin: Arc<Mutex<SimBin>>) -> Self {
+        Self { bin }
+    }
+}
+
+impl PickJudge for SimJudge {
+    fn outcome(&mut self) -> Option<(bool, String)> {
+        let outcome = self.bin.lock().ok()?.take_outcome()?;
+        let detail = match outcome.distance_mm {
+            Some(d) => format!("{} ({d:.1} mm from the grasp point)", outcome.reason),
+            None => outcome.reason,
+        };
+        Some((outcome.success, detail))
+    }
+
+    fn cleared(&self) -> Option<(usize, usize)> {
+        let bin = self.bin.lock().ok()?;
+        Some((bin.moved(), bin.initial_nuts()))
+    }
+}
+
+/// The parts of a simulated cell.
+#[derive(Debug)]
+pub struct SimCell {
+    /// The bin, shared by camera, arm and judge.
+    pub bin: Arc<Mutex<SimBin>>,
+    /// The camera on it.
+    pub camera: SimCamera,
+    /// The arm, driven over the protocol.
+    pub arm: MagicianArm<DuplexStream>,
+    /// Fault switches of the simulated arm.
+    pub faults: Arc<Faults>,
+    /// Counters of the simulated arm.
+    pub counters: Arc<ArmCounters>,
+    /// The cell's calibration, fitted from 16 jogged markers.
+    pub calibration: Calibration,
+    /// Judge of picks.
+    pub judge: SimJudge,
+}
+
+/// Lowest target z the simulated cell allows: 5 mm under the table top
+/// (the cup's spring gives).
+pub const SIM_Z_LIMITS_MM: [f64; 2] = [TABLE_Z_MM - 5.0, 120.0];
+
+/// Builds a simulated cell; must run inside a Tokio runtime (the arm is a task).
+pub fn build(
+    bin: SimBinConfig,
+    arm: SimArmConfig,
+    motion: PickMotion,
+    timeouts: DriverTimeouts,
+) -> Result<SimCell, String> {
+    let (width, height) = (bin.width as u32, bin.height as u32);
+    let bin = Arc::new(Mutex::new(SimBin::new(bin)?));
+    let world: Arc<Mutex<dyn Workcell>> = bin.clone();
+    let magician = SimulatedMagician::new(arm, Some(world));
+    let (faults, counters) = (magician.faults(), magician.counters());
+    let (pipe, _task) = magician.spawn();
+    let pairs = bin.lock().map_err(|_| "bin lock poisoned".to_string())?.marker_pairs(4, 24.0, 0.3, 7);
+    let calibration =
+        Calibration::fit(MapKind::Homography, &pairs, [width, height], None, None, SIM_Z_LIMITS_MM)
+            .map_err(|e: CalibrationError| e.to_string())?;
+    Ok(SimCell {
+        camera: SimCamera::new(Arc::clone(&bin)),
+        arm: MagicianArm::new(Magician::new(pipe, timeouts), motion),
+        judge: SimJudge::new(Arc::clone(&bin)),
+        bin,
+        faults,
+        counters,
+        calibration,
+    })
+}
