@@ -28,6 +28,38 @@ from simdata import BUILD, MODELS, NUT_ONLY_PRESETS, export, sha256, update_mani
 HELD_OUT_SEED = 100_000
 
 
+def add_records(train_dir: Path, trials: list[Path], include_unreviewed: bool) -> int:
+    """Copies the frames of cell trial folders into the training set.
+
+    A trial folder (written by latentpick-cell, see src/cell/src/record.rs)
+    holds `frames.jsonl`, `images/<seq>.png` and YOLO `labels/<seq>.txt`.
+    Only frames a person marked `"reviewed": true` are taken, unless
+    `include_unreviewed` (the cell's pseudo-labels as they are).
+    """
+    import json
+
+    added = 0
+    for trial in trials:
+        frames = trial / "frames.jsonl"
+        if not frames.exists():
+            raise SystemExit(f"{trial}: no frames.jsonl (not a latentpick-cell trial folder)")
+        for line in frames.read_text().splitlines():
+            if not line.strip():
+                continue
+            frame = json.loads(line)
+            if not (frame.get("reviewed") or include_unreviewed):
+                continue
+            image = trial / frame["image"]
+            label = trial / "labels" / (Path(frame["image"]).stem + ".txt")
+            if not image.exists() or not label.exists():
+                raise SystemExit(f"{trial}: frame {frame.get('seq')} lacks its image or labels")
+            stem = f"record_{trial.name}_{image.stem}"
+            shutil.copyfile(image, train_dir / "images" / f"{stem}.png")
+            shutil.copyfile(label, train_dir / "labels" / f"{stem}.txt")
+            added += 1
+    return added
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="first scene seed and the training seed")
@@ -37,6 +69,10 @@ def main() -> None:
     parser.add_argument("--imgsz", type=int, default=320, help="network input side (multiple of 32)")
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--smoke", action="store_true", help="tiny data and one epoch; writes under models/build/smoke")
+    parser.add_argument("--records", nargs="*", type=Path, default=[],
+                        help="cell trial folders (latentpick-cell's record dir) to add to the training set")
+    parser.add_argument("--include-unreviewed", action="store_true",
+                        help="with --records, also take frames no person has confirmed (pseudo-labels)")
     parser.add_argument("--reference-only", action="store_true",
                         help="only regenerate models/reference/detector_* from models/detector.onnx")
     args = parser.parse_args()
@@ -53,6 +89,9 @@ def main() -> None:
     work = BUILD / ("smoke" if args.smoke else "yolo")
     train_dir = export(work / "train", NUT_ONLY_PRESETS, args.seed, args.scenes)
     val_dir = export(work / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + args.seed, args.held_out)
+    added = add_records(train_dir, args.records, args.include_unreviewed)
+    if args.records:
+        print(f"added {added} recorded frames from {len(args.records)} trial folder(s)", file=sys.stderr)
     data_yaml = work / "data.yaml"
     data_yaml.write_text(
         f"path: {work}\ntrain: {train_dir / 'images'}\nval: {val_dir / 'images'}\nnames:\n  0: nut\n"

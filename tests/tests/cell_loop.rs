@@ -153,3 +153,103 @@ async fn the_loop_pauses_while_the_server_is_away_and_resumes_without_stale_pick
     assert!(seqs.windows(2).all(|w| w[0] < w[1]));
     second.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn hybrid_mode_picks_accepted_yolo_boxes() {
+    let server = TestServer::start("127.0.0.1:0".parse().expect("addr")).await.expect("server");
+    let records = tempfile::tempdir().expect("tempdir");
+    let config = LoopConfig { max_attempts: 8, ..loop_config(Mode::Hybrid) };
+    let (t, sim) = trial(&server.url(), 2, config, records.path(), StatusBoard::default()).await;
+    let r = &t.report;
+    assert!(t.error.is_none(), "{:?} {r:?}", t.error);
+    assert_eq!(r.attempts, 8, "{r:?}");
+    assert!(r.success_rate.expect("verified") >= 0.75, "{r:?}");
+    assert_eq!(sim.bin.lock().expect("bin").nuts_left() as u64, 25 - r.successes);
+    assert_eq!(r.template_updates, 0, "hybrid mode refines, it does not update a full-frame template");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_arm_that_stops_answering_ends_the_trial_with_the_attempt_recorded() {
+    let server = TestServer::start("127.0.0.1:0".parse().expect("addr")).await.expect("server");
+    let records = tempfile::tempdir().expect("tempdir");
+    let arm = SimArmConfig { speedup: SPEEDUP, ..SimArmConfig::default() };
+    let timeouts =
+        DriverTimeouts { reply: Duration::from_millis(200), attempts: 2, poll: Duration::from_millis(5) };
+    let sim = cell::simcell::build(bin(1), arm, motion(), timeouts).expect("simulated cell");
+    let faults = Arc::clone(&sim.faults);
+    let board = StatusBoard::default();
+    let client = ServerClient::new(&server.url(), None, Duration::from_secs(20)).expect("client");
+    let mut pick = PickLoop::new(
+        loop_config(Mode::Template),
+        sim.camera,
+        sim.arm,
+        client,
+        sim.calibration,
+        Box::new(sim.judge),
+        Some(Recorder::create(records.path(), "trial").expect("recorder")),
+        Arc::clone(&board),
+        "trial".into(),
+    );
+    // Unplug the arm after the third pick.
+    let unplug = {
+        let board = Arc::clone(&board);
+        tokio::spawn(async move {
+            while board.lock().map(|s| s.attempts).unwrap_or(0) < 3 {
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            }
+            faults.silent.store(true, std::sync::atomic::Ordering::Relaxed);
+        })
+    };
+    let t = pick.run().await;
+    unplug.await.expect("unplug task");
+    let e = t.error.expect("the trial stops");
+    assert!(matches!(e, cell::pick::CellError::Robot(_)), "{e}");
+    assert!(e.to_string().contains("did not answer"), "says what happened: {e}");
+    let status = board.lock().expect("board").clone();
+    assert_eq!(status.state, CellState::Failed);
+    let attempts = read_jsonl(&records.path().join("trial/attempts.jsonl")).expect("attempts");
+    assert_eq!(attempts.len() as u64, t.report.attempts, "the failed attempt is recorded too");
+    assert_eq!(attempts.last().expect("some")["outcome"], "robot_error");
+    assert!(records.path().join("trial/trial.json").exists(), "the report is written on failure");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replayed_camera_without_a_grasp_sensor_records_unverified_picks_until_it_runs_out() {
+    let server = TestServer::start("127.0.0.1:0".parse().expect("addr")).await.expect("server");
+    let frames = tempfile::tempdir().expect("tempdir");
+    let records = tempfile::tempdir().expect("tempdir");
+    let mut scene = cell::simbin::SimBin::new(bin(4)).expect("bin");
+    for i in 0..3 {
+        scene.capture().save(frames.path().join(format!("frame{i}.png"))).expect("save");
+    }
+    let camera = cell::camera::ReplayCamera::open(frames.path(), false).expect("replay");
+    // The simulated arm, but nothing tells the loop whether a pick worked.
+    let arm = SimArmConfig { speedup: SPEEDUP, ..SimArmConfig::default() };
+    let sim = cell::simcell::build(bin(4), arm, motion(), DriverTimeouts::default()).expect("cell");
+    let client = ServerClient::new(&server.url(), None, Duration::from_secs(20)).expect("client");
+    let mut pick = PickLoop::new(
+        LoopConfig { camera_retries: 0, ..loop_config(Mode::Template) },
+        camera,
+        sim.arm,
+        client,
+        sim.calibration,
+        Box::new(cell::pick::Unverified),
+        Some(Recorder::create(records.path(), "trial").expect("recorder")),
+        StatusBoard::default(),
+        "trial".into(),
+    );
+    let t = pick.run().await;
+    let e = t.error.expect("the replay runs out");
+    assert!(matches!(e, cell::pick::CellError::Camera { .. }), "{e}");
+    let r = &t.report;
+    assert_eq!((r.attempts, r.unverified, r.successes), (3, 3, 0), "{r:?}");
+    assert_eq!(r.success_rate, None, "no verified attempts, no rate");
+    assert_eq!(r.percent_cleared, None);
+    let frames = read_jsonl(&records.path().join("trial/frames.jsonl")).expect("frames");
+    assert!(frames.iter().all(|f| f["reviewed"] == false && f["outcome"] == "unverified"));
+    let label = std::fs::read_to_string(records.path().join("trial/labels/000001.txt")).expect("labels");
+    assert!(label.lines().count() >= 1, "pseudo-labels of accepted detections: {label:?}");
+    server.stop().await;
+}

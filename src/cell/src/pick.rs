@@ -176,6 +176,14 @@ pub enum CellError {
     /// The server rejected a request (a configuration error) or stayed away too long.
     #[error("server: {0}")]
     Server(ClientError),
+    /// The frame is not the size the calibration was made for.
+    #[error("the workspace image is {got:?} but the calibration was made for {want:?}: check camera.crop or recalibrate")]
+    FrameSize {
+        /// Width and height of the (cropped) frame.
+        got: [u32; 2],
+        /// The calibration's image size.
+        want: [u32; 2],
+    },
     /// Records could not be written.
     #[error("recording: {0}")]
     Record(#[from] std::io::Error),
@@ -379,6 +387,10 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             });
             match result {
                 Ok(image) => {
+                    let got = [image.width(), image.height()];
+                    if got != self.calibration.image_size {
+                        return Err(CellError::FrameSize { got, want: self.calibration.image_size });
+                    }
                     self.seq += 1;
                     let seq = self.seq;
                     self.update_status(|s| s.frames = seq);

@@ -54,9 +54,9 @@ impl Default for DemoArgs {
     }
 }
 
-/// Runs the demo.
+/// Runs the demo. Logs only warnings unless `RUST_LOG` says otherwise.
 pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
-    server::init_logging("text");
+    server::init_logging_with_default("text", "warn");
     let started = Instant::now();
     // The server's defaults (and its LATENTPICK_* environment), as `serve` would take them.
     #[derive(clap::Parser)]

@@ -166,10 +166,15 @@ pub async fn shutdown_signal() {
     tracing::info!("shutting down: finishing requests in flight");
 }
 
-/// Sets up logging in the requested format.
+/// Sets up logging in the requested format, at `info` unless `RUST_LOG` says otherwise.
 pub fn init_logging(format: &str) {
+    init_logging_with_default(format, "info");
+}
+
+/// Sets up logging in the requested format, at `default_level` unless `RUST_LOG` says otherwise.
+pub fn init_logging_with_default(format: &str, default_level: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_level));
     let builder = tracing_subscriber::fmt().with_env_filter(filter);
     let _ = if format == "json" { builder.json().try_init() } else { builder.try_init() };
 }
