@@ -140,6 +140,41 @@ pub async fn run(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Tria
     Ok(pick.run().await)
 }
 
+/// Jog-to-marker calibration: for each marker pixel, `prompt` asks the
+/// person to jog the tip onto it, the next line of `input` says it is there,
+/// and GetPose gives the robot XY.
+pub async fn jog_pairs<T, I>(
+    arm: &mut Magician<T>,
+    markers: &[[f64; 2]],
+    mut input: I,
+    mut prompt: impl FnMut(String),
+) -> anyhow::Result<Vec<crate::calibration::PointPair>>
+where
+    T: tokio::io::AsyncRead + tokio::io::AsyncWrite + Unpin + Send,
+    I: Iterator<Item = std::io::Result<String>>,
+{
+    let mut pairs = Vec::with_capacity(markers.len());
+    for (i, pixel) in markers.iter().enumerate() {
+        prompt(format!(
+            "marker {} of {} at pixel ({:.1}, {:.1}): jog the tip onto it, then press Enter",
+            i + 1,
+            markers.len(),
+            pixel[0],
+            pixel[1]
+        ));
+        if input.next().transpose()?.is_none() {
+            anyhow::bail!("input ended before every marker was jogged ({i} of {})", markers.len());
+        }
+        let pose = arm.pose().await?;
+        prompt(format!("  read x = {:.2} mm, y = {:.2} mm", pose.x, pose.y));
+        pairs.push(crate::calibration::PointPair {
+            pixel: *pixel,
+            robot_mm: [f64::from(pose.x), f64::from(pose.y)],
+        });
+    }
+    Ok(pairs)
+}
+
 /// Opens a serial port at 115200 8N1 without flow control.
 pub fn open_serial(path: &str, baud: u32) -> anyhow::Result<tokio_serial::SerialStream> {
     use tokio_serial::SerialPortBuilderExt;

@@ -200,24 +200,7 @@ async fn calibrate(a: CalibrateArgs) -> anyhow::Result<()> {
         let port = cell::daemon::open_serial(&a.robot_port, 115_200)?;
         let mut arm = cell::dobot::Magician::new(port, cell::dobot::DriverTimeouts::default());
         let stdin = std::io::stdin();
-        let mut lines = stdin.lock().lines();
-        let mut pairs = Vec::new();
-        for (i, pixel) in markers.iter().enumerate() {
-            eprintln!(
-                "marker {} of {} at pixel ({:.1}, {:.1}): jog the tip onto it, then press Enter",
-                i + 1,
-                markers.len(),
-                pixel[0],
-                pixel[1]
-            );
-            if lines.next().transpose()?.is_none() {
-                anyhow::bail!("input ended before every marker was jogged");
-            }
-            let pose = arm.pose().await?;
-            eprintln!("  read x = {:.2} mm, y = {:.2} mm", pose.x, pose.y);
-            pairs.push(PointPair { pixel: *pixel, robot_mm: [f64::from(pose.x), f64::from(pose.y)] });
-        }
-        pairs
+        cell::daemon::jog_pairs(&mut arm, &markers, stdin.lock().lines(), |line| eprintln!("{line}")).await?
     } else {
         anyhow::bail!("give --pairs FILE or --jog MARKERS");
     };

@@ -137,3 +137,35 @@ async fn a_vanished_arm_is_a_closed_link_not_a_hang() {
     let e = m.pose().await.expect_err("no arm");
     assert!(matches!(e, RobotError::Io(_) | RobotError::Closed), "{e}");
 }
+
+#[tokio::test]
+async fn jog_to_marker_calibration_reads_the_pose_at_each_marker() {
+    let (mut m, faults, _log) = arm(quick());
+    let markers = [[40.0, 40.0], [600.0, 40.0], [600.0, 440.0], [40.0, 440.0], [320.0, 240.0]];
+    // The person jogs the tip to robot = (150 + 0.3 v, -95 + 0.3 u) for each marker, then presses Enter.
+    let truth = |p: [f64; 2]| [150.0 + 0.3 * p[1], -95.0 + 0.3 * p[0]];
+    let mut next = 0;
+    let input = std::iter::from_fn(|| {
+        let p = markers.get(next)?;
+        let [x, y] = truth(*p);
+        *faults.jog.lock().expect("jog") = Some([x as f32, y as f32, -40.0]);
+        next += 1;
+        Some(Ok(String::new()))
+    });
+    let mut prompts = Vec::new();
+    let pairs = cell::daemon::jog_pairs(&mut m, &markers, input, |l| prompts.push(l)).await.expect("pairs");
+    assert_eq!(pairs.len(), 5);
+    assert!(prompts[0].contains("marker 1 of 5"), "{prompts:?}");
+    let c = cell::calibration::Calibration::fit(
+        cell::calibration::MapKind::Affine,
+        &pairs,
+        [640, 480],
+        None,
+        None,
+        [-60.0, 40.0],
+    )
+    .expect("fits");
+    assert!(c.residuals.max_mm < 1e-3, "f32 pose readings fit exactly: {:?}", c.residuals);
+    let short = cell::daemon::jog_pairs(&mut m, &markers, std::iter::empty(), |_| {}).await;
+    assert!(short.expect_err("no input").to_string().contains("input ended"));
+}

@@ -38,6 +38,8 @@ pub struct Faults {
     pub silent: AtomicBool,
     /// An alarm bit to raise at the next request, plus one (0 = none).
     pub raise_alarm: AtomicU32,
+    /// Hand-guide the arm: its tip is at this x, y, z (mm) from the next request on.
+    pub jog: Mutex<Option<[f32; 3]>>,
 }
 
 /// Counters the simulated arm keeps.
@@ -215,6 +217,9 @@ impl SimulatedMagician {
                     .is_ok();
                 if dropped {
                     continue;
+                }
+                if let Some([x, y, z]) = self.faults.jog.lock().ok().and_then(|mut j| j.take()) {
+                    (self.pose.x, self.pose.y, self.pose.z) = (x, y, z);
                 }
                 let alarm = self.faults.raise_alarm.swap(0, Ordering::Relaxed);
                 if alarm > 0 {
