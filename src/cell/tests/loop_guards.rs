@@ -43,3 +43,55 @@ async fn a_frame_of_another_size_than_the_calibration_stops_the_trial() {
     }
     assert_eq!((t.report.attempts, t.report.server_retries), (0, 0));
 }
+
+/// A camera that fails on every frame, as an unplugged USB camera does.
+struct Unplugged;
+
+impl cell::camera::Camera for Unplugged {
+    fn capture(&mut self) -> Result<image::GrayImage, cell::camera::CameraError> {
+        Err(cell::camera::CameraError::Device {
+            source_name: "v4l2:/dev/video0".into(),
+            message: "No such device".into(),
+        })
+    }
+    fn describe(&self) -> String {
+        "unplugged".into()
+    }
+}
+
+#[tokio::test]
+async fn camera_errors_are_retried_then_stop_the_trial_with_the_last_error() {
+    let motion = PickMotion {
+        effector: Effector::Gripper,
+        motion: MotionParams::default(),
+        home_on_start: false,
+        motion_timeout: Duration::from_secs(5),
+    };
+    let arm = SimArmConfig { speedup: 100.0, ..SimArmConfig::default() };
+    let sim =
+        cell::simcell::build(SimBinConfig::default(), arm, motion, DriverTimeouts::default()).expect("cell");
+    let server = ServerClient::new("http://127.0.0.1:9", None, Duration::from_millis(200)).expect("client");
+    let board = cell::status::StatusBoard::default();
+    let config = LoopConfig {
+        camera_retries: 3,
+        camera_retry_delay: Duration::from_millis(5),
+        ..LoopConfig::paper(Mode::Hybrid)
+    };
+    let mut pick = PickLoop::new(
+        config,
+        Unplugged,
+        sim.arm,
+        server,
+        sim.calibration,
+        Box::new(Unverified),
+        None,
+        std::sync::Arc::clone(&board),
+        "t".into(),
+    );
+    let t = pick.run().await;
+    let e = t.error.expect("stops");
+    assert!(matches!(e, CellError::Camera { attempts: 4, .. }), "{e}");
+    assert!(e.to_string().contains("No such device"), "{e}");
+    let status = board.lock().expect("board").clone();
+    assert_eq!((status.camera_errors, status.state), (4, cell::status::CellState::Failed));
+}
