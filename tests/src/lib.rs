@@ -16,7 +16,10 @@ fn engine() -> anyhow::Result<Arc<engine::Engine>> {
     if let Some(e) = ENGINE.get() {
         return Ok(Arc::clone(e));
     }
-    let models = Models::load(&default_models_dir(), SessionOptions { sessions: 2, intra_threads: 1 })?;
+    let models = Models::load(
+        &default_models_dir(),
+        SessionOptions { sessions: 2, intra_threads: 1, device: vision::Device::Cpu },
+    )?;
     let engine = Arc::new(engine::Engine::new(models));
     server::warm_up(&engine)?;
     Ok(Arc::clone(ENGINE.get_or_init(|| engine)))

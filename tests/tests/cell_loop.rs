@@ -253,3 +253,39 @@ async fn a_replayed_camera_without_a_grasp_sensor_records_unverified_picks_until
     assert!(label.lines().count() >= 1, "pseudo-labels of accepted detections: {label:?}");
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_daemon_runs_trials_back_to_back_on_fresh_piles() {
+    let server = TestServer::start("127.0.0.1:0".parse().expect("addr")).await.expect("server");
+    let records = tempfile::tempdir().expect("tempdir");
+    let mut config = cell::config::CellConfig::default();
+    config.server.url = server.url();
+    config.status.addr = None;
+    config.record.dir = Some(records.path().to_path_buf());
+    config.pick.max_attempts = 2;
+    config.sim.speedup = SPEEDUP;
+    config.sim.bin.seed = 11;
+    config.run.trials = 2;
+    config.run.pause_s = 0;
+    let mut seen = Vec::new();
+    let trials = cell::daemon::run_trials(&config, StatusBoard::default(), |i, t| {
+        seen.push((i, t.report.trial.clone()))
+    })
+    .await
+    .expect("trials");
+    assert_eq!(trials.len(), 2);
+    assert_eq!(seen.iter().map(|s| s.0).collect::<Vec<_>>(), [0, 1]);
+    assert!(trials.iter().all(|t| t.error.is_none() && t.report.attempts >= 1), "{:?}", trials[0].report);
+    assert_ne!(seen[0].1, seen[1].1, "each trial has its own id and record folder");
+    // Trial i sees the pile of seed 11 + i: the first frames differ.
+    let first_frame =
+        |trial: &str| std::fs::read(records.path().join(trial).join("images/000001.png")).expect("frame");
+    let (a, b) = (first_frame(&seen[0].1), first_frame(&seen[1].1));
+    assert_ne!(a, b, "a fresh pile for the second trial");
+    let expected = cell::simbin::SimBin::new(SimBinConfig { seed: 12, ..config.sim.bin.clone() })
+        .expect("bin")
+        .capture();
+    let recorded = image::load_from_memory(&b).expect("png").to_luma8();
+    assert_eq!(recorded, expected, "the second trial's first frame is seed 12's pile");
+    server.stop().await;
+}

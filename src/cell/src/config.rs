@@ -33,6 +33,8 @@ pub struct CellConfig {
     pub status: StatusSection,
     /// The simulated bin and arm (camera `sim`, robot port `sim`).
     pub sim: SimSection,
+    /// How many trials to run.
+    pub run: RunSection,
 }
 
 /// `[server]`.
@@ -43,6 +45,9 @@ pub struct ServerSection {
     pub url: String,
     /// Bearer token (or set `LATENTPICK_API_KEY`).
     pub api_key: Option<String>,
+    /// File holding the bearer token (or set `LATENTPICK_API_KEY_FILE`):
+    /// a mounted secret.
+    pub api_key_file: Option<PathBuf>,
     /// Per-request timeout, ms.
     pub timeout_ms: u64,
     /// First retry delay, ms.
@@ -53,11 +58,36 @@ pub struct ServerSection {
     pub patience_s: u64,
 }
 
+impl ServerSection {
+    /// The bearer token: `api_key`, else `$LATENTPICK_API_KEY`, else the
+    /// first line of `api_key_file` (or `$LATENTPICK_API_KEY_FILE`); `None`
+    /// for an open server. A named file that cannot be read, or is empty, is
+    /// an error rather than a silent anonymous cell.
+    pub fn resolve_api_key(&self) -> anyhow::Result<Option<String>> {
+        let env = |name: &str| std::env::var(name).ok().filter(|v| !v.trim().is_empty());
+        if let Some(key) = self.api_key.clone().or_else(|| env("LATENTPICK_API_KEY")) {
+            return Ok(Some(key.trim().to_string()));
+        }
+        let Some(file) =
+            self.api_key_file.clone().or_else(|| env("LATENTPICK_API_KEY_FILE").map(PathBuf::from))
+        else {
+            return Ok(None);
+        };
+        let text = std::fs::read_to_string(&file)
+            .map_err(|e| anyhow::anyhow!("server.api_key_file {}: {e}", file.display()))?;
+        match text.lines().next().map(str::trim).filter(|k| !k.is_empty()) {
+            Some(key) => Ok(Some(key.to_string())),
+            None => Err(anyhow::anyhow!("server.api_key_file {}: empty", file.display())),
+        }
+    }
+}
+
 impl Default for ServerSection {
     fn default() -> Self {
         Self {
             url: "http://127.0.0.1:8080".into(),
             api_key: None,
+            api_key_file: None,
             timeout_ms: 15_000,
             backoff_initial_ms: 100,
             backoff_max_ms: 5_000,
@@ -191,6 +221,23 @@ impl Default for PickSection {
             max_sweeps: 6,
             sweep_length_mm: 40.0,
         }
+    }
+}
+
+/// `[run]`: how many trials the daemon runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunSection {
+    /// Trials back to back; 0 runs until stopped. A simulated cell gives
+    /// trial `i` the bin seed `sim.bin.seed + i`, a fresh pile.
+    pub trials: u32,
+    /// Pause between trials, s (a real cell: time to refill the bin).
+    pub pause_s: u64,
+}
+
+impl Default for RunSection {
+    fn default() -> Self {
+        Self { trials: 1, pause_s: 10 }
     }
 }
 
@@ -356,5 +403,22 @@ mod tests {
         c.validate().expect("replay with a real port");
         c.pick.threshold = Some(f32::NAN);
         assert!(c.validate().is_err());
+    }
+
+    #[test]
+    fn the_api_key_comes_from_the_config_or_a_secret_file() {
+        // (Assumes LATENTPICK_API_KEY{,_FILE} are unset, as in CI.)
+        let dir = tempfile::tempdir().expect("tempdir");
+        let file = dir.path().join("key");
+        let mut s = ServerSection { api_key_file: Some(file.clone()), ..ServerSection::default() };
+        let e = s.resolve_api_key().expect_err("an error").to_string();
+        assert!(e.contains("api_key_file"), "a missing secret is an error, not an open cell: {e}");
+        std::fs::write(&file, "\n").expect("write");
+        assert!(s.resolve_api_key().expect_err("an error").to_string().contains("empty"));
+        std::fs::write(&file, "  tok-a  \nignored\n").expect("write");
+        assert_eq!(s.resolve_api_key().expect("a key").as_deref(), Some("tok-a"));
+        s.api_key = Some("inline".into());
+        assert_eq!(s.resolve_api_key().expect("a key").as_deref(), Some("inline"), "the inline key wins");
+        assert_eq!(ServerSection::default().resolve_api_key().expect("a key"), None);
     }
 }

@@ -62,14 +62,62 @@ pub async fn serve_status(
     Ok(bound)
 }
 
-/// Runs one trial as `config` says, with `board` for status.
+/// Runs one trial as `config` says, with `board` for status (served on
+/// `status.addr` when set).
 pub async fn run(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Trial> {
     config.validate()?;
     if let Some(addr) = config.status.addr {
         let bound = serve_status(addr, Arc::clone(&board)).await?;
         tracing::info!("cell status on http://{bound}/status");
     }
-    let api_key = config.server.api_key.clone().or_else(|| std::env::var("LATENTPICK_API_KEY").ok());
+    run_trial(config, board).await
+}
+
+/// Runs `run.trials` trials (0: until stopped) with `run.pause_s` between
+/// them, serving status once for all; a simulated cell's trial `i` gets the
+/// bin seed `sim.bin.seed + i`. `on_trial` sees each trial as it ends. A
+/// trial that ends in an error (the server away past its patience, say)
+/// does not stop a daemon that runs until stopped; with a set number of
+/// trials the first error ends the run.
+pub async fn run_trials(
+    config: &CellConfig,
+    board: StatusBoard,
+    mut on_trial: impl FnMut(u32, &Trial),
+) -> anyhow::Result<Vec<Trial>> {
+    config.validate()?;
+    if let Some(addr) = config.status.addr {
+        let bound = serve_status(addr, Arc::clone(&board)).await?;
+        tracing::info!("cell status on http://{bound}/status");
+    }
+    let forever = config.run.trials == 0;
+    let mut trials = Vec::new();
+    for i in 0u32.. {
+        if !forever && i >= config.run.trials {
+            break;
+        }
+        if i > 0 {
+            tokio::time::sleep(Duration::from_secs(config.run.pause_s)).await;
+        }
+        let mut this = config.clone();
+        this.sim.bin.seed = config.sim.bin.seed.wrapping_add(u64::from(i));
+        let trial = run_trial(&this, Arc::clone(&board)).await?;
+        on_trial(i, &trial);
+        let failed = trial.error.is_some();
+        if forever {
+            // Keep only the last: a daemon that runs for months must not grow.
+            trials.clear();
+        }
+        trials.push(trial);
+        if failed && !forever {
+            break;
+        }
+    }
+    Ok(trials)
+}
+
+/// One trial, without the status endpoint.
+async fn run_trial(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Trial> {
+    let api_key = config.server.resolve_api_key()?;
     let server = ServerClient::new(
         &config.server.url,
         api_key,

@@ -66,9 +66,15 @@ struct RunArgs {
     /// Most pick attempts.
     #[arg(long)]
     max_attempts: Option<u32>,
-    /// Seed of the simulated bin.
+    /// Seed of the simulated bin (trial i gets seed + i).
     #[arg(long)]
     sim_seed: Option<u64>,
+    /// Trials back to back; 0 runs until stopped.
+    #[arg(long)]
+    trials: Option<u32>,
+    /// Pause between trials, s.
+    #[arg(long)]
+    pause_s: Option<u64>,
     /// Log format: text or json.
     #[arg(long, default_value = "text")]
     log_format: String,
@@ -149,6 +155,12 @@ fn apply_flags(config: &mut CellConfig, a: &RunArgs) -> anyhow::Result<()> {
     if let Some(v) = a.sim_seed {
         config.sim.bin.seed = v;
     }
+    if let Some(v) = a.trials {
+        config.run.trials = v;
+    }
+    if let Some(v) = a.pause_s {
+        config.run.pause_s = v;
+    }
     Ok(())
 }
 
@@ -159,18 +171,51 @@ async fn run(a: RunArgs) -> anyhow::Result<()> {
     };
     apply_flags(&mut config, &a)?;
     let board = Arc::default();
-    let trial = tokio::select! {
-        t = cell::daemon::run(&config, board) => t?,
+    let one = config.run.trials == 1;
+    // Each trial's report goes to stdout as it ends: pretty for one trial,
+    // one JSON line per trial otherwise.
+    let print_report = |i: u32, trial: &cell::pick::Trial| {
+        let text = if one {
+            serde_json::to_string_pretty(&trial.report)
+        } else {
+            serde_json::to_string(&trial.report)
+        };
+        match text {
+            Ok(t) => println!("{t}"),
+            Err(e) => tracing::error!("trial {i}: cannot print its report: {e}"),
+        }
+        if let Some(e) = &trial.error {
+            tracing::error!(trial = i, "trial ended early: {e}");
+        }
+    };
+    let mut trials = tokio::select! {
+        t = cell::daemon::run_trials(&config, board, print_report) => t?,
         _ = shutdown_signal() => anyhow::bail!("interrupted: the arm finishes its queued motion and stops"),
     };
-    println!("{}", serde_json::to_string_pretty(&trial.report)?);
-    match trial.error {
+    match trials.pop().and_then(|t| t.error) {
         Some(e) => Err(e.into()),
         None => Ok(()),
     }
 }
 
+/// Ctrl-C, or SIGTERM (`docker stop`, a Kubernetes pod ending).
 async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
     let _ = tokio::signal::ctrl_c().await;
 }
 

@@ -3,11 +3,13 @@
 //! Subcommands today: `demo` (the default job: the server and one
 //! simulated cell clearing a bin), `tour` (the engine's procedures on one
 //! simulated frame), `match` (ZNCC of a template over an image,
-//! with its score map as `.npy`), and `sim render` / `sim export` (simulated
-//! bin scenes, their ground truth, and training data), and `serve` (the
-//! HTTP server). `eval` joins with its issue.
+//! with its score map as `.npy`), `sim render` / `sim export` (simulated
+//! bin scenes, their ground truth, and training data), `serve` (the
+//! HTTP server), and `healthcheck` (the container image's probe). `eval`
+//! joins with its issue.
 
 mod demo;
+mod healthcheck;
 mod imageio;
 mod matching;
 mod npy;
@@ -37,6 +39,8 @@ enum Command {
     Sim(simulate::SimCommand),
     /// Serve the engine over HTTP.
     Serve(server::ServeArgs),
+    /// Exit 0 if a running server's /healthz answers 200 (the image's HEALTHCHECK).
+    Healthcheck(healthcheck::HealthcheckArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -53,5 +57,6 @@ fn main() -> anyhow::Result<()> {
             let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
             runtime.block_on(server::serve(args))
         }
+        Command::Healthcheck(args) => healthcheck::run(&args),
     }
 }

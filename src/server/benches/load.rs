@@ -94,7 +94,10 @@ fn main() -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let rss_start = rss_mib();
     let state = AppState::new(WorkerPool::new(workers, queue), Limits::default(), ApiKeys::default());
-    let models = Models::load(&default_models_dir(), SessionOptions { sessions: workers, intra_threads: 1 })?;
+    let models = Models::load(
+        &default_models_dir(),
+        SessionOptions { sessions: workers, intra_threads: 1, device: vision::Device::Cpu },
+    )?;
     let engine = Arc::new(engine::Engine::new(models));
     server::warm_up(&engine)?;
     state.install(engine, model_versions(&default_models_dir())?);

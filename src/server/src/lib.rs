@@ -55,6 +55,10 @@ pub struct ServeArgs {
     /// ONNX Runtime threads per session (one session per worker and model).
     #[arg(long, env = "LATENTPICK_INTRA_THREADS", default_value_t = 1)]
     pub intra_threads: usize,
+    /// Where the models run: cpu, or cuda / cuda:N (a build with `--features cuda`
+    /// and the GPU ONNX Runtime library).
+    #[arg(long, env = "LATENTPICK_DEVICE", default_value = "cpu")]
+    pub device: vision::Device,
     /// Largest request body, bytes.
     #[arg(long, env = "LATENTPICK_MAX_BODY_BYTES", default_value_t = 16 << 20)]
     pub max_body_bytes: usize,
@@ -136,7 +140,11 @@ pub fn warm_up(engine: &Engine) -> Result<(), engine::EngineError> {
 pub fn load(state: &AppState, args: &ServeArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let dir = args.models.clone().unwrap_or_else(vision::models::default_models_dir);
-    let options = SessionOptions { sessions: args.worker_count(), intra_threads: args.intra_threads };
+    let options = SessionOptions {
+        sessions: args.worker_count(),
+        intra_threads: args.intra_threads,
+        device: args.device,
+    };
     let models = Models::load(&dir, options).context("loading the models")?;
     let versions = state::model_versions(&dir).context("reading model versions")?;
     let engine = Arc::new(Engine::new(models));

@@ -23,8 +23,11 @@ static PNG: LazyLock<Vec<u8>> = LazyLock::new(|| {
 #[tokio::test]
 async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
     let state = AppState::new(WorkerPool::new(2, 8), Limits::default(), ApiKeys::default());
-    let models = Models::load(&default_models_dir(), SessionOptions { sessions: 2, intra_threads: 1 })
-        .expect("models");
+    let models = Models::load(
+        &default_models_dir(),
+        SessionOptions { sessions: 2, intra_threads: 1, device: vision::Device::Cpu },
+    )
+    .expect("models");
     state.install(
         Arc::new(engine::Engine::new(models)),
         model_versions(&default_models_dir()).expect("versions"),

@@ -21,7 +21,11 @@ fn main() {
 static THREADS: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
 
 static MODELS: LazyLock<Models> = LazyLock::new(|| {
-    let options = SessionOptions { sessions: 1, intra_threads: *THREADS.get().unwrap_or(&2) };
+    let options = SessionOptions {
+        sessions: 1,
+        intra_threads: *THREADS.get().unwrap_or(&2),
+        device: vision::Device::Cpu,
+    };
     Models::load(&default_models_dir(), options).unwrap_or_else(|e| panic!("{e}"))
 });
 

@@ -32,7 +32,7 @@ pub use encoder::{Encoder, Posterior};
 pub use error::VisionError;
 pub use frame::FrameView;
 pub use library::TemplateLibrary;
-pub use models::{Models, SessionOptions};
+pub use models::{Device, Models, SessionOptions};
 pub use yolo::DecodeParams;
 
 /// Dimension of the VAE's latent space (the paper's choice).

@@ -9,13 +9,51 @@ use crate::manifest::{Manifest, Role};
 use crate::pool::SessionPool;
 use crate::{runtime, Decoder, Detector, Encoder, TemplateLibrary, VisionError};
 
-/// How many sessions each model gets and how many threads each session uses.
+/// Where the models run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Device {
+    /// ONNX Runtime's CPU execution provider (the default, and what the
+    /// shipped library from PyPI's `onnxruntime` wheel has).
+    #[default]
+    Cpu,
+    /// ONNX Runtime's CUDA execution provider on GPU `device_id`. Needs this
+    /// crate's `cuda` feature and the GPU build of the library (PyPI's
+    /// `onnxruntime-gpu` wheel) with CUDA and cuDNN on the machine; loading
+    /// fails, rather than falling back to the CPU, when any is missing.
+    Cuda {
+        /// CUDA device ordinal.
+        device_id: i32,
+    },
+}
+
+impl std::str::FromStr for Device {
+    type Err = String;
+
+    /// `cpu`, `cuda` (device 0) or `cuda:N`.
+    fn from_str(text: &str) -> Result<Self, String> {
+        match text.trim() {
+            "cpu" => Ok(Device::Cpu),
+            "cuda" => Ok(Device::Cuda { device_id: 0 }),
+            other => other
+                .strip_prefix("cuda:")
+                .and_then(|n| n.parse::<i32>().ok())
+                .filter(|n| *n >= 0)
+                .map(|device_id| Device::Cuda { device_id })
+                .ok_or_else(|| format!("device {other:?}: use cpu, cuda or cuda:N")),
+        }
+    }
+}
+
+/// How many sessions each model gets, how many threads each session uses,
+/// and where they run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SessionOptions {
     /// Sessions per model: how many callers can run that model at once.
     pub sessions: usize,
     /// ONNX Runtime intra-op threads per session.
     pub intra_threads: usize,
+    /// CPU or a CUDA GPU.
+    pub device: Device,
 }
 
 impl Default for SessionOptions {
@@ -24,7 +62,7 @@ impl Default for SessionOptions {
     /// sessions of fewer threads each.
     fn default() -> Self {
         let cores = std::thread::available_parallelism().map_or(1, usize::from);
-        Self { sessions: 1, intra_threads: cores }
+        Self { sessions: 1, intra_threads: cores, device: Device::Cpu }
     }
 }
 
@@ -57,8 +95,8 @@ pub(crate) fn session_pool(
     let sessions = (0..options.sessions)
         .map(|_| {
             let failed = |e: ort::Error<_>| VisionError::ort(model, e);
-            Session::builder(env)
-                .map_err(|e| VisionError::ort(model, e))?
+            let builder = Session::builder(env).map_err(|e| VisionError::ort(model, e))?;
+            with_device(builder, options.device, model)?
                 .with_optimization_level(GraphOptimizationLevel::All)
                 .map_err(failed)?
                 .with_intra_threads(options.intra_threads)
@@ -70,6 +108,40 @@ pub(crate) fn session_pool(
         })
         .collect::<Result<Vec<_>, _>>()?;
     Ok(SessionPool::new(sessions))
+}
+
+/// Registers the execution provider for `device`; the CPU needs none.
+#[cfg(feature = "cuda")]
+fn with_device(
+    builder: ort::session::builder::SessionBuilder,
+    device: Device,
+    model: &'static str,
+) -> Result<ort::session::builder::SessionBuilder, VisionError> {
+    match device {
+        Device::Cpu => Ok(builder),
+        Device::Cuda { device_id } => builder
+            .with_execution_providers([ort::ep::CUDA::default()
+                .with_device_id(device_id)
+                .build()
+                .error_on_failure()])
+            .map_err(|e| VisionError::ort(model, e)),
+    }
+}
+
+/// Registers the execution provider for `device`; without the `cuda`
+/// feature only the CPU is available.
+#[cfg(not(feature = "cuda"))]
+fn with_device(
+    builder: ort::session::builder::SessionBuilder,
+    device: Device,
+    model: &'static str,
+) -> Result<ort::session::builder::SessionBuilder, VisionError> {
+    match device {
+        Device::Cpu => Ok(builder),
+        Device::Cuda { .. } => Err(VisionError::Input(format!(
+            "{model}: {device:?} asked for, but this build has no CUDA support (rebuild with --features cuda)"
+        ))),
+    }
 }
 
 /// Every shipped model, loaded and ready.
@@ -95,5 +167,32 @@ impl Models {
             encoder: Encoder::from_manifest(&manifest, options)?,
             library: TemplateLibrary::from_manifest(&manifest)?,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn devices_parse() {
+        assert_eq!("cpu".parse::<Device>(), Ok(Device::Cpu));
+        assert_eq!("cuda".parse::<Device>(), Ok(Device::Cuda { device_id: 0 }));
+        assert_eq!("cuda:1".parse::<Device>(), Ok(Device::Cuda { device_id: 1 }));
+        assert!("cuda:-1".parse::<Device>().is_err());
+        assert!("gpu".parse::<Device>().is_err());
+    }
+
+    #[cfg(not(feature = "cuda"))]
+    #[test]
+    fn a_cpu_build_refuses_cuda_before_touching_the_runtime() {
+        // Fails at session creation with a message that says what to do;
+        // the CPU path is covered by every model test.
+        let options = SessionOptions { sessions: 1, intra_threads: 1, device: Device::Cuda { device_id: 0 } };
+        let dir = default_models_dir();
+        match Models::load(&dir, options) {
+            Err(e) => assert!(e.to_string().contains("--features cuda"), "{e}"),
+            Ok(_) => panic!("a CPU-only build loaded models on CUDA"),
+        }
     }
 }
