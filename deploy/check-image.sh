@@ -11,8 +11,8 @@
 # DEBIAN_IMAGE to the public ones (or leave the Dockerfile's defaults with
 # `docker build`). Prints the image sizes and fails if the server image is
 # above 250 MB, if /readyz never answers, if /v1/refine does not return
-# detections for a real frame, or if the cell image cannot pick against the
-# server image.
+# detections for a real frame, or if three cell images, each with its own
+# compose configuration and key, cannot pick against the server image at once.
 set -euo pipefail
 REPO="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$REPO"
@@ -53,7 +53,6 @@ SERVER_IMAGE=localhost/latentpick:server
 CELL_IMAGE=localhost/latentpick:cell
 PORT="${CHECK_PORT:-18080}"
 GRPC_PORT="${CHECK_GRPC_PORT:-15051}"
-KEY=check-cell:check-token-0123456789abcdef
 
 if [[ "$RUST_IMAGE" == localhost/latentpick-base/* ]]; then
   section "local base images"
@@ -87,15 +86,14 @@ echo "server image: ${server_mb} MB (goal <= 250 MB)"
 
 section "what the server image holds"
 ctr=$(buildah from "$SERVER_IMAGE")
-cell_ctr=""
+cell_ctrs=()
 server_pid=""
 cleanup() {
   [ -n "$server_pid" ] && kill "$server_pid" 2>/dev/null && wait "$server_pid" 2>/dev/null || true
-  buildah rm "$ctr" >/dev/null 2>&1 || true
-  [ -n "$cell_ctr" ] && buildah rm "$cell_ctr" >/dev/null 2>&1 || true
+  buildah rm "$ctr" "${cell_ctrs[@]}" >/dev/null 2>&1 || true
 }
 trap cleanup EXIT
-buildah inspect --type image --format 'user {{.Docker.Config.User}}; healthcheck {{.Docker.Config.Healthcheck.Test}}; entrypoint {{.Docker.Config.Entrypoint}} {{.Docker.Config.Cmd}}' "$SERVER_IMAGE"
+buildah inspect --type image --format 'user {{.Docker.Config.User}}; healthcheck {{.Docker.Config.Healthcheck.Test}}; entrypoint {{.Docker.Config.Entrypoint}} {{.Docker.Config.Cmd}}{{println}}' "$SERVER_IMAGE"
 buildah run --isolation chroot "$ctr" -- sh -c 'id; ls -la /opt/latentpick/bin /opt/latentpick/lib /opt/latentpick/models; command -v cargo rustc python3 curl || echo "no cargo, rustc, python3 or curl"'
 if buildah run --isolation chroot "$ctr" -- sh -c 'command -v cargo || command -v python3' >/dev/null 2>&1; then
   echo "the runtime image holds a toolchain or Python" >&2
@@ -103,9 +101,12 @@ if buildah run --isolation chroot "$ctr" -- sh -c 'command -v cargo || command -
 fi
 
 section "run the server image (chroot isolation, host network) and ask it from outside"
+# As deploy/compose.yaml runs it: the cells' keys mounted as a secret file.
 buildah run --isolation chroot \
+  --volume "$REPO/deploy/compose/api-keys.txt:/run/secrets/api-keys:ro" \
+  --env LATENTPICK_API_KEYS_FILE=/run/secrets/api-keys \
   --env LATENTPICK_HTTP_ADDR=127.0.0.1:$PORT --env LATENTPICK_GRPC_ADDR=127.0.0.1:$GRPC_PORT \
-  --env LATENTPICK_API_KEYS=$KEY --env LATENTPICK_WORKERS=2 \
+  --env LATENTPICK_WORKERS=2 \
   "$ctr" -- /opt/latentpick/bin/latentpick serve >/tmp/latentpick-image-server.log 2>&1 &
 server_pid=$!
 ready=""
@@ -123,7 +124,7 @@ code=$(curl -s -o /dev/null -w '%{http_code}' -X POST -H 'Content-Type: image/pn
   "http://127.0.0.1:$PORT/v1/refine")
 echo "without a key: $code"
 [ "$code" = 401 ] || { echo "expected 401 without a bearer token" >&2; exit 1; }
-reply=$(curl -fsS -X POST -H 'Content-Type: image/png' -H "Authorization: Bearer ${KEY#*:}" \
+reply=$(curl -fsS -X POST -H 'Content-Type: image/png' -H "Authorization: Bearer $(cat deploy/compose/cell-a.key)" \
   --data-binary @"$frame" "http://127.0.0.1:$PORT/v1/refine?strategy=cem_warm")
 python3 - "$reply" <<'PY'
 import json, sys
@@ -134,24 +135,40 @@ best = max(dets, key=lambda d: d["score"])
 accepted = sum(1 for d in dets if d["accepted"])
 print(f"/v1/refine: {len(dets)} proposals, {accepted} accepted; best score {best['score']:.3f} "
       f"at {[round(v) for v in best['box']]}, latent {[round(v, 3) for v in best['latent']]}; "
-      f"timings {r.get('timings')}")
+      f"compute {r['timings']['compute_ms']:.0f} ms")
 PY
 
-section "the cell image picks against the server image"
-cell_ctr=$(buildah from "$CELL_IMAGE")
-buildah run --isolation chroot --env LATENTPICK_API_KEY="${KEY#*:}" "$cell_ctr" -- \
-  /usr/local/bin/latentpick-cell run --server "http://127.0.0.1:$PORT" --status-addr off \
-  --max-attempts 3 --record-dir /var/lib/latentpick/records | tee /tmp/latentpick-image-cell.json
-python3 - /tmp/latentpick-image-cell.json <<'PY'
+section "three cell images pick against the server image at once (the compose cells' configs and keys)"
+cell_pids=()
+for c in a b c; do
+  ctr_c=$(buildah from "$CELL_IMAGE")
+  cell_ctrs+=("$ctr_c")
+  # compose.yaml's mounts; the server is on this host rather than at http://server:8080.
+  buildah run --isolation chroot \
+    --volume "$REPO/deploy/compose/cell-$c.toml:/etc/latentpick/cell.toml:ro" \
+    --volume "$REPO/deploy/compose/cell-$c.key:/run/secrets/cell-$c-key:ro" \
+    "$ctr_c" -- /usr/local/bin/latentpick-cell run --server "http://127.0.0.1:$PORT" --status-addr off \
+    --trials 2 --pause-s 0 --max-attempts 3 >/tmp/latentpick-image-cell-$c.jsonl 2>/tmp/latentpick-image-cell-$c.log &
+  cell_pids+=($!)
+done
+for i in "${!cell_pids[@]}"; do
+  wait "${cell_pids[$i]}" || { tail -5 /tmp/latentpick-image-cell-*.log; echo "cell ${i} failed" >&2; exit 1; }
+done
+python3 - /tmp/latentpick-image-cell-{a,b,c}.jsonl <<'PY'
 import json, sys
-r = json.load(open(sys.argv[1]))
-assert r["attempts"] == 3, r
-print(f"cell: {r['attempts']} attempts, {r['successes']} picked, stopped: {r['stopped']}")
+for path in sys.argv[1:]:
+    reports = [json.loads(line) for line in open(path) if line.strip()]
+    assert len(reports) == 2 and all(r["attempts"] == 3 for r in reports), reports
+    print(f"{path}: " + "; ".join(
+        f"{r['trial']}: {r['attempts']} attempts, {r['successes']} picked, {r['frames']} frames" for r in reports))
 PY
-# The server counted the cell's requests under its key's name.
-curl -fsS "http://127.0.0.1:$PORT/metrics" | grep 'cell="check-cell"' | head -5
-curl -fsS "http://127.0.0.1:$PORT/metrics" | grep -q 'status="200",cell="check-cell"' ||
-  { echo "the server's metrics do not show the cell's requests" >&2; exit 1; }
+# The server counted each cell's requests under its own key's name.
+metrics=$(curl -fsS "http://127.0.0.1:$PORT/metrics")
+grep 'latentpick_requests_total.*cell="cell-' <<<"$metrics"
+for c in a b c; do
+  grep -q "status=\"200\",cell=\"cell-$c\"" <<<"$metrics" ||
+    { echo "the server's metrics show no answered request of cell-$c" >&2; exit 1; }
+done
 
 validate_manifests
 section "image check passed"

@@ -80,7 +80,7 @@ spec:
           resources:
             requests:
               cpu: "2"
-              memory: 512Mi
+              memory: 768Mi
             limits:
               cpu: "2"
               memory: 1Gi

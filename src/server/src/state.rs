@@ -21,11 +21,14 @@ pub struct ApiKeys {
 }
 
 impl ApiKeys {
-    /// Parses `cell:token` entries, one per line or comma-separated; `#` starts a comment.
+    /// Parses `cell:token` entries, one per line or comma-separated; a line
+    /// whose first non-blank character is `#` is a comment (commas in it
+    /// included).
     pub fn parse(text: &str) -> Result<Self, String> {
         let mut keys = Vec::new();
-        for entry in text.lines().flat_map(|l| l.split(',')).map(str::trim) {
-            if entry.is_empty() || entry.starts_with('#') {
+        let lines = text.lines().map(str::trim).filter(|l| !l.starts_with('#'));
+        for entry in lines.flat_map(|l| l.split(',')).map(str::trim) {
+            if entry.is_empty() {
                 continue;
             }
             let (cell, token) = entry.split_once(':').ok_or("an API key entry must read cell:token")?;
@@ -121,5 +124,20 @@ mod tests {
         assert!(ApiKeys::parse("no-colon").is_err());
         assert!(ApiKeys::parse("a:short").is_err());
         assert!(ApiKeys::parse("bad cell:0123456789abcdef0123").is_err());
+    }
+
+    #[test]
+    fn comment_lines_may_hold_commas_and_colons() {
+        let keys = ApiKeys::parse("  # keys, one `cell:token` per line, e.g. a:b\ncell-a:0123456789abcdef0123, cell-b:ffffffffffffffffffff")
+            .expect("keys");
+        assert_eq!(keys.cell_of("ffffffffffffffffffff"), Some("cell-b"));
+        // The example key file that deploy/compose.yaml mounts.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/compose/api-keys.txt");
+        let text = std::fs::read_to_string(path).expect("compose key file");
+        let keys = ApiKeys::parse(&text).expect("the compose key file parses");
+        for cell in ["cell-a", "cell-b", "cell-c"] {
+            let token = text.lines().find_map(|l| l.strip_prefix(&format!("{cell}:"))).expect("listed");
+            assert_eq!(keys.cell_of(token), Some(cell));
+        }
     }
 }
