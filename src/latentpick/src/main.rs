@@ -5,10 +5,11 @@
 //! simulated frame), `match` (ZNCC of a template over an image,
 //! with its score map as `.npy`), `sim render` / `sim export` (simulated
 //! bin scenes, their ground truth, and training data), `serve` (the
-//! HTTP server), and `healthcheck` (the container image's probe). `eval`
-//! joins with its issue.
+//! HTTP server), `healthcheck` (the container image's probe) and `eval`
+//! (the paper's experiments: detection AP and template-update cost so far).
 
 mod demo;
+mod eval;
 mod healthcheck;
 mod imageio;
 mod matching;
@@ -39,6 +40,9 @@ enum Command {
     Sim(simulate::SimCommand),
     /// Serve the engine over HTTP.
     Serve(server::ServeArgs),
+    /// The paper's experiments on the simulator: tables, JSON and plots.
+    #[command(subcommand)]
+    Eval(eval::EvalCommand),
     /// Exit 0 if a running server's /healthz answers 200 (the image's HEALTHCHECK).
     Healthcheck(healthcheck::HealthcheckArgs),
 }
@@ -57,6 +61,7 @@ fn main() -> anyhow::Result<()> {
             let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
             runtime.block_on(server::serve(args))
         }
+        Command::Eval(command) => eval::run(&command),
         Command::Healthcheck(args) => healthcheck::run(&args),
     }
 }
