@@ -202,6 +202,9 @@ pub struct PickSection {
     pub max_sweeps: u32,
     /// Sweep stroke length, mm.
     pub sweep_length_mm: f64,
+    /// Failed attempts at one spot before it is passed over until the next
+    /// sweep (0: never, the paper's loop).
+    pub stuck_after: u32,
 }
 
 impl Default for PickSection {
@@ -220,6 +223,7 @@ impl Default for PickSection {
             sweep_after: 2,
             max_sweeps: 6,
             sweep_length_mm: 40.0,
+            stuck_after: 3,
         }
     }
 }
@@ -329,6 +333,7 @@ impl CellConfig {
             sweep_after: self.pick.sweep_after,
             max_sweeps: self.pick.max_sweeps,
             sweep_length_mm: self.pick.sweep_length_mm,
+            stuck_after: self.pick.stuck_after,
         }
     }
 

@@ -125,6 +125,82 @@ pub struct LoopConfig {
     pub max_sweeps: u32,
     /// Length of a sweep stroke, mm.
     pub sweep_length_mm: f64,
+    /// After this many failed attempts at one spot (within
+    /// `avoid_repeat_px`) since the last sweep, pass over it until the pile
+    /// changes: a part that keeps its high score but cannot be grasped would
+    /// otherwise take every attempt left (0: never, the paper's loop).
+    pub stuck_after: u32,
+}
+
+/// Where attempts failed: the loop passes over a spot for
+/// `avoid_repeat_frames` frames after any failed attempt there (retry
+/// memory), and until the pile changes (a sweep) once `stuck_after`
+/// attempts there have failed (a stuck spot).
+#[derive(Debug, Clone)]
+pub struct SpotMemory {
+    radius: f32,
+    window: u64,
+    stuck_after: u32,
+    /// Recent failed attempts: (pixel, frame).
+    missed: Vec<([f32; 2], u64)>,
+    /// Failed attempts per spot since the last sweep.
+    failures: Vec<([f32; 2], u32)>,
+}
+
+impl SpotMemory {
+    /// Empty memory with `config`'s radius, window and stuck count.
+    pub fn new(config: &LoopConfig) -> Self {
+        Self {
+            radius: config.avoid_repeat_px,
+            window: config.avoid_repeat_frames,
+            stuck_after: config.stuck_after,
+            missed: Vec::new(),
+            failures: Vec::new(),
+        }
+    }
+
+    fn near(&self, a: [f32; 2], b: [f32; 2]) -> bool {
+        (a[0] - b[0]).hypot(a[1] - b[1]) <= self.radius
+    }
+
+    /// Notes an attempt at `at` on frame `seq` and its outcome (`success`,
+    /// `failure`, `unverified`, `robot_error`). Only a judged `failure`
+    /// counts towards a stuck spot; a success there forgets the spot.
+    pub fn attempted(&mut self, at: [f32; 2], seq: u64, outcome: &str) {
+        if outcome != "success" && self.window > 0 {
+            self.missed.push((at, seq));
+        }
+        if self.stuck_after == 0 {
+            return;
+        }
+        let spot = self.failures.iter().position(|(m, _)| self.near(*m, at));
+        match (spot, outcome) {
+            (Some(i), "failure") => self.failures[i].1 += 1,
+            (None, "failure") => self.failures.push((at, 1)),
+            (Some(i), "success") => {
+                self.failures.swap_remove(i);
+            }
+            _ => {}
+        }
+    }
+
+    /// Drops failed attempts older than the window, as of frame `now`.
+    pub fn forget_old(&mut self, now: u64) {
+        let window = self.window;
+        self.missed.retain(|(_, seq)| now.saturating_sub(*seq) <= window);
+    }
+
+    /// Whether a candidate at `center` is passed over.
+    pub fn passes_over(&self, center: [f32; 2]) -> bool {
+        self.missed.iter().any(|(m, _)| self.near(*m, center))
+            || (self.stuck_after > 0
+                && self.failures.iter().any(|(m, n)| *n >= self.stuck_after && self.near(*m, center)))
+    }
+
+    /// The pile has changed (a sweep): stuck spots get another chance.
+    pub fn pile_changed(&mut self) {
+        self.failures.clear();
+    }
 }
 
 /// Weak peaks down to this score come back with an answer, to aim sweeps.
@@ -155,6 +231,7 @@ impl LoopConfig {
             sweep_after: 2,
             max_sweeps: 6,
             sweep_length_mm: 40.0,
+            stuck_after: 3,
         }
     }
 }
@@ -315,7 +392,7 @@ pub struct PickLoop<C, R> {
     latent: Option<api::Latent>,
     motion_epoch: u64,
     seq: u64,
-    missed: Vec<([f32; 2], u64)>,
+    spots: SpotMemory,
     rng: rand_chacha::ChaCha8Rng,
 }
 
@@ -348,6 +425,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
         trial: String,
     ) -> Self {
         let rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed.unwrap_or(0) ^ 0xb4c0ff);
+        let spots = SpotMemory::new(&config);
         Self {
             config,
             camera,
@@ -361,7 +439,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             latent: None,
             motion_epoch: 0,
             seq: 0,
-            missed: Default::default(),
+            spots,
             rng,
         }
     }
@@ -582,12 +660,9 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
     /// the next one first often frees it. A frame whose only candidates are
     /// such spots counts as below threshold.
     fn choose(&mut self, answer: &Answer, report: &mut TrialReport) -> Option<(usize, [f64; 3])> {
-        let radius = self.config.avoid_repeat_px;
-        let (now, window) = (self.seq, self.config.avoid_repeat_frames);
-        self.missed.retain(|(_, seq)| now.saturating_sub(*seq) <= window);
-        let near_miss = |c: &Candidate| {
-            self.missed.iter().any(|(m, _)| (m[0] - c.center[0]).hypot(m[1] - c.center[1]) <= radius)
-        };
+        self.spots.forget_old(self.seq);
+        let spots = &self.spots;
+        let near_miss = |c: &Candidate| spots.passes_over(c.center);
         let above: Vec<(usize, Candidate)> = answer
             .candidates
             .iter()
@@ -740,6 +815,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                         report.t_robot_s +=
                             robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
                         report.sweeps += 1;
+                        self.spots.pile_changed();
                         if let Err(e) = swept {
                             if let Err(stop) = self.robot.stop().await {
                                 tracing::error!("could not stop the arm: {stop}");
@@ -774,9 +850,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     None => ("unverified".into(), "no grasp sensor: awaiting review".into()),
                 },
             };
-            if outcome != "success" && self.config.avoid_repeat_frames > 0 {
-                self.missed.push((candidate.center, frame.seq));
-            }
+            self.spots.attempted(candidate.center, frame.seq, &outcome);
             match outcome.as_str() {
                 "success" => report.successes += 1,
                 "unverified" => report.unverified += 1,
@@ -850,5 +924,57 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             }
         }
         Trial { report, error }
+    }
+}
+
+#[cfg(test)]
+mod spot_tests {
+    use super::*;
+
+    fn memory(window: u64, stuck_after: u32) -> SpotMemory {
+        SpotMemory::new(&LoopConfig {
+            avoid_repeat_px: 15.0,
+            avoid_repeat_frames: window,
+            stuck_after,
+            ..LoopConfig::paper(Mode::Template)
+        })
+    }
+
+    #[test]
+    fn a_failed_spot_is_passed_over_for_the_window_only() {
+        let mut m = memory(3, 0);
+        m.attempted([100.0, 100.0], 1, "failure");
+        m.forget_old(4);
+        assert!(m.passes_over([110.0, 105.0]), "within 15 px and 3 frames");
+        assert!(!m.passes_over([120.0, 100.0]), "20 px away");
+        m.forget_old(5);
+        assert!(!m.passes_over([100.0, 100.0]), "the window has passed");
+    }
+
+    #[test]
+    fn a_spot_that_keeps_failing_waits_for_the_pile_to_change() {
+        let mut m = memory(0, 3);
+        for seq in 1..=2 {
+            m.attempted([200.0, 50.0], seq, "failure");
+            assert!(!m.passes_over([200.0, 50.0]), "not stuck after {seq}");
+        }
+        m.attempted([204.0, 52.0], 3, "failure");
+        m.forget_old(100);
+        assert!(m.passes_over([201.0, 49.0]), "stuck after 3 failures, however old");
+        m.pile_changed();
+        assert!(!m.passes_over([201.0, 49.0]), "a sweep gives it another chance");
+    }
+
+    #[test]
+    fn only_judged_failures_count_and_a_success_forgets_the_spot() {
+        let mut m = memory(0, 2);
+        m.attempted([10.0, 10.0], 1, "unverified");
+        m.attempted([10.0, 10.0], 2, "robot_error");
+        assert!(!m.passes_over([10.0, 10.0]));
+        m.attempted([10.0, 10.0], 3, "failure");
+        m.attempted([10.0, 10.0], 4, "success");
+        m.attempted([10.0, 10.0], 5, "failure");
+        assert!(!m.passes_over([10.0, 10.0]), "the count restarted after the success");
+        assert!(!memory(0, 0).passes_over([10.0, 10.0]));
     }
 }

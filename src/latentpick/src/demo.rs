@@ -58,26 +58,7 @@ impl Default for DemoArgs {
 pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
     server::init_logging_with_default("text", "warn");
     let started = Instant::now();
-    // The server's defaults (and its LATENTPICK_* environment), as `serve` would take them.
-    #[derive(clap::Parser)]
-    struct ServeDefaults {
-        #[command(flatten)]
-        serve: server::ServeArgs,
-    }
-    let mut serve_args = <ServeDefaults as clap::Parser>::try_parse_from(["latentpick-demo"])?.serve;
-    if args.models.is_some() {
-        serve_args.models = args.models.clone();
-    }
-    let pool = server::workers::WorkerPool::new(serve_args.worker_count(), serve_args.queue);
-    let state = server::state::AppState::new(pool, serve_args.limits(), server::state::ApiKeys::default());
-    {
-        let (state, serve_args) = (Arc::clone(&state), serve_args.clone());
-        tokio::task::spawn_blocking(move || server::load(&state, &serve_args)).await??;
-    }
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let addr = listener.local_addr()?;
-    let router = server::router(Arc::clone(&state));
-    tokio::spawn(async move { axum::serve(listener, router).await });
+    let addr = start_server(args.models.clone()).await?;
     println!(
         "latentpick demo: server on http://{addr} (models loaded in {:.1} s)",
         started.elapsed().as_secs_f64()
@@ -126,4 +107,30 @@ pub async fn run(args: DemoArgs) -> anyhow::Result<()> {
         Some(e) => Err(e.into()),
         None => Ok(()),
     }
+}
+
+/// Starts the server in this process on a free loopback port, with its
+/// defaults (and its `LATENTPICK_*` environment) as `serve` would take
+/// them, the models loaded and warm; answers its address.
+pub async fn start_server(models: Option<PathBuf>) -> anyhow::Result<std::net::SocketAddr> {
+    #[derive(clap::Parser)]
+    struct ServeDefaults {
+        #[command(flatten)]
+        serve: server::ServeArgs,
+    }
+    let mut serve_args = <ServeDefaults as clap::Parser>::try_parse_from(["latentpick"])?.serve;
+    if models.is_some() {
+        serve_args.models = models;
+    }
+    let pool = server::workers::WorkerPool::new(serve_args.worker_count(), serve_args.queue);
+    let state = server::state::AppState::new(pool, serve_args.limits(), server::state::ApiKeys::default());
+    {
+        let (state, serve_args) = (Arc::clone(&state), serve_args.clone());
+        tokio::task::spawn_blocking(move || server::load(&state, &serve_args)).await??;
+    }
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+    let addr = listener.local_addr()?;
+    let router = server::router(state);
+    tokio::spawn(async move { axum::serve(listener, router).await });
+    Ok(addr)
 }

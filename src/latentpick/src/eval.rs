@@ -8,11 +8,17 @@
 //!   pooled precision–recall curves.
 //! - `update-cost` (Table 1): time per template update for linear search
 //!   over 150/300/600/1500 templates and CEM (paper start and warm start).
+//! - `picking` (Tables 2–7, Figs. 13–20): bins of 25 nuts in the `poses`,
+//!   `overlap` and `lighting` conditions, cleared through the real cell loop
+//!   (HTTP to an in-process server, the simulated Magician over its serial
+//!   protocol) with CEM or linear search as the update; success rate,
+//!   percent cleared and picks per hour, and the match score per cycle.
 //!
 //! Scenes use seeds from 200 000 on, away from every training (0–69) and
 //! held-out (100 000–100 019) seed of the shipped models.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
@@ -37,6 +43,8 @@ pub enum EvalCommand {
     Detection(DetectionArgs),
     /// Time per template update, linear search against CEM (Table 1).
     UpdateCost(UpdateCostArgs),
+    /// Bin-picking trials through the cell loop: CEM against linear search (Tables 2–7).
+    Picking(PickingArgs),
 }
 
 /// What every evaluation takes.
@@ -85,11 +93,38 @@ pub struct UpdateCostArgs {
     pub condition: Preset,
 }
 
+/// `latentpick eval picking` flags.
+#[derive(Debug, Clone, Args)]
+pub struct PickingArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Conditions (bin presets).
+    #[arg(long, value_delimiter = ',', default_value = "poses,overlap,lighting")]
+    pub conditions: Vec<String>,
+    /// Update strategies: cem, cem_warm, linear:N.
+    #[arg(long, value_delimiter = ',', default_value = "cem,linear:150,linear:300,linear:600,linear:1500")]
+    pub strategies: Vec<String>,
+    /// Nuts per bin (10 with --quick).
+    #[arg(long)]
+    pub nuts: Option<usize>,
+    /// The simulated arm runs this many times faster (robot time is scaled back).
+    #[arg(long, default_value_t = 50.0)]
+    pub speedup: f64,
+    /// The paper's loop as written: no retry memory, no stuck spots, no sweeps.
+    #[arg(long)]
+    pub paper_loop: bool,
+}
+
 /// Runs an `eval` subcommand.
 pub fn run(command: &EvalCommand) -> anyhow::Result<()> {
     match command {
         EvalCommand::Detection(a) => detection(a),
         EvalCommand::UpdateCost(a) => update_cost(a),
+        EvalCommand::Picking(a) => {
+            server::init_logging_with_default("text", "error");
+            let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+            runtime.block_on(picking(a))
+        }
     }
 }
 
@@ -357,6 +392,193 @@ fn update_cost(args: &UpdateCostArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `cem`, `cem_warm` or `linear:N` (N ≥ 1), as the server's `strategy` takes them.
+fn check_strategy(name: &str) -> anyhow::Result<()> {
+    let ok = matches!(name, "cem" | "cem_warm")
+        || name.strip_prefix("linear:").and_then(|n| n.parse::<usize>().ok()).is_some_and(|n| n >= 1);
+    anyhow::ensure!(ok, "update strategy {name:?}: use cem, cem_warm or linear:N");
+    Ok(())
+}
+
+/// One trial's figures, as the table needs them.
+struct PickTrial {
+    success_rate: Option<f64>,
+    cleared: Option<f64>,
+    picks_per_hour: Option<f64>,
+    attempts: u64,
+    updates: u64,
+    /// (score of the chosen candidate, whether that frame was updated) per attempt.
+    cycles: Vec<(f64, bool)>,
+}
+
+async fn picking(args: &PickingArgs) -> anyhow::Result<()> {
+    let trials = args.common.trials(5);
+    let trials = if args.common.quick && args.common.trials.is_none() { 1 } else { trials };
+    let nuts = args.nuts.unwrap_or(if args.common.quick { 10 } else { 25 });
+    for c in &args.conditions {
+        crate::simulate::parse_preset(c).map_err(|e| anyhow::anyhow!(e))?;
+    }
+    for s in &args.strategies {
+        check_strategy(s)?;
+    }
+    let addr = crate::demo::start_server(args.common.models.clone()).await?;
+    let records = args.common.out.join("picking-records");
+    let mut table = String::from(
+        "| condition | strategy | success rate | percent cleared | picks per hour | attempts | template updates |\n|---|---|---|---|---|---|---|\n",
+    );
+    let mut rows = Vec::new();
+    let mut plotted = Vec::new();
+    for condition in &args.conditions {
+        for strategy in &args.strategies {
+            let mut results = Vec::new();
+            for t in 0..trials {
+                let seed = args.common.seed + t as u64;
+                let mut config = cell::config::CellConfig::default();
+                config.server.url = format!("http://{addr}");
+                config.status.addr = None;
+                config.pick.mode = cell::pick::Mode::Template;
+                config.pick.update_strategy = strategy.clone();
+                config.pick.seed = Some(seed);
+                if args.paper_loop {
+                    config.pick.avoid_repeat_frames = 0;
+                    config.pick.max_sweeps = 0;
+                    config.pick.stuck_after = 0;
+                }
+                config.sim.speedup = args.speedup;
+                config.sim.bin.preset = condition.clone();
+                config.sim.bin.seed = seed;
+                config.sim.bin.nuts = nuts;
+                let dir = records.join(condition).join(strategy.replace(':', "-"));
+                config.record.dir = Some(dir.clone());
+                let trial = cell::daemon::run(&config, Arc::default()).await?;
+                if let Some(e) = &trial.error {
+                    anyhow::bail!("{condition} {strategy} seed {seed}: the trial failed: {e}");
+                }
+                let r = &trial.report;
+                let attempts = cell::record::read_jsonl(&dir.join(&r.trial).join("attempts.jsonl"))
+                    .with_context(|| format!("reading the attempts of {}", r.trial))?;
+                let cycles = attempts
+                    .iter()
+                    .map(|a| {
+                        let score = a["scores"].get(0).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+                        (score, a["updated"].as_bool().unwrap_or(false))
+                    })
+                    .collect();
+                eprintln!(
+                    "{condition} {strategy} seed {seed}: {} attempts, {} successes, cleared {:.0} %, {:.0} picks/h",
+                    r.attempts,
+                    r.successes,
+                    r.percent_cleared.unwrap_or(f64::NAN),
+                    r.picks_per_hour.unwrap_or(f64::NAN)
+                );
+                results.push(PickTrial {
+                    success_rate: r.success_rate.map(|v| v * 100.0),
+                    cleared: r.percent_cleared,
+                    picks_per_hour: r.picks_per_hour,
+                    attempts: r.attempts,
+                    updates: r.template_updates,
+                    cycles,
+                });
+            }
+            let stat = |f: &dyn Fn(&PickTrial) -> Option<f64>| {
+                let v: Vec<f64> = results.iter().filter_map(f).collect();
+                mean_sd(&v)
+            };
+            let (sr, sr_sd) = stat(&|t| t.success_rate);
+            let (cl, cl_sd) = stat(&|t| t.cleared);
+            let (pph, pph_sd) = stat(&|t| t.picks_per_hour);
+            let (att, _) = stat(&|t| Some(t.attempts as f64));
+            let (upd, _) = stat(&|t| Some(t.updates as f64));
+            table.push_str(&format!(
+                "| {condition} | {strategy} | {sr:.1} ± {sr_sd:.1} % | {cl:.1} ± {cl_sd:.1} % | {pph:.0} ± {pph_sd:.0} | {att:.1} | {upd:.1} |\n"
+            ));
+            rows.push(json!({
+                "condition": condition, "strategy": strategy,
+                "success_rate": results.iter().map(|t| t.success_rate).collect::<Vec<_>>(),
+                "percent_cleared": results.iter().map(|t| t.cleared).collect::<Vec<_>>(),
+                "picks_per_hour": results.iter().map(|t| t.picks_per_hour).collect::<Vec<_>>(),
+                "attempts": results.iter().map(|t| t.attempts).collect::<Vec<_>>(),
+                "template_updates": results.iter().map(|t| t.updates).collect::<Vec<_>>(),
+                "score_per_cycle_first_trial": results.first().map(|t| t.cycles.clone()),
+            }));
+            if let Some(first) = results.first() {
+                plotted.push((format!("{condition}, {strategy}"), first.cycles.clone()));
+            }
+        }
+    }
+    let plot = "picking_scores.svg";
+    plot_cycles(&args.common.out.join(plot), &plotted)?;
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    let loop_kind = if args.paper_loop {
+        "the paper's loop (no retry memory, no sweeps)"
+    } else {
+        "our loop (retry memory and pile sweeps on)"
+    };
+    let md = format!(
+        "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, template mode, {loop_kind}; \
+         mean ± sd over trials. Picks per hour: sensing + computation as measured + robot time from the simulated arm's motion model.\n\n{table}"
+    );
+    print!("{md}");
+    write(&args.common.out, "picking.md", &md)?;
+    let doc = json!({"command": command, "trials": trials, "nuts": nuts, "paper_loop": args.paper_loop, "rows": rows, "plot": plot});
+    write(&args.common.out, "picking.json", &serde_json::to_string_pretty(&doc)?)?;
+    Ok(())
+}
+
+/// Match score per pick cycle, one line per series, updates marked with a dot.
+fn plot_cycles(path: &Path, series: &[(String, Vec<(f64, bool)>)]) -> anyhow::Result<()> {
+    use plotters::prelude::*;
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    let cycles = series.iter().map(|s| s.1.len()).max().unwrap_or(1).max(2);
+    let root = SVGBackend::new(path, (900, 520)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("match score of the picked candidate per cycle (dots: template updated)", ("sans-serif", 16))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(44)
+        .build_cartesian_2d(1.0f64..cycles as f64, 0.5f64..1.01)
+        .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    chart
+        .configure_mesh()
+        .x_desc("pick cycle")
+        .y_desc("ZNCC")
+        .draw()
+        .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    for (i, (name, points)) in series.iter().enumerate() {
+        let color = Palette99::pick(i).to_rgba();
+        let line: Vec<(f64, f64)> = points
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.0.is_finite())
+            .map(|(k, p)| ((k + 1) as f64, p.0))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(line, color.stroke_width(1)))
+            .map_err(|e| anyhow::anyhow!("plot: {e}"))?
+            .label(name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+        let updates = points
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.1 && p.0.is_finite())
+            .map(|(k, p)| Circle::new(((k + 1) as f64, p.0), 3, color.filled()));
+        chart.draw_series(updates).map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 11))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    root.present().map_err(|e| anyhow::anyhow!("plot {}: {e}", path.display()))?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -368,6 +590,29 @@ mod tests {
         assert!((sd - 1.290_994_448_735_805_6).abs() < 1e-12);
         assert_eq!(mean_sd(&[7.0]), (7.0, 0.0));
         assert!(mean_sd(&[]).0.is_nan());
+    }
+
+    #[test]
+    fn update_strategies_are_checked() {
+        for ok in ["cem", "cem_warm", "linear:150"] {
+            assert!(check_strategy(ok).is_ok(), "{ok}");
+        }
+        for bad in ["linear:0", "linear", "linear:x", "random"] {
+            assert!(check_strategy(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_cycle_plot_is_written_as_svg() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("cycles.svg");
+        let series = vec![(
+            "lighting, cem".to_string(),
+            vec![(0.9, true), (0.85, false), (f64::NAN, false), (0.8, true)],
+        )];
+        plot_cycles(&path, &series).expect("plot");
+        let svg = std::fs::read_to_string(&path).expect("svg");
+        assert!(svg.contains("lighting, cem") && svg.matches("<circle").count() >= 2, "two update marks");
     }
 
     #[test]
