@@ -65,12 +65,18 @@ pub async fn serve_status(
 /// Runs one trial as `config` says, with `board` for status (served on
 /// `status.addr` when set).
 pub async fn run(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Trial> {
+    start(config, &board).await?;
+    run_trial(config, board).await
+}
+
+/// Validates `config` and serves status on `status.addr` when set.
+async fn start(config: &CellConfig, board: &StatusBoard) -> anyhow::Result<()> {
     config.validate()?;
     if let Some(addr) = config.status.addr {
-        let bound = serve_status(addr, Arc::clone(&board)).await?;
+        let bound = serve_status(addr, Arc::clone(board)).await?;
         tracing::info!("cell status on http://{bound}/status");
     }
-    run_trial(config, board).await
+    Ok(())
 }
 
 /// Runs `run.trials` trials (0: until stopped) with `run.pause_s` between
@@ -84,11 +90,7 @@ pub async fn run_trials(
     board: StatusBoard,
     mut on_trial: impl FnMut(u32, &Trial),
 ) -> anyhow::Result<Vec<Trial>> {
-    config.validate()?;
-    if let Some(addr) = config.status.addr {
-        let bound = serve_status(addr, Arc::clone(&board)).await?;
-        tracing::info!("cell status on http://{bound}/status");
-    }
+    start(config, &board).await?;
     let forever = config.run.trials == 0;
     let mut trials = Vec::new();
     for i in 0u32.. {

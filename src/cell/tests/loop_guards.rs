@@ -9,22 +9,31 @@ use cell::pick::{CellError, LoopConfig, Mode, PickLoop, Unverified};
 use cell::robot::PickMotion;
 use cell::simbin::SimBinConfig;
 
-#[tokio::test]
-async fn a_frame_of_another_size_than_the_calibration_stops_the_trial() {
-    let frames = tempfile::tempdir().expect("tempdir");
-    image::GrayImage::new(320, 240).save(frames.path().join("a.png")).expect("save");
-    let camera = cell::camera::ReplayCamera::open(frames.path(), true).expect("replay");
+/// A simulated cell (its arm at 100x) holding `effector`.
+fn simulated_cell(effector: Effector) -> cell::simcell::SimCell {
     let motion = PickMotion {
-        effector: Effector::Suction,
+        effector,
         motion: MotionParams::default(),
         home_on_start: false,
         motion_timeout: Duration::from_secs(5),
     };
     let arm = SimArmConfig { speedup: 100.0, ..SimArmConfig::default() };
-    let sim =
-        cell::simcell::build(SimBinConfig::default(), arm, motion, DriverTimeouts::default()).expect("cell");
+    cell::simcell::build(SimBinConfig::default(), arm, motion, DriverTimeouts::default()).expect("cell")
+}
+
+/// A client of an address where nothing listens.
+fn unreachable_server() -> ServerClient {
+    ServerClient::new("http://127.0.0.1:9", None, Duration::from_millis(200)).expect("client")
+}
+
+#[tokio::test]
+async fn a_frame_of_another_size_than_the_calibration_stops_the_trial() {
+    let frames = tempfile::tempdir().expect("tempdir");
+    image::GrayImage::new(320, 240).save(frames.path().join("a.png")).expect("save");
+    let camera = cell::camera::ReplayCamera::open(frames.path(), true).expect("replay");
+    let sim = simulated_cell(Effector::Suction);
     // Nothing listens here: the guard must fire before any request.
-    let server = ServerClient::new("http://127.0.0.1:9", None, Duration::from_millis(200)).expect("client");
+    let server = unreachable_server();
     let mut pick = PickLoop::new(
         LoopConfig::paper(Mode::Template),
         camera,
@@ -61,16 +70,8 @@ impl cell::camera::Camera for Unplugged {
 
 #[tokio::test]
 async fn camera_errors_are_retried_then_stop_the_trial_with_the_last_error() {
-    let motion = PickMotion {
-        effector: Effector::Gripper,
-        motion: MotionParams::default(),
-        home_on_start: false,
-        motion_timeout: Duration::from_secs(5),
-    };
-    let arm = SimArmConfig { speedup: 100.0, ..SimArmConfig::default() };
-    let sim =
-        cell::simcell::build(SimBinConfig::default(), arm, motion, DriverTimeouts::default()).expect("cell");
-    let server = ServerClient::new("http://127.0.0.1:9", None, Duration::from_millis(200)).expect("client");
+    let sim = simulated_cell(Effector::Gripper);
+    let server = unreachable_server();
     let board = cell::status::StatusBoard::default();
     let config = LoopConfig {
         camera_retries: 3,

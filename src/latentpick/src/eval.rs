@@ -53,7 +53,7 @@ pub struct CommonArgs {
     /// Trials per condition (each a fresh scene).
     #[arg(long)]
     pub trials: Option<usize>,
-    /// The small size CI runs: 3 trials.
+    /// The small size CI runs (3 trials; picking: 1 trial of 10 nuts).
     #[arg(long)]
     pub quick: bool,
     /// First scene seed; trial t uses seed + t.
@@ -68,8 +68,9 @@ pub struct CommonArgs {
 }
 
 impl CommonArgs {
-    fn trials(&self, full: usize) -> usize {
-        self.trials.unwrap_or(if self.quick { 3 } else { full }).max(1)
+    /// `--trials`, else `quick` or `full` as `--quick` says.
+    fn trials(&self, full: usize, quick: usize) -> usize {
+        self.trials.unwrap_or(if self.quick { quick } else { full }).max(1)
     }
 }
 
@@ -192,7 +193,7 @@ struct MethodResult {
 }
 
 fn detection(args: &DetectionArgs) -> anyhow::Result<()> {
-    let trials = args.common.trials(10);
+    let trials = args.common.trials(10, 3);
     let engine = load_engine(&args.common)?;
     let mut table = String::from(
         "| condition | method | AP@0.5 (accepted), mean ± sd | AP@0.5 (all proposals by score) | time per frame |\n|---|---|---|---|---|\n",
@@ -280,6 +281,11 @@ fn detection(args: &DetectionArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A plotters error as ours.
+fn plot_error(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("plot: {e}")
+}
+
 /// Precision–recall curves, one line per method, as SVG.
 fn plot_pr(path: &Path, title: &str, curves: &[(String, PrCurve)]) -> anyhow::Result<()> {
     use plotters::prelude::*;
@@ -287,20 +293,15 @@ fn plot_pr(path: &Path, title: &str, curves: &[(String, PrCurve)]) -> anyhow::Re
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let root = SVGBackend::new(path, (640, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    root.fill(&WHITE).map_err(plot_error)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 18))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(44)
         .build_cartesian_2d(0.0f64..1.0, 0.0f64..1.02)
-        .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc("recall")
-        .y_desc("precision")
-        .draw()
-        .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        .map_err(plot_error)?;
+    chart.configure_mesh().x_desc("recall").y_desc("precision").draw().map_err(plot_error)?;
     for (i, (name, c)) in curves.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
         let points: Vec<(f64, f64)> = std::iter::once((0.0, c.precision.first().copied().unwrap_or(1.0)))
@@ -308,7 +309,7 @@ fn plot_pr(path: &Path, title: &str, curves: &[(String, PrCurve)]) -> anyhow::Re
             .collect();
         chart
             .draw_series(LineSeries::new(points, color.stroke_width(2)))
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?
+            .map_err(plot_error)?
             .label(format!("{name} (AP {:.3})", c.ap))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
     }
@@ -318,13 +319,13 @@ fn plot_pr(path: &Path, title: &str, curves: &[(String, PrCurve)]) -> anyhow::Re
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
-        .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        .map_err(plot_error)?;
     root.present().map_err(|e| anyhow::anyhow!("plot {}: {e}", path.display()))?;
     Ok(())
 }
 
 fn update_cost(args: &UpdateCostArgs) -> anyhow::Result<()> {
-    let trials = args.common.trials(10);
+    let trials = args.common.trials(10, 3);
     let engine = load_engine(&args.common)?;
     let strategies: Vec<(String, Option<UpdateStrategy>)> = [150, 300, 600, 1500]
         .iter()
@@ -412,8 +413,7 @@ struct PickTrial {
 }
 
 async fn picking(args: &PickingArgs) -> anyhow::Result<()> {
-    let trials = args.common.trials(5);
-    let trials = if args.common.quick && args.common.trials.is_none() { 1 } else { trials };
+    let trials = args.common.trials(5, 1);
     let nuts = args.nuts.unwrap_or(if args.common.quick { 10 } else { 25 });
     for c in &args.conditions {
         crate::simulate::parse_preset(c).map_err(|e| anyhow::anyhow!(e))?;
@@ -533,20 +533,15 @@ fn plot_cycles(path: &Path, series: &[(String, Vec<(f64, bool)>)]) -> anyhow::Re
     }
     let cycles = series.iter().map(|s| s.1.len()).max().unwrap_or(1).max(2);
     let root = SVGBackend::new(path, (900, 520)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    root.fill(&WHITE).map_err(plot_error)?;
     let mut chart = ChartBuilder::on(&root)
         .caption("match score of the picked candidate per cycle (dots: template updated)", ("sans-serif", 16))
         .margin(12)
         .x_label_area_size(36)
         .y_label_area_size(44)
         .build_cartesian_2d(1.0f64..cycles as f64, 0.5f64..1.01)
-        .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc("pick cycle")
-        .y_desc("ZNCC")
-        .draw()
-        .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        .map_err(plot_error)?;
+    chart.configure_mesh().x_desc("pick cycle").y_desc("ZNCC").draw().map_err(plot_error)?;
     for (i, (name, points)) in series.iter().enumerate() {
         let color = Palette99::pick(i).to_rgba();
         let line: Vec<(f64, f64)> = points
@@ -557,7 +552,7 @@ fn plot_cycles(path: &Path, series: &[(String, Vec<(f64, bool)>)]) -> anyhow::Re
             .collect();
         chart
             .draw_series(LineSeries::new(line, color.stroke_width(1)))
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?
+            .map_err(plot_error)?
             .label(name.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
         let updates = points
@@ -565,7 +560,7 @@ fn plot_cycles(path: &Path, series: &[(String, Vec<(f64, bool)>)]) -> anyhow::Re
             .enumerate()
             .filter(|(_, p)| p.1 && p.0.is_finite())
             .map(|(k, p)| Circle::new(((k + 1) as f64, p.0), 3, color.filled()));
-        chart.draw_series(updates).map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        chart.draw_series(updates).map_err(plot_error)?;
     }
     chart
         .configure_series_labels()
@@ -574,7 +569,7 @@ fn plot_cycles(path: &Path, series: &[(String, Vec<(f64, bool)>)]) -> anyhow::Re
         .border_style(BLACK)
         .label_font(("sans-serif", 11))
         .draw()
-        .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        .map_err(plot_error)?;
     root.present().map_err(|e| anyhow::anyhow!("plot {}: {e}", path.display()))?;
     Ok(())
 }

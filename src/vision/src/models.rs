@@ -110,8 +110,8 @@ pub(crate) fn session_pool(
     Ok(SessionPool::new(sessions))
 }
 
-/// Registers the execution provider for `device`; the CPU needs none.
-#[cfg(feature = "cuda")]
+/// Registers the execution provider for `device`; the CPU needs none, and
+/// without the `cuda` feature only the CPU is available.
 fn with_device(
     builder: ort::session::builder::SessionBuilder,
     device: Device,
@@ -119,25 +119,14 @@ fn with_device(
 ) -> Result<ort::session::builder::SessionBuilder, VisionError> {
     match device {
         Device::Cpu => Ok(builder),
+        #[cfg(feature = "cuda")]
         Device::Cuda { device_id } => builder
             .with_execution_providers([ort::ep::CUDA::default()
                 .with_device_id(device_id)
                 .build()
                 .error_on_failure()])
             .map_err(|e| VisionError::ort(model, e)),
-    }
-}
-
-/// Registers the execution provider for `device`; without the `cuda`
-/// feature only the CPU is available.
-#[cfg(not(feature = "cuda"))]
-fn with_device(
-    builder: ort::session::builder::SessionBuilder,
-    device: Device,
-    model: &'static str,
-) -> Result<ort::session::builder::SessionBuilder, VisionError> {
-    match device {
-        Device::Cpu => Ok(builder),
+        #[cfg(not(feature = "cuda"))]
         Device::Cuda { .. } => Err(VisionError::Input(format!(
             "{model}: {device:?} asked for, but this build has no CUDA support (rebuild with --features cuda)"
         ))),
