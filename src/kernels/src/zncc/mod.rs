@@ -421,9 +421,10 @@ impl MatchContext {
         self.check(template)?;
         let values = template.pixels();
         let n = values.len() as f64;
-        let mean = simd::sum(values) / n;
+        let (sum, dot) = simd::sum_and_dot(values, direct.centered_frame());
+        let mean = sum / n;
         let energy = simd::sum_squared_deviation(values, mean as f32);
-        let num = f64::from(simd::dot(values, direct.centered_frame())) - mean * direct.frame_sum();
+        let num = dot - mean * direct.frame_sum();
         let score = if energy > n * VARIANCE_FLOOR {
             finish_score(num * f64::from(self.norms.row(0)[0]) / energy.sqrt()) as f32
         } else {
