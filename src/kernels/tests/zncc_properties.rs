@@ -63,6 +63,19 @@ proptest! {
         }
     }
 
+    /// A template the size of its crop takes the one-position path.
+    #[test]
+    fn one_position_matches_reference(
+        (crop, template) in (4usize..80, 4usize..80)
+            .prop_flat_map(|(w, h)| (arb_image(w, h), arb_image(w, h)))
+    ) {
+        let expected = reference::score_map(crop.view(), template.view()).expect("same size");
+        let ctx = MatchContext::new(crop.view(), template.width(), template.height()).expect("fits");
+        let best = ctx.best_batch(&[template.view()]).expect("sizes match");
+        prop_assert_eq!((best[0].x, best[0].y), (0, 0));
+        prop_assert!((best[0].score - expected.best().score).abs() <= TOLERANCE);
+    }
+
     #[test]
     fn batch_equals_one_by_one((frame, template) in arb_case(), shift in 0.0f32..0.5) {
         let shifted: Vec<f32> = template.pixels().iter().map(|v| (v * 0.7 + shift).min(1.0)).collect();
