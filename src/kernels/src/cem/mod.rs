@@ -180,6 +180,9 @@ pub struct IterationRecord {
     pub mean: Vec<f64>,
     /// `det Σ` after the refit.
     pub det: f64,
+    /// Σ after the refit, row-major `dim × dim` (the sampling range of the
+    /// next step).
+    pub covariance: Vec<f64>,
     /// Best score among this step's samples.
     pub best_score: f64,
     /// Mean score of this step's elites.
@@ -303,6 +306,7 @@ impl Cem {
             iteration: state.iteration,
             mean: state.distribution.mean().to_vec(),
             det: state.distribution.det(),
+            covariance: state.distribution.covariance().to_vec(),
             best_score: scores[top],
             mean_elite_score,
         })

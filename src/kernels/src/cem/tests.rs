@@ -86,6 +86,11 @@ fn paper_rule_stops_on_determinant() {
     assert!(out.trace[..out.trace.len() - 1].iter().all(|r| r.det >= 0.2));
     assert_eq!(out.evaluations, out.iterations * 150);
     assert!(out.trace.iter().all(|r| r.best_score >= r.mean_elite_score));
+    // Each record's covariance is the refit Σ whose determinant it reports.
+    for r in &out.trace {
+        let sigma = Gaussian::new(r.mean.clone(), r.covariance.clone()).expect("a valid refit");
+        assert!((sigma.det() - r.det).abs() <= 1e-9 * r.det.max(1e-300), "{} vs {}", sigma.det(), r.det);
+    }
 }
 
 #[test]

@@ -1,0 +1,169 @@
+//! `latentpick eval`: the paper's experiments on our simulator, deterministic
+//! by seed. Each subcommand prints a markdown table and writes it, with the
+//! raw figures as JSON (and plots as SVG), into `--out`.
+//!
+//! - `detection` (Tables 8–10, Figs. 24–29): AP at IoU 0.5 of YOLO alone,
+//!   VAE reconstruction and the hybrid (paper start and warm start), over
+//!   random nut piles with coins or washers; mean ± sd over trials and the
+//!   pooled precision–recall curves.
+//! - `update-cost` (Table 1): time per template update for linear search
+//!   over 150/300/600/1500 templates and CEM (paper start and warm start).
+//! - `picking` (Tables 2–7, Figs. 13–20): bins of 25 nuts in the `poses`,
+//!   `overlap` and `lighting` conditions, cleared through the real cell loop
+//!   (HTTP to an in-process server, the simulated Magician over its serial
+//!   protocol) with CEM or linear search as the update; success rate,
+//!   percent cleared and picks per hour, and the match score per cycle.
+//! - `search` (Figs. 9–10): one CEM search on one frame, step by step: the
+//!   trajectory of the sampling distribution in latent space and the
+//!   template decoded from its mean at each step, with that template's score.
+//!
+//! Scenes use seeds from 200 000 on, away from every training (0–69) and
+//! held-out (100 000–100 019) seed of the shipped models.
+
+mod detection;
+mod picking;
+mod plots;
+mod search;
+mod update_cost;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use engine::Engine;
+use kernels::boxes::BBox;
+use sim::render::render;
+use sim::scene::{Preset, Scene, SceneConfig};
+use sim::truth::ground_truth;
+use vision::models::default_models_dir;
+use vision::{Models, SessionOptions};
+
+pub use detection::DetectionArgs;
+pub use picking::PickingArgs;
+pub use search::SearchArgs;
+pub use update_cost::UpdateCostArgs;
+
+/// First scene seed of the evaluation: disjoint from the models' data.
+pub const EVAL_SEED: u64 = 200_000;
+
+/// `latentpick eval` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum EvalCommand {
+    /// AP of YOLO alone, reconstruction and the hybrid (Tables 8–10).
+    Detection(DetectionArgs),
+    /// Time per template update, linear search against CEM (Table 1).
+    UpdateCost(UpdateCostArgs),
+    /// Bin-picking trials through the cell loop: CEM against linear search (Tables 2–7).
+    Picking(PickingArgs),
+    /// One CEM search step by step: latent trajectory and decoded templates (Figs. 9–10).
+    Search(SearchArgs),
+}
+
+/// What every evaluation takes.
+#[derive(Debug, Clone, Args)]
+pub struct CommonArgs {
+    /// Trials per condition (each a fresh scene).
+    #[arg(long)]
+    pub trials: Option<usize>,
+    /// The small size CI runs (3 trials; picking: 1 trial of 10 nuts).
+    #[arg(long)]
+    pub quick: bool,
+    /// First scene seed; trial t uses seed + t.
+    #[arg(long, default_value_t = EVAL_SEED)]
+    pub seed: u64,
+    /// Folder for the tables, JSON and plots.
+    #[arg(long, default_value = "eval-out")]
+    pub out: PathBuf,
+    /// Folder holding manifest.json and the model files.
+    #[arg(long)]
+    pub models: Option<PathBuf>,
+}
+
+impl CommonArgs {
+    /// `--trials`, else `quick` or `full` as `--quick` says.
+    fn trials(&self, full: usize, quick: usize) -> usize {
+        self.trials.unwrap_or(if self.quick { quick } else { full }).max(1)
+    }
+}
+
+/// Runs an `eval` subcommand.
+pub fn run(command: &EvalCommand) -> anyhow::Result<()> {
+    match command {
+        EvalCommand::Detection(a) => detection::run(a),
+        EvalCommand::UpdateCost(a) => update_cost::run(a),
+        EvalCommand::Search(a) => search::run(a),
+        EvalCommand::Picking(a) => {
+            server::init_logging_with_default("text", "error");
+            let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+            runtime.block_on(picking::run(a))
+        }
+    }
+}
+
+/// Mean and sample standard deviation (0 for one value).
+pub fn mean_sd(values: &[f64]) -> (f64, f64) {
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    if values.len() == 1 {
+        return (mean, 0.0);
+    }
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, var.sqrt())
+}
+
+/// The shipped models (or `--models`), loaded once.
+fn load_engine(common: &CommonArgs) -> anyhow::Result<Engine> {
+    let dir = common.models.clone().unwrap_or_else(default_models_dir);
+    let models = Models::load(&dir, SessionOptions::default()).context("loading the models")?;
+    Ok(Engine::new(models))
+}
+
+/// Writes `text` to `out/name`, creating `out`.
+fn write(out: &Path, name: &str, text: &str) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let path = out.join(name);
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// A scene of `preset` rendered, with its graspable nuts' visible boxes.
+struct EvalScene {
+    rgb: Vec<u8>,
+    width: usize,
+    height: usize,
+    truth: Vec<BBox>,
+}
+
+/// Generates and renders the scene of `preset` and `seed`.
+fn eval_scene(preset: Preset, seed: u64) -> EvalScene {
+    let scene = Scene::generate(SceneConfig::new(preset, seed));
+    let rendered = render(&scene);
+    let truth = ground_truth(&scene, &rendered)
+        .iter()
+        .filter(|t| t.graspable)
+        .filter_map(|t| t.visible_box)
+        .map(|[x1, y1, x2, y2]| BBox::new(x1 as f32, y1 as f32, x2 as f32, y2 as f32))
+        .collect();
+    EvalScene { rgb: rendered.rgb, width: rendered.width, height: rendered.height, truth }
+}
+
+/// How this process was started, as the results record it.
+fn command_line() -> String {
+    std::env::args().collect::<Vec<_>>().join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_and_sample_sd() {
+        let (m, sd) = mean_sd(&[1.0, 2.0, 3.0, 4.0]);
+        assert!((m - 2.5).abs() < 1e-12);
+        assert!((sd - 1.290_994_448_735_805_6).abs() < 1e-12);
+        assert_eq!(mean_sd(&[7.0]), (7.0, 0.0));
+        assert!(mean_sd(&[]).0.is_nan());
+    }
+}

@@ -1,0 +1,251 @@
+//! `latentpick eval picking`: bins cleared through the real cell loop, CEM
+//! against linear search (Tables 2–7, Figs. 13–20).
+
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::Args;
+use serde_json::json;
+
+use super::{command_line, mean_sd, plots, write, CommonArgs};
+
+/// `latentpick eval picking` flags.
+#[derive(Debug, Clone, Args)]
+pub struct PickingArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Conditions (bin presets).
+    #[arg(long, value_delimiter = ',', default_value = "poses,overlap,lighting")]
+    pub conditions: Vec<String>,
+    /// Update strategies: cem, cem_warm, linear:N.
+    #[arg(long, value_delimiter = ',', default_value = "cem,linear:150,linear:300,linear:600,linear:1500")]
+    pub strategies: Vec<String>,
+    /// Nuts per bin (10 with --quick).
+    #[arg(long)]
+    pub nuts: Option<usize>,
+    /// The simulated arm runs this many times faster (robot time is scaled back).
+    #[arg(long, default_value_t = 50.0)]
+    pub speedup: f64,
+    /// The paper's loop as written: no retry memory, no stuck spots, no sweeps.
+    #[arg(long)]
+    pub paper_loop: bool,
+    /// Run no trials: redraw the score-per-cycle plot from the picking.json
+    /// already in `--out`.
+    #[arg(long)]
+    pub replot: bool,
+}
+
+/// The plot's name in `--out`.
+const PLOT: &str = "picking_scores.svg";
+
+/// Panels of the score-per-cycle plot from a picking.json document: one per
+/// condition, in the order the rows name them.
+fn panels_from_json(doc: &serde_json::Value) -> anyhow::Result<Vec<plots::Panel>> {
+    let rows = doc["rows"].as_array().context("picking.json has no rows")?;
+    let mut panels: Vec<plots::Panel> = Vec::new();
+    for row in rows {
+        let (Some(condition), Some(strategy)) = (row["condition"].as_str(), row["strategy"].as_str()) else {
+            anyhow::bail!("a picking.json row lacks its condition or strategy: {row}");
+        };
+        let cycles = row["score_per_cycle_first_trial"]
+            .as_array()
+            .map(|cycles| {
+                cycles
+                    .iter()
+                    .map(|c| (c[0].as_f64().unwrap_or(f64::NAN), c[1].as_bool().unwrap_or(false)))
+                    .collect()
+            })
+            .unwrap_or_default();
+        match panels.iter_mut().find(|p| p.title == condition) {
+            Some(panel) => panel.series.push((strategy.to_string(), cycles)),
+            None => panels.push(plots::Panel {
+                title: condition.to_string(),
+                series: vec![(strategy.to_string(), cycles)],
+            }),
+        }
+    }
+    Ok(panels)
+}
+
+/// `--replot`: redraws the plot from `out/picking.json`.
+fn replot(out: &std::path::Path) -> anyhow::Result<()> {
+    let path = out.join("picking.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let doc: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
+    plots::score_per_cycle(&out.join(PLOT), &panels_from_json(&doc)?)?;
+    eprintln!("redrew {} from {}", out.join(PLOT).display(), path.display());
+    Ok(())
+}
+
+/// `cem`, `cem_warm` or `linear:N` (N ≥ 1), as the server's `strategy` takes them.
+fn check_strategy(name: &str) -> anyhow::Result<()> {
+    let ok = matches!(name, "cem" | "cem_warm")
+        || name.strip_prefix("linear:").and_then(|n| n.parse::<usize>().ok()).is_some_and(|n| n >= 1);
+    anyhow::ensure!(ok, "update strategy {name:?}: use cem, cem_warm or linear:N");
+    Ok(())
+}
+
+/// One trial's figures, as the table needs them.
+struct PickTrial {
+    success_rate: Option<f64>,
+    cleared: Option<f64>,
+    picks_per_hour: Option<f64>,
+    attempts: u64,
+    updates: u64,
+    /// (score of the chosen candidate, whether that frame was updated) per attempt.
+    cycles: Vec<(f64, bool)>,
+}
+
+/// Runs every condition × strategy for the trials and writes the table,
+/// JSON and the score-per-cycle plot.
+pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
+    if args.replot {
+        return replot(&args.common.out);
+    }
+    let trials = args.common.trials(5, 1);
+    let nuts = args.nuts.unwrap_or(if args.common.quick { 10 } else { 25 });
+    for c in &args.conditions {
+        crate::simulate::parse_preset(c).map_err(|e| anyhow::anyhow!(e))?;
+    }
+    for s in &args.strategies {
+        check_strategy(s)?;
+    }
+    let addr = crate::demo::start_server(args.common.models.clone()).await?;
+    let records = args.common.out.join("picking-records");
+    let mut table = String::from(
+        "| condition | strategy | success rate | percent cleared | picks per hour | attempts | template updates |\n|---|---|---|---|---|---|---|\n",
+    );
+    let mut rows = Vec::new();
+    let mut plotted = Vec::new();
+    for condition in &args.conditions {
+        let mut panel = plots::Panel { title: condition.clone(), series: Vec::new() };
+        for strategy in &args.strategies {
+            let mut results = Vec::new();
+            for t in 0..trials {
+                let seed = args.common.seed + t as u64;
+                let mut config = cell::config::CellConfig::default();
+                config.server.url = format!("http://{addr}");
+                config.status.addr = None;
+                config.pick.mode = cell::pick::Mode::Template;
+                config.pick.update_strategy = strategy.clone();
+                config.pick.seed = Some(seed);
+                if args.paper_loop {
+                    config.pick.avoid_repeat_frames = 0;
+                    config.pick.max_sweeps = 0;
+                    config.pick.stuck_after = 0;
+                }
+                config.sim.speedup = args.speedup;
+                config.sim.bin.preset = condition.clone();
+                config.sim.bin.seed = seed;
+                config.sim.bin.nuts = nuts;
+                let dir = records.join(condition).join(strategy.replace(':', "-"));
+                config.record.dir = Some(dir.clone());
+                let trial = cell::daemon::run(&config, Arc::default()).await?;
+                if let Some(e) = &trial.error {
+                    anyhow::bail!("{condition} {strategy} seed {seed}: the trial failed: {e}");
+                }
+                let r = &trial.report;
+                let attempts = cell::record::read_jsonl(&dir.join(&r.trial).join("attempts.jsonl"))
+                    .with_context(|| format!("reading the attempts of {}", r.trial))?;
+                let cycles = attempts
+                    .iter()
+                    .map(|a| {
+                        let score = a["scores"].get(0).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
+                        (score, a["updated"].as_bool().unwrap_or(false))
+                    })
+                    .collect();
+                eprintln!(
+                    "{condition} {strategy} seed {seed}: {} attempts, {} successes, cleared {:.0} %, {:.0} picks/h",
+                    r.attempts,
+                    r.successes,
+                    r.percent_cleared.unwrap_or(f64::NAN),
+                    r.picks_per_hour.unwrap_or(f64::NAN)
+                );
+                results.push(PickTrial {
+                    success_rate: r.success_rate.map(|v| v * 100.0),
+                    cleared: r.percent_cleared,
+                    picks_per_hour: r.picks_per_hour,
+                    attempts: r.attempts,
+                    updates: r.template_updates,
+                    cycles,
+                });
+            }
+            let stat = |f: &dyn Fn(&PickTrial) -> Option<f64>| {
+                let v: Vec<f64> = results.iter().filter_map(f).collect();
+                mean_sd(&v)
+            };
+            let (sr, sr_sd) = stat(&|t| t.success_rate);
+            let (cl, cl_sd) = stat(&|t| t.cleared);
+            let (pph, pph_sd) = stat(&|t| t.picks_per_hour);
+            let (att, _) = stat(&|t| Some(t.attempts as f64));
+            let (upd, _) = stat(&|t| Some(t.updates as f64));
+            table.push_str(&format!(
+                "| {condition} | {strategy} | {sr:.1} ± {sr_sd:.1} % | {cl:.1} ± {cl_sd:.1} % | {pph:.0} ± {pph_sd:.0} | {att:.1} | {upd:.1} |\n"
+            ));
+            rows.push(json!({
+                "condition": condition, "strategy": strategy,
+                "success_rate": results.iter().map(|t| t.success_rate).collect::<Vec<_>>(),
+                "percent_cleared": results.iter().map(|t| t.cleared).collect::<Vec<_>>(),
+                "picks_per_hour": results.iter().map(|t| t.picks_per_hour).collect::<Vec<_>>(),
+                "attempts": results.iter().map(|t| t.attempts).collect::<Vec<_>>(),
+                "template_updates": results.iter().map(|t| t.updates).collect::<Vec<_>>(),
+                "score_per_cycle_first_trial": results.first().map(|t| t.cycles.clone()),
+            }));
+            if let Some(first) = results.first() {
+                panel.series.push((strategy.clone(), first.cycles.clone()));
+            }
+        }
+        plotted.push(panel);
+    }
+    let plot = PLOT;
+    plots::score_per_cycle(&args.common.out.join(plot), &plotted)?;
+    let command = command_line();
+    let loop_kind = if args.paper_loop {
+        "the paper's loop (no retry memory, no sweeps)"
+    } else {
+        "our loop (retry memory and pile sweeps on)"
+    };
+    let md = format!(
+        "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, template mode, {loop_kind}; \
+         mean ± sd over trials. Picks per hour: sensing + computation as measured + robot time from the simulated arm's motion model.\n\n{table}"
+    );
+    print!("{md}");
+    write(&args.common.out, "picking.md", &md)?;
+    let doc = json!({"command": command, "trials": trials, "nuts": nuts, "paper_loop": args.paper_loop, "rows": rows, "plot": plot});
+    write(&args.common.out, "picking.json", &serde_json::to_string_pretty(&doc)?)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn update_strategies_are_checked() {
+        for ok in ["cem", "cem_warm", "linear:150"] {
+            assert!(check_strategy(ok).is_ok(), "{ok}");
+        }
+        for bad in ["linear:0", "linear", "linear:x", "random"] {
+            assert!(check_strategy(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn panels_are_grouped_by_condition_in_row_order() {
+        let doc = json!({"rows": [
+            {"condition": "poses", "strategy": "cem", "score_per_cycle_first_trial": [[0.9, true], [null, false]]},
+            {"condition": "overlap", "strategy": "cem", "score_per_cycle_first_trial": [[0.8, false]]},
+            {"condition": "poses", "strategy": "linear:150", "score_per_cycle_first_trial": null},
+        ]});
+        let panels = panels_from_json(&doc).expect("panels");
+        let titles: Vec<&str> = panels.iter().map(|p| p.title.as_str()).collect();
+        assert_eq!(titles, ["poses", "overlap"]);
+        assert_eq!(panels[0].series.len(), 2);
+        assert_eq!(panels[0].series[0].1[0], (0.9, true));
+        assert!(panels[0].series[0].1[1].0.is_nan(), "null (a NaN score) reads back as NaN");
+        assert!(panels[0].series[1].1.is_empty());
+        assert!(panels_from_json(&json!({"rows": [{"strategy": "cem"}]})).is_err());
+        assert!(panels_from_json(&json!({})).is_err());
+    }
+}
