@@ -171,7 +171,7 @@ impl Scene {
             } else {
                 (uniform(&mut rng, margin, w_mm - margin), uniform(&mut rng, margin, h_mm - margin))
             };
-            parts.push(Self::drop_part(&mut rng, &parts, kind, x, y, config.preset));
+            parts.push(Self::drop_part(&mut rng, &parts, kind, x, y, config.preset, None));
         }
         let extra_light = (config.preset == Preset::Lighting).then(|| ExtraLight {
             direction: Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), 0.8),
@@ -183,7 +183,8 @@ impl Scene {
 
     /// The outcome of a grasp on part `index`: on success the part leaves
     /// the bin; on failure it and its neighbours are knocked a few
-    /// millimetres and dropped again (in their old order). `rng` makes the
+    /// millimetres and dropped again (in their old order). Either way,
+    /// parts it held up fall ([`Scene::settle`]). `rng` makes the
     /// disturbance reproducible. Returns the part taken out, if any; an
     /// index past the end changes nothing.
     pub fn pick(&mut self, index: usize, success: bool, rng: &mut impl Rng) -> Option<Part> {
@@ -191,7 +192,9 @@ impl Scene {
             return None;
         }
         if success {
-            return Some(self.parts.remove(index));
+            let taken = self.parts.remove(index);
+            self.settle(&mut ChaCha8Rng::seed_from_u64(rng.random()));
+            return Some(taken);
         }
         let centre = self.parts[index].pose.position;
         let ppm = self.config.pixels_per_mm();
@@ -210,19 +213,28 @@ impl Scene {
                 (p.x, p.y)
             };
             let dropped = if near {
-                Self::drop_part(&mut chacha, &self.parts, part.kind, x, y, self.config.preset)
+                Self::drop_part(
+                    &mut chacha,
+                    &self.parts,
+                    part.kind,
+                    x,
+                    y,
+                    self.config.preset,
+                    Some((w_mm, h_mm)),
+                )
             } else {
                 part
             };
             self.parts.push(dropped);
         }
+        self.settle(&mut chacha);
         None
     }
 
     /// Pushes part `index` by `(dx, dy)` mm (kept inside the bin) and lets it
     /// settle again on what lies there, the way a cup coming down on a
-    /// stack shoves the top part off. Parts resting on it are left as they
-    /// are. An index past the end changes nothing.
+    /// stack shoves the top part off; parts that rested on it fall
+    /// ([`Scene::settle`]). An index past the end changes nothing.
     pub fn nudge(&mut self, index: usize, dx: f64, dy: f64, rng: &mut impl Rng) {
         if index >= self.parts.len() {
             return;
@@ -233,11 +245,17 @@ impl Scene {
         let x = keep_within(part.pose.position.x + dx, 9.0, w_mm - 9.0);
         let y = keep_within(part.pose.position.y + dy, 9.0, h_mm - 9.0);
         let mut chacha = ChaCha8Rng::seed_from_u64(rng.random());
-        let moved = Self::drop_part(&mut chacha, &self.parts, part.kind, x, y, self.config.preset);
+        let bin = Some((w_mm, h_mm));
+        let moved = Self::drop_part(&mut chacha, &self.parts, part.kind, x, y, self.config.preset, bin);
         self.parts.push(moved);
+        self.settle(&mut chacha);
     }
 
-    /// Rests a part of `kind` at `(x, y)` on what is already there.
+    /// Rests a part of `kind` at `(x, y)` on what is already there. With
+    /// `slide_within` (the bin's size, mm), a part landing on a slope
+    /// steeper than [`REPOSE_ANGLE`] first slides down it, as a part moving
+    /// in a running bin does; scenes are generated without sliding, so a
+    /// seed's scene stays what it always was.
     fn drop_part(
         rng: &mut ChaCha8Rng,
         placed: &[Part],
@@ -245,8 +263,102 @@ impl Scene {
         x: f64,
         y: f64,
         preset: Preset,
+        slide_within: Option<(f64, f64)>,
     ) -> Part {
         let yaw = rng.random_range(0.0..std::f64::consts::TAU);
+        let (x, y) = slide_within.map_or((x, y), |bin| slide_to_rest(placed, kind, x, y, yaw, bin));
+        let support = Support::under(placed, kind, x, y, yaw);
+        // Leaning on a neighbour: tilt so the part spans the height step.
+        let mut tilt = (support.rise / (2.0 * kind.bounding_radius() * 0.8)).atan();
+        // Bumps of the sponge add a little; the poses preset adds more.
+        let jitter = if preset == Preset::Poses { 0.45 } else { 0.12 };
+        tilt += rng.random_range(0.0..jitter);
+        let standing =
+            preset == Preset::Poses && kind.class() == crate::parts::PartClass::Nut && rng.random_bool(0.06);
+        if standing {
+            tilt = rng.random_range(1.3..1.5);
+        }
+        let tilt_axis = support.lean.map_or_else(
+            || rng.random_range(0.0..std::f64::consts::TAU),
+            |lean| lean - std::f64::consts::FRAC_PI_2,
+        );
+        // (The height uses the tilt before the cap, as scenes always have.)
+        let z = support.base + half_height(kind, tilt);
+        let pose = Pose::new(Vec3::new(x, y, z), yaw, tilt.min(1.5), tilt_axis);
+        Part { kind, pose }
+    }
+
+    /// Lets every part that lost what held it up fall, as gravity would
+    /// after a part is taken out or pushed away from under others: bottom
+    /// up (parts are kept in drop order), a part that now lies more than
+    /// [`SETTLE_TOLERANCE_MM`] above its rest on the parts below it is
+    /// dropped again at its place. Every other part stays exactly as it is.
+    fn settle(&mut self, rng: &mut ChaCha8Rng) {
+        let ppm = self.config.pixels_per_mm();
+        let bin = (self.config.width as f64 / ppm, self.config.height as f64 / ppm);
+        for i in 0..self.parts.len() {
+            let part = self.parts[i];
+            let p = part.pose;
+            let below = &self.parts[..i];
+            let rest = Support::under(below, part.kind, p.position.x, p.position.y, p.yaw).base;
+            let base = p.position.z - half_height(part.kind, p.tilt);
+            if base > rest + SETTLE_TOLERANCE_MM {
+                let (x, y) = (p.position.x, p.position.y);
+                self.parts[i] = Self::drop_part(rng, below, part.kind, x, y, self.config.preset, Some(bin));
+            }
+        }
+    }
+}
+
+/// Steepest slope a part stays on when it moves in a running bin, radians
+/// (30°: steel on steel, μ ≈ 0.6).
+pub const REPOSE_ANGLE: f64 = 0.52;
+
+/// Where a part of `kind` dropped at `(x, y)` comes to rest: while the
+/// slope under it (the rim's rise over its span) is steeper than
+/// [`REPOSE_ANGLE`], it moves one rim radius downhill, kept 9 mm inside the
+/// `bin` (w, h in mm); at most 12 moves.
+fn slide_to_rest(placed: &[Part], kind: PartKind, x: f64, y: f64, yaw: f64, bin: (f64, f64)) -> (f64, f64) {
+    let reach = kind.bounding_radius() * 0.8;
+    let (mut x, mut y) = (x, y);
+    for _ in 0..12 {
+        let support = Support::under(placed, kind, x, y, yaw);
+        let Some(lean) = support.lean else { break };
+        if (support.rise / (2.0 * reach)).atan() <= REPOSE_ANGLE {
+            break;
+        }
+        let nx = keep_within(x + reach * lean.cos(), 9.0, bin.0 - 9.0);
+        let ny = keep_within(y + reach * lean.sin(), 9.0, bin.1 - 9.0);
+        if (nx - x).hypot(ny - y) < 1e-6 {
+            break; // against the wall
+        }
+        (x, y) = (nx, ny);
+    }
+    (x, y)
+}
+
+/// How far above its rest a part may lie before it counts as unsupported, mm.
+pub const SETTLE_TOLERANCE_MM: f64 = 0.5;
+
+/// Half the height of a part of `kind` tilted by `tilt` (its centre above its lowest point).
+fn half_height(kind: PartKind, tilt: f64) -> f64 {
+    kind.thickness() / 2.0 * tilt.cos() + kind.bounding_radius() * 0.9 * tilt.sin().abs()
+}
+
+/// What a part dropped at a place rests on.
+struct Support {
+    /// Height of its lowest point.
+    base: f64,
+    /// Height between the highest and the lowest point under its rim.
+    rise: f64,
+    /// Direction from the rim's high point towards its low point, when they differ.
+    lean: Option<f64>,
+}
+
+impl Support {
+    /// Samples `placed` under the centre and six rim points (at `yaw`) of a
+    /// part of `kind` at `(x, y)`.
+    fn under(placed: &[Part], kind: PartKind, x: f64, y: f64, yaw: f64) -> Support {
         let reach = kind.bounding_radius() * 0.8;
         let rim: Vec<(f64, f64)> = (0..6)
             .map(|k| {
@@ -260,30 +372,13 @@ impl Scene {
             (if h > heights[hi] { i } else { hi }, if h < heights[lo] { i } else { lo })
         });
         let rise = heights[high] - heights[low];
-        // Leaning on a neighbour: tilt so the part spans the height step.
-        let mut tilt = (rise / (2.0 * reach)).atan();
-        // Bumps of the sponge add a little; the poses preset adds more.
-        let jitter = if preset == Preset::Poses { 0.45 } else { 0.12 };
-        tilt += rng.random_range(0.0..jitter);
-        let standing =
-            preset == Preset::Poses && kind.class() == crate::parts::PartClass::Nut && rng.random_bool(0.06);
-        if standing {
-            tilt = rng.random_range(1.3..1.5);
-        }
         let (hx, hy) = rim[high];
         let (lx, ly) = rim[low];
-        // Lean down from the high side: rotate about the axis perpendicular to it.
-        let lean = (ly - hy).atan2(lx - hx);
-        let tilt_axis = if rise > 1e-6 {
-            lean - std::f64::consts::FRAC_PI_2
-        } else {
-            rng.random_range(0.0..std::f64::consts::TAU)
-        };
-        let base = centre.max((heights[high] + heights[low]) / 2.0);
-        let half_height =
-            kind.thickness() / 2.0 * tilt.cos() + kind.bounding_radius() * 0.9 * tilt.sin().abs();
-        let pose = Pose::new(Vec3::new(x, y, base + half_height), yaw, tilt.min(1.5), tilt_axis);
-        Part { kind, pose }
+        Support {
+            base: centre.max((heights[high] + heights[low]) / 2.0),
+            rise,
+            lean: (rise > 1e-6).then(|| (ly - hy).atan2(lx - hx)),
+        }
     }
 }
 
@@ -319,9 +414,13 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let taken = scene.pick(7, true, &mut rng).expect("index in range");
         assert_eq!(taken, before[7]);
-        let mut expected = before.clone();
-        expected.remove(7);
-        assert_eq!(scene.parts, expected);
+        let mut rest = before.clone();
+        rest.remove(7);
+        assert_eq!(scene.parts.len(), rest.len());
+        // Parts below it, and parts it did not hold up, stay exactly.
+        assert_eq!(scene.parts[..7], rest[..7]);
+        let unmoved = scene.parts.iter().zip(&rest).filter(|(a, b)| a == b).count();
+        assert!(unmoved + 3 >= rest.len(), "only what rested on it fell: {unmoved} of {}", rest.len());
         let kept = scene.parts.clone();
         assert!(scene.pick(3, false, &mut rng).is_none());
         assert_eq!(scene.parts.len(), kept.len());
@@ -349,6 +448,82 @@ mod tests {
         assert!(!scene.parts[..24].contains(&before), "taken out of its old place");
         scene.nudge(99, 1.0, 1.0, &mut rng);
         assert_eq!(scene.parts.len(), 25);
+    }
+
+    #[test]
+    fn generated_scenes_are_at_rest() {
+        for preset in Preset::ALL {
+            for seed in 0..20 {
+                let scene = Scene::generate(SceneConfig::new(preset, seed));
+                let mut settled = scene.clone();
+                settled.settle(&mut ChaCha8Rng::seed_from_u64(0));
+                assert_eq!(settled.parts, scene.parts, "{} seed {seed}", preset.name());
+            }
+        }
+    }
+
+    #[test]
+    fn a_part_on_top_of_a_taken_one_falls_and_one_beside_it_stays() {
+        let nut = PartKind::M8_NUT;
+        let config = SceneConfig { nuts: 0, ..SceneConfig::new(Preset::Lighting, 1) };
+        let mut scene = Scene::generate(config);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut drop = |scene: &mut Scene, x: f64, y: f64| {
+            let part = Scene::drop_part(&mut rng, &scene.parts, nut, x, y, Preset::Lighting, None);
+            scene.parts.push(part);
+        };
+        drop(&mut scene, 60.0, 60.0); // 0: on the table
+        drop(&mut scene, 120.0, 60.0); // 1: on the table, far away
+        drop(&mut scene, 62.0, 61.0); // 2: on top of 0
+        let (beside, on_top) = (scene.parts[1], scene.parts[2]);
+        assert!(on_top.pose.position.z > scene.parts[0].pose.position.z + 3.0, "stacked");
+        scene.pick(0, true, &mut ChaCha8Rng::seed_from_u64(4)).expect("taken");
+        assert_eq!(scene.parts[0], beside, "the far part stays exactly");
+        let fallen = scene.parts[1];
+        assert_eq!((fallen.pose.position.x, fallen.pose.position.y), (62.0, 61.0), "falls straight down");
+        assert!(fallen.pose.position.z < on_top.pose.position.z - 3.0, "{:?} fell", fallen.pose.position);
+        assert!(fallen.pose.position.z < nut.thickness(), "onto the table");
+    }
+
+    #[test]
+    fn a_part_moving_in_the_bin_slides_off_a_steep_stack() {
+        let nut = PartKind::M8_NUT;
+        let mut placed = Vec::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for k in 0..6 {
+            // A tall, narrow stack, as generation may leave one.
+            let offset = 1.5 * f64::from(k % 2);
+            placed.push(Scene::drop_part(
+                &mut rng,
+                &placed,
+                nut,
+                80.0 + offset,
+                80.0,
+                Preset::Lighting,
+                None,
+            ));
+        }
+        let reach = nut.bounding_radius() * 0.8;
+        let slope = |x: f64, y: f64, yaw: f64| {
+            let support = Support::under(&placed, nut, x, y, yaw);
+            (support.rise / (2.0 * reach)).atan()
+        };
+        let (mut steep, mut slid) = (0, 0);
+        for seed in 0..20 {
+            // On the stack's flank: steep ground under the rim.
+            let (x, y) = (80.0 + reach * 1.1, 80.0);
+            let mut r = ChaCha8Rng::seed_from_u64(seed);
+            let yaw = ChaCha8Rng::seed_from_u64(seed).random_range(0.0..std::f64::consts::TAU);
+            if slope(x, y, yaw) <= REPOSE_ANGLE {
+                continue;
+            }
+            steep += 1;
+            let part = Scene::drop_part(&mut r, &placed, nut, x, y, Preset::Lighting, Some((188.0, 141.0)));
+            let (px, py) = (part.pose.position.x, part.pose.position.y);
+            assert!(slope(px, py, part.pose.yaw) <= REPOSE_ANGLE, "seed {seed}: rests at ({px}, {py})");
+            slid += usize::from((px - x).hypot(py - y) > 1.0);
+        }
+        assert!(steep >= 5 && slid == steep, "{slid} of {steep} steep drops slid");
     }
 
     #[test]
