@@ -226,6 +226,11 @@ pub struct MatchPeak {
     pub center: [f32; 2],
     /// ZNCC.
     pub score: f32,
+    /// ZNCC over the suction cup's seal disk alone (20 template pixels, about
+    /// 6 mm, around `center`): well below `score` when another part lies
+    /// over the grasp point. Absent from servers before it was added.
+    #[serde(default)]
+    pub seal_score: Option<f32>,
 }
 
 /// One CEM step.

@@ -205,6 +205,11 @@ pub struct PickSection {
     /// Failed attempts at one spot before it is passed over until the next
     /// sweep (0: never, the paper's loop).
     pub stuck_after: u32,
+    /// Seal score (the match's ZNCC over the cup's seal disk) a candidate
+    /// needs to be picked; below it another part likely lies over the grasp
+    /// point, and the frame counts as below threshold, so the pile gets
+    /// swept (0: off, the paper's loop; template mode only).
+    pub min_seal_score: f32,
 }
 
 impl Default for PickSection {
@@ -221,9 +226,10 @@ impl Default for PickSection {
             avoid_repeat_px: 15.0,
             avoid_repeat_frames: 3,
             sweep_after: 2,
-            max_sweeps: 6,
+            max_sweeps: 20,
             sweep_length_mm: 40.0,
             stuck_after: 3,
+            min_seal_score: crate::pick::MIN_SEAL_SCORE,
         }
     }
 }
@@ -334,6 +340,7 @@ impl CellConfig {
             max_sweeps: self.pick.max_sweeps,
             sweep_length_mm: self.pick.sweep_length_mm,
             stuck_after: self.pick.stuck_after,
+            min_seal_score: self.pick.min_seal_score,
         }
     }
 
@@ -347,6 +354,10 @@ impl CellConfig {
             if !(t.is_finite() && (-1.0..=1.0).contains(&t)) {
                 return bad(format!("pick.threshold {t} must lie in -1..=1"));
             }
+        }
+        let seal = self.pick.min_seal_score;
+        if !(seal.is_finite() && (0.0..=1.0).contains(&seal)) {
+            return bad(format!("pick.min_seal_score {seal} must lie in 0..=1 (0 turns the seal check off)"));
         }
         if !self.robot.place.iter().chain([&self.robot.pick_z_mm]).all(|v| v.is_finite()) {
             return bad("robot.place and robot.pick_z_mm must be finite".into());
@@ -408,6 +419,13 @@ mod tests {
         c.validate().expect("replay with a real port");
         c.pick.threshold = Some(f32::NAN);
         assert!(c.validate().is_err());
+        let mut c = CellConfig::default();
+        for bad in [-0.1, 1.5, f32::NAN] {
+            c.pick.min_seal_score = bad;
+            assert!(c.validate().is_err(), "min_seal_score {bad}");
+        }
+        c.pick.min_seal_score = 0.0;
+        c.validate().expect("0 turns the seal check off");
     }
 
     #[test]

@@ -2,10 +2,11 @@
 //!
 //! Template mode: capture → `/v1/match` with the current latent → the best
 //! detection ≥ threshold → pixel to robot → JUMP pick → place → again. When
-//! nothing reaches the threshold the cell asks `/v1/template` for a new
-//! template on the same frame; after `halt_after` frames in a row below
-//! threshold it halts. Hybrid mode sends `/v1/refine` and picks the best
-//! accepted box.
+//! nothing reaches the threshold (or every match fails the seal check:
+//! another part over the grasp point) the cell asks `/v1/template` for a
+//! new template on the same frame; after `halt_after` frames in a row below
+//! threshold it halts, sweeping the pile in between when sweeps are on.
+//! Hybrid mode sends `/v1/refine` and picks the best accepted box.
 //!
 //! An answer is acted on only if its frame is younger than `max_frame_age`
 //! and the arm has not moved since the frame was taken; a failed request is
@@ -130,7 +131,20 @@ pub struct LoopConfig {
     /// changes: a part that keeps its high score but cannot be grasped would
     /// otherwise take every attempt left (0: never, the paper's loop).
     pub stuck_after: u32,
+    /// Seal score a template-mode candidate needs to be picked (0: off, the
+    /// paper's loop); see [`MIN_SEAL_SCORE`].
+    pub min_seal_score: f32,
 }
+
+/// The default seal score a candidate needs. Chosen by running 3 trials ×
+/// 3 conditions on tuning seeds 300 000–300 002 (away from the
+/// evaluation's) at 0.9 and at 0.95: both cleared every bin, with success
+/// 86–95 % at 0.9 and 94–98 % at 0.95. (The first look at seal scores, which
+/// found the check, used evaluation seeds: at 0.9 it kept 196 of 201
+/// successful picks and passed over 29 of 37 covered nuts.) Without the
+/// check, a part over the grasp point or a nut tilted too far to seal was
+/// the main cause of failed picks.
+pub const MIN_SEAL_SCORE: f32 = 0.95;
 
 /// Where attempts failed: the loop passes over a spot for
 /// `avoid_repeat_frames` frames after any failed attempt there (retry
@@ -203,6 +217,9 @@ impl SpotMemory {
     }
 }
 
+/// How many of the strongest weak matches successive sweeps aim at in turn.
+pub const SWEEP_AIMS: usize = 3;
+
 /// Weak peaks down to this score come back with an answer, to aim sweeps.
 pub const SWEEP_HINT_SCORE: f32 = 0.3;
 
@@ -229,9 +246,10 @@ impl LoopConfig {
             avoid_repeat_px: 15.0,
             avoid_repeat_frames: 3,
             sweep_after: 2,
-            max_sweeps: 6,
+            max_sweeps: 20,
             sweep_length_mm: 40.0,
             stuck_after: 3,
+            min_seal_score: MIN_SEAL_SCORE,
         }
     }
 }
@@ -275,6 +293,19 @@ pub struct Candidate {
     pub bbox: [f32; 4],
     /// Match (template) or combined (hybrid) score.
     pub score: f32,
+    /// The match's score over the cup's seal disk (template mode, from
+    /// servers that report it).
+    pub seal_score: Option<f32>,
+}
+
+impl Candidate {
+    /// Whether the loop may pick it: its score reaches `threshold` and its
+    /// seal score (when the server reports one) reaches `min_seal_score`
+    /// (0 or less: no seal check).
+    pub fn pickable(&self, threshold: f32, min_seal_score: f32) -> bool {
+        let sealed = min_seal_score <= 0.0 || self.seal_score.is_none_or(|s| s >= min_seal_score);
+        self.score >= threshold && sealed
+    }
 }
 
 /// What the server said about one frame.
@@ -527,6 +558,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                         bbox: d.bbox,
                         // A box the server did not accept never counts as above threshold.
                         score: if d.accepted { d.score } else { d.score.min(threshold - f32::EPSILON) },
+                        seal_score: None,
                     })
                     .collect();
                 candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
@@ -543,7 +575,12 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                 let peaks = |d: &[api::MatchPeak]| {
                     let mut c: Vec<Candidate> = d
                         .iter()
-                        .map(|p| Candidate { center: p.center, bbox: p.bbox, score: p.score })
+                        .map(|p| Candidate {
+                            center: p.center,
+                            bbox: p.bbox,
+                            score: p.score,
+                            seal_score: p.seal_score,
+                        })
                         .collect();
                     c.sort_by(|a, b| b.score.total_cmp(&a.score));
                     c
@@ -555,9 +592,12 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     q.push(("threshold", report_from.to_string()));
                     let r: api::MatchResponse = self.server.post_frame("/v1/match", image, &q).await?;
                     server_ms += r.timings.total_ms;
-                    if r.best_score >= threshold && !r.detections.is_empty() {
+                    // Keep the template while it finds something to pick;
+                    // otherwise update it on this frame.
+                    let candidates = peaks(&r.detections);
+                    if candidates.iter().any(|c| c.pickable(threshold, self.config.min_seal_score)) {
                         return Ok(Answer {
-                            candidates: peaks(&r.detections),
+                            candidates,
                             latent: Some(z),
                             updated: false,
                             best_score: Some(r.best_score),
@@ -657,8 +697,10 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
     /// The best candidate above threshold whose target the calibration
     /// accepts, passing over spots where one of the last attempts did not
     /// succeed: a covered or stuck part keeps its high score, and trying
-    /// the next one first often frees it. A frame whose only candidates are
-    /// such spots counts as below threshold.
+    /// the next one first often frees it. Candidates whose seal score is
+    /// below `min_seal_score` (another part over the grasp point) are passed
+    /// over too. A frame whose only candidates are such spots counts as
+    /// below threshold.
     fn choose(&mut self, answer: &Answer, report: &mut TrialReport) -> Option<(usize, [f64; 3])> {
         self.spots.forget_old(self.seq);
         let spots = &self.spots;
@@ -668,7 +710,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             .iter()
             .copied()
             .enumerate()
-            .filter(|(_, c)| c.score >= self.config.threshold)
+            .filter(|(_, c)| c.pickable(self.config.threshold, self.config.min_seal_score))
             .collect();
         let mut refused = 0;
         let mut pick = None;
@@ -692,12 +734,15 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
         pick
     }
 
-    /// A sweep stroke through the strongest weak match: `sweep_length_mm`
-    /// long, turned 67° more each time, shortened until both ends lie in
-    /// the calibrated workspace, or else from the match towards the middle
-    /// of the workspace. `None` when there is nothing to aim at.
+    /// A sweep stroke through one of the [`SWEEP_AIMS`] strongest weak
+    /// matches, taken in turn (a part against the wall may not move, and
+    /// the next one gets its turn): `sweep_length_mm` long, turned 67° more
+    /// each time, shortened until both ends lie in the calibrated
+    /// workspace, or else from the match towards the middle of the
+    /// workspace. `None` when there is nothing to aim at.
     fn sweep_stroke(&self, answer: &Answer, done: u64) -> Option<([f64; 3], [f64; 3])> {
-        let aim = answer.candidates.first()?;
+        let aims = answer.candidates.len().min(SWEEP_AIMS);
+        let aim = answer.candidates.get(done as usize % aims.max(1))?;
         let [cx, cy] = self.calibration.pixel_to_robot([f64::from(aim.center[0]), f64::from(aim.center[1])]);
         let angle = (done as f64 * 67.0).to_radians();
         let z = self.config.pick_z_mm;
@@ -816,6 +861,8 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                             robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
                         report.sweeps += 1;
                         self.spots.pile_changed();
+                        // A new pile: the halt rule counts its frames afresh.
+                        below = 0;
                         if let Err(e) = swept {
                             if let Err(stop) = self.robot.stop().await {
                                 tracing::error!("could not stop the arm: {stop}");
@@ -930,6 +977,16 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
 #[cfg(test)]
 mod spot_tests {
     use super::*;
+
+    #[test]
+    fn a_candidate_needs_its_score_and_its_seal() {
+        let c = |score, seal_score| Candidate { center: [0.0; 2], bbox: [0.0; 4], score, seal_score };
+        assert!(c(0.9, Some(0.97)).pickable(0.68, 0.95));
+        assert!(!c(0.9, Some(0.80)).pickable(0.68, 0.95), "another part over the grasp point");
+        assert!(!c(0.6, Some(0.99)).pickable(0.68, 0.95), "below threshold");
+        assert!(c(0.9, None).pickable(0.68, 0.95), "a server that reports no seal score");
+        assert!(c(0.9, Some(-0.2)).pickable(0.68, 0.0), "0 turns the check off");
+    }
 
     fn memory(window: u64, stuck_after: u32) -> SpotMemory {
         SpotMemory::new(&LoopConfig {

@@ -30,6 +30,12 @@ pub use vision::{FrameView, Latent, Models};
 /// The paper's full-frame matching threshold.
 pub const MATCH_THRESHOLD: f32 = 0.68;
 
+/// Radius of the suction cup's seal disk in template pixels, around a
+/// match's centre (its grasp point): the Magician's cup seals on about 6 mm
+/// around the grasp point, 20 px at the training crops' 3.4 px/mm (a 64-px
+/// template spans about 19 mm). [`MatchDetection::seal_score`] scores it.
+pub const SEAL_RADIUS_PX: f32 = 20.0;
+
 /// The paper's acceptance threshold for refined YOLO boxes.
 pub const ACCEPT_THRESHOLD: f32 = 0.5;
 

@@ -5,12 +5,12 @@ use std::time::Instant;
 use kernels::boxes::BBox;
 use kernels::image::GrayImage;
 use kernels::peaks::{find_peaks, PeakParams};
-use kernels::zncc::MatchContext;
+use kernels::zncc::{disk_score, MatchContext};
 use vision::{FrameView, Latent, TEMPLATE_SIDE};
 
 use crate::frame::{check_scale, to_gray, to_template_scale};
 use crate::timing::{self, Timings};
-use crate::{Engine, EngineError, MATCH_THRESHOLD};
+use crate::{Engine, EngineError, MATCH_THRESHOLD, SEAL_RADIUS_PX};
 
 /// A template as a request names it.
 #[derive(Debug, Clone, PartialEq)]
@@ -61,6 +61,10 @@ pub struct MatchDetection {
     pub bbox: BBox,
     /// ZNCC score in `[-1, 1]`.
     pub score: f32,
+    /// ZNCC of the template and the frame over the seal disk alone
+    /// ([`crate::SEAL_RADIUS_PX`] around the centre): low when another
+    /// part lies over the grasp point even though the whole window matches.
+    pub seal_score: f32,
 }
 
 impl MatchDetection {
@@ -118,9 +122,12 @@ impl PreparedFrame {
             .into_iter()
             .map(|p| {
                 let b = p.bbox(TEMPLATE_SIDE, TEMPLATE_SIDE);
-                MatchDetection { bbox: BBox::new(b.x1 * s, b.y1 * s, b.x2 * s, b.y2 * s), score: p.score }
+                let window = self.gray.crop(p.x, p.y, TEMPLATE_SIDE, TEMPLATE_SIDE)?;
+                let seal_score = disk_score(template.view(), window.view(), SEAL_RADIUS_PX)?;
+                let bbox = BBox::new(b.x1 * s, b.y1 * s, b.x2 * s, b.y2 * s);
+                Ok(MatchDetection { bbox, score: p.score, seal_score })
             })
-            .collect();
+            .collect::<Result<_, EngineError>>()?;
         Ok((detections, best))
     }
 }

@@ -414,3 +414,32 @@ fn a_passed_deadline_answers_with_the_best_so_far_flagged_partial() {
         .expect("update");
     assert!(update.partial && update.iterations == 0 && update.stop.is_none());
 }
+
+#[test]
+fn a_part_over_the_grasp_point_lowers_the_seal_score_more_than_the_match_score() {
+    let shot = shot(Preset::Poses, 3);
+    let nut = shot.graspable()[0];
+    let template = TemplateSpec::Pixels(shot.crop_at(nut));
+    let clean = ENGINE.match_template(&shot.view(), &template, &MatchParams::default()).expect("match");
+    let at = |outcome: &engine::MatchOutcome| {
+        *outcome.detections.iter().find(|d| near(&d.bbox, nut.grasp_px, 3.0)).expect("the nut is found")
+    };
+    let before = at(&clean);
+    assert!(before.score > 0.99 && before.seal_score > 0.99, "{before:?}");
+    // A bright bar, as another part's edge, across one side of the grasp point.
+    let mut rgb = shot.frame.rgb.clone();
+    let (gx, gy) = (nut.grasp_px[0].round() as usize, nut.grasp_px[1].round() as usize);
+    for y in gy - 2..gy + 6 {
+        for x in gx - 12..gx + 12 {
+            let i = 3 * (y * shot.frame.width + x);
+            rgb[i..i + 3].copy_from_slice(&[235, 235, 235]);
+        }
+    }
+    let covered = FrameView::rgb(shot.frame.width, shot.frame.height, &rgb).expect("frame");
+    let low = MatchParams { threshold: 0.3, ..MatchParams::default() };
+    let after = ENGINE.match_template(&covered, &template, &low).expect("match");
+    let after = at(&after);
+    assert!(after.score >= 0.68, "the whole window still matches: {after:?}");
+    assert!(after.seal_score < 0.9, "the seal disk does not: {after:?}");
+    assert!(before.score - after.score < before.seal_score - after.seal_score, "{before:?} → {after:?}");
+}

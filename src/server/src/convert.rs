@@ -35,7 +35,12 @@ pub fn offset_box(b: &BBox, (dx, dy): (f32, f32)) -> [f32; 4] {
 /// A matching peak on the wire, in frame pixels.
 pub fn wire_peak(d: &MatchDetection, offset: (f32, f32)) -> MatchPeak {
     let (cx, cy) = d.center();
-    MatchPeak { bbox: offset_box(&d.bbox, offset), center: [cx + offset.0, cy + offset.1], score: d.score }
+    MatchPeak {
+        bbox: offset_box(&d.bbox, offset),
+        center: [cx + offset.0, cy + offset.1],
+        score: d.score,
+        seal_score: Some(d.seal_score),
+    }
 }
 
 fn unit(name: &str, v: Option<f32>, default: f32) -> Result<f32, ApiError> {

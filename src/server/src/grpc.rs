@@ -137,7 +137,12 @@ fn size(s: api::ImageSize) -> pb::ImageSize {
 }
 
 fn peak(p: &api::MatchPeak) -> pb::MatchPeak {
-    pb::MatchPeak { r#box: boxed(p.bbox), center: p.center.to_vec(), score: p.score }
+    pb::MatchPeak {
+        r#box: boxed(p.bbox),
+        center: p.center.to_vec(),
+        score: p.score,
+        seal_score: p.seal_score,
+    }
 }
 
 fn png_bytes(b64: Option<&String>) -> Vec<u8> {

@@ -11,6 +11,7 @@
 //! pool. [`reference::score_map`] is the slow oracle.
 
 mod direct;
+mod disk;
 mod fft;
 pub mod reference;
 mod simd;
@@ -22,6 +23,7 @@ use rayon::prelude::*;
 use crate::image::ImageView;
 use crate::KernelError;
 use direct::DirectCorrelator;
+pub use disk::disk_score;
 use fft::FftCorrelator;
 use stats::WindowNorms;
 

@@ -26,9 +26,12 @@ pub struct PickingArgs {
     /// The simulated arm runs this many times faster (robot time is scaled back).
     #[arg(long, default_value_t = 50.0)]
     pub speedup: f64,
-    /// The paper's loop as written: no retry memory, no stuck spots, no sweeps.
+    /// The paper's loop as written: no retry memory, no stuck spots, no sweeps, no seal check.
     #[arg(long)]
     pub paper_loop: bool,
+    /// Seal score a candidate needs (0: off); `--paper-loop` turns it off.
+    #[arg(long, default_value_t = cell::pick::MIN_SEAL_SCORE)]
+    pub min_seal_score: f32,
     /// Run no trials: redraw the score-per-cycle plot from the picking.json
     /// already in `--out`.
     #[arg(long)]
@@ -130,10 +133,12 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 config.pick.mode = cell::pick::Mode::Template;
                 config.pick.update_strategy = strategy.clone();
                 config.pick.seed = Some(seed);
+                config.pick.min_seal_score = args.min_seal_score;
                 if args.paper_loop {
                     config.pick.avoid_repeat_frames = 0;
                     config.pick.max_sweeps = 0;
                     config.pick.stuck_after = 0;
+                    config.pick.min_seal_score = 0.0;
                 }
                 config.sim.speedup = args.speedup;
                 config.sim.bin.preset = condition.clone();
@@ -202,9 +207,9 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     plots::score_per_cycle(&args.common.out.join(plot), &plotted)?;
     let command = command_line();
     let loop_kind = if args.paper_loop {
-        "the paper's loop (no retry memory, no sweeps)"
+        "the paper's loop (no retry memory, no seal check, no sweeps)"
     } else {
-        "our loop (retry memory and pile sweeps on)"
+        "our loop (retry memory, stuck spots, seal check and pile sweeps on)"
     };
     let md = format!(
         "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, template mode, {loop_kind}; \
