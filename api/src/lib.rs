@@ -16,6 +16,33 @@ pub type Latent = [f32; 4];
 /// A box in frame pixels: left, top, right, bottom.
 pub type BoxXyxy = [f32; 4];
 
+/// A template-update strategy as `/v1/template`'s `strategy` names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UpdateStrategyName {
+    /// `cem`: the paper's CEM from N(0, I).
+    Cem,
+    /// `cem_warm`: CEM from the encoder's latent of the current template's best window.
+    CemWarm,
+    /// `linear:N`: the best of the first N library templates (N ≥ 1).
+    Linear(usize),
+}
+
+impl std::str::FromStr for UpdateStrategyName {
+    type Err = String;
+
+    /// Parses `cem`, `cem_warm` or `linear:N`; the error says what is accepted.
+    fn from_str(name: &str) -> Result<Self, String> {
+        match name {
+            "cem" => Ok(Self::Cem),
+            "cem_warm" => Ok(Self::CemWarm),
+            other => match other.strip_prefix("linear:").map(str::parse::<usize>) {
+                Some(Ok(n)) if n > 0 => Ok(Self::Linear(n)),
+                _ => Err(format!("strategy {other:?}: use cem, cem_warm or linear:N (e.g. linear:150)")),
+            },
+        }
+    }
+}
+
 /// Accepts `[a, b, c, d]` or `"a,b,c,d"` (the query-string form).
 fn four_floats<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Option<[f32; 4]>, D::Error> {
     #[derive(Deserialize)]
@@ -359,6 +386,17 @@ pub struct DetectResponse {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn update_strategy_names_parse_and_bad_ones_say_what_is_accepted() {
+        assert_eq!("cem".parse(), Ok(UpdateStrategyName::Cem));
+        assert_eq!("cem_warm".parse(), Ok(UpdateStrategyName::CemWarm));
+        assert_eq!("linear:150".parse(), Ok(UpdateStrategyName::Linear(150)));
+        for bad in ["linear:0", "linear", "linear:x", "linear:-3", "random", "", "CEM"] {
+            let e = bad.parse::<UpdateStrategyName>().expect_err(bad);
+            assert!(e.contains("use cem, cem_warm or linear:N"), "{e}");
+        }
+    }
 
     #[test]
     fn latents_come_as_arrays_or_comma_text_and_must_be_four_finite_numbers() {

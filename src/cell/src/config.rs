@@ -355,6 +355,9 @@ impl CellConfig {
                 return bad(format!("pick.threshold {t} must lie in -1..=1"));
             }
         }
+        if let Err(e) = self.pick.update_strategy.parse::<api::UpdateStrategyName>() {
+            return bad(format!("pick.update_strategy: {e}"));
+        }
         let seal = self.pick.min_seal_score;
         if !(seal.is_finite() && (0.0..=1.0).contains(&seal)) {
             return bad(format!("pick.min_seal_score {seal} must lie in 0..=1 (0 turns the seal check off)"));
@@ -426,6 +429,9 @@ mod tests {
         }
         c.pick.min_seal_score = 0.0;
         c.validate().expect("0 turns the seal check off");
+        c.pick.update_strategy = "linear:0".into();
+        let e = c.validate().expect_err("a bad update strategy").to_string();
+        assert!(e.contains("pick.update_strategy") && e.contains("linear:N"), "{e}");
     }
 
     #[test]

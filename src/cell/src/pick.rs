@@ -424,6 +424,8 @@ pub struct PickLoop<C, R> {
     motion_epoch: u64,
     seq: u64,
     spots: SpotMemory,
+    /// Sweeps made this trial.
+    sweeps: u64,
     rng: rand_chacha::ChaCha8Rng,
 }
 
@@ -471,6 +473,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             motion_epoch: 0,
             seq: 0,
             spots,
+            sweeps: 0,
             rng,
         }
     }
@@ -527,6 +530,17 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     tokio::time::sleep(self.config.camera_retry_delay).await;
                 }
             }
+        }
+    }
+
+    /// The seal score a candidate needs now: `min_seal_score` while a sweep
+    /// can still change the pile, then none (a nut the check passes over,
+    /// such as one lit oddly against the wall, is tried rather than left).
+    fn seal_floor(&self) -> f32 {
+        if self.sweeps < u64::from(self.config.max_sweeps) {
+            self.config.min_seal_score
+        } else {
+            0.0
         }
     }
 
@@ -595,7 +609,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     // Keep the template while it finds something to pick;
                     // otherwise update it on this frame.
                     let candidates = peaks(&r.detections);
-                    if candidates.iter().any(|c| c.pickable(threshold, self.config.min_seal_score)) {
+                    if candidates.iter().any(|c| c.pickable(threshold, self.seal_floor())) {
                         return Ok(Answer {
                             candidates,
                             latent: Some(z),
@@ -710,7 +724,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             .iter()
             .copied()
             .enumerate()
-            .filter(|(_, c)| c.pickable(self.config.threshold, self.config.min_seal_score))
+            .filter(|(_, c)| c.pickable(self.config.threshold, self.seal_floor()))
             .collect();
         let mut refused = 0;
         let mut pick = None;
@@ -778,6 +792,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
     /// limit or an error; the report covers what was done either way.
     pub async fn run(&mut self) -> Trial {
         let started = Instant::now();
+        self.sweeps = 0;
         self.update_status(|s| {
             s.state = CellState::Starting;
             s.mode = self.config.mode.name().into();
@@ -860,6 +875,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                         report.t_robot_s +=
                             robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
                         report.sweeps += 1;
+                        self.sweeps = report.sweeps;
                         self.spots.pile_changed();
                         // A new pile: the halt rule counts its frames afresh.
                         below = 0;

@@ -117,22 +117,15 @@ pub fn refine_params(p: &api::RefineParams) -> Result<RefineParams, ApiError> {
 /// `/v1/template` parameters for the engine.
 pub fn update_params(p: &api::TemplateParams) -> Result<(UpdateStrategy, UpdateParams, String), ApiError> {
     let name = p.strategy.clone().unwrap_or_else(|| "cem".to_string());
-    let strategy = match name.as_str() {
-        "cem" => UpdateStrategy::Cem,
-        "cem_warm" => {
+    let strategy = match name.parse::<api::UpdateStrategyName>().map_err(ApiError::invalid_params)? {
+        api::UpdateStrategyName::Cem => UpdateStrategy::Cem,
+        api::UpdateStrategyName::CemWarm => {
             let previous = p.latent.ok_or_else(|| {
                 ApiError::invalid_params("strategy cem_warm starts from the current template: give latent")
             })?;
             UpdateStrategy::CemWarm { previous: engine::TemplateSpec::Latent(previous) }
         }
-        other => match other.strip_prefix("linear:").map(str::parse::<usize>) {
-            Some(Ok(n)) if n > 0 => UpdateStrategy::Linear(n),
-            _ => {
-                return Err(ApiError::invalid_params(format!(
-                    "strategy {other:?}: use cem, cem_warm or linear:N (e.g. linear:150)"
-                )))
-            }
-        },
+        api::UpdateStrategyName::Linear(n) => UpdateStrategy::Linear(n),
     };
     let defaults = UpdateParams::default();
     let warm_samples = p.samples.map_or(defaults.warm.samples, |s| s as usize);

@@ -81,14 +81,6 @@ fn replot(out: &std::path::Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `cem`, `cem_warm` or `linear:N` (N ≥ 1), as the server's `strategy` takes them.
-fn check_strategy(name: &str) -> anyhow::Result<()> {
-    let ok = matches!(name, "cem" | "cem_warm")
-        || name.strip_prefix("linear:").and_then(|n| n.parse::<usize>().ok()).is_some_and(|n| n >= 1);
-    anyhow::ensure!(ok, "update strategy {name:?}: use cem, cem_warm or linear:N");
-    Ok(())
-}
-
 /// One trial's figures, as the table needs them.
 struct PickTrial {
     success_rate: Option<f64>,
@@ -112,7 +104,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         crate::simulate::parse_preset(c).map_err(|e| anyhow::anyhow!(e))?;
     }
     for s in &args.strategies {
-        check_strategy(s)?;
+        s.parse::<api::UpdateStrategyName>().map_err(|e| anyhow::anyhow!("update strategy: {e}"))?;
     }
     let addr = crate::demo::start_server(args.common.models.clone()).await?;
     let records = args.common.out.join("picking-records");
@@ -225,16 +217,6 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn update_strategies_are_checked() {
-        for ok in ["cem", "cem_warm", "linear:150"] {
-            assert!(check_strategy(ok).is_ok(), "{ok}");
-        }
-        for bad in ["linear:0", "linear", "linear:x", "random"] {
-            assert!(check_strategy(bad).is_err(), "{bad}");
-        }
-    }
 
     #[test]
     fn panels_are_grouped_by_condition_in_row_order() {
