@@ -100,7 +100,9 @@ pub struct UpdateOutcome {
     pub timings: Timings,
 }
 
-pub(crate) fn to_latent(point: &[f64]) -> Latent {
+/// A CEM point (f64, the latent's dimension) as a latent; missing
+/// coordinates are 0 and extra ones are ignored.
+pub fn to_latent(point: &[f64]) -> Latent {
     let mut z = [0.0f32; LATENT_DIM];
     for (dst, src) in z.iter_mut().zip(point) {
         *dst = *src as f32;

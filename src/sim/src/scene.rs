@@ -99,6 +99,12 @@ impl SceneConfig {
     pub fn pixels_per_mm(&self) -> f64 {
         3.4 * self.width as f64 / 640.0
     }
+
+    /// The bin's width and height, mm.
+    pub fn size_mm(&self) -> (f64, f64) {
+        let ppm = self.pixels_per_mm();
+        (self.width as f64 / ppm, self.height as f64 / ppm)
+    }
 }
 
 /// A generated scene: the parts, the lighting and the background's phase.
@@ -143,8 +149,7 @@ impl Scene {
     /// the same scene.
     pub fn generate(config: SceneConfig) -> Scene {
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        let ppm = config.pixels_per_mm();
-        let (w_mm, h_mm) = (config.width as f64 / ppm, config.height as f64 / ppm);
+        let (w_mm, h_mm) = config.size_mm();
         let mut kinds = vec![config.nut; config.nuts];
         match config.preset {
             Preset::Coins => kinds.extend([config.coin; 2]),
@@ -197,8 +202,7 @@ impl Scene {
             return Some(taken);
         }
         let centre = self.parts[index].pose.position;
-        let ppm = self.config.pixels_per_mm();
-        let (w_mm, h_mm) = (self.config.width as f64 / ppm, self.config.height as f64 / ppm);
+        let (w_mm, h_mm) = self.config.size_mm();
         let old = std::mem::take(&mut self.parts);
         let mut chacha = ChaCha8Rng::seed_from_u64(rng.random());
         for part in old {
@@ -240,8 +244,7 @@ impl Scene {
             return;
         }
         let part = self.parts.remove(index);
-        let ppm = self.config.pixels_per_mm();
-        let (w_mm, h_mm) = (self.config.width as f64 / ppm, self.config.height as f64 / ppm);
+        let (w_mm, h_mm) = self.config.size_mm();
         let x = keep_within(part.pose.position.x + dx, 9.0, w_mm - 9.0);
         let y = keep_within(part.pose.position.y + dy, 9.0, h_mm - 9.0);
         let mut chacha = ChaCha8Rng::seed_from_u64(rng.random());
@@ -269,7 +272,7 @@ impl Scene {
         let (x, y) = slide_within.map_or((x, y), |bin| slide_to_rest(placed, kind, x, y, yaw, bin));
         let support = Support::under(placed, kind, x, y, yaw);
         // Leaning on a neighbour: tilt so the part spans the height step.
-        let mut tilt = (support.rise / (2.0 * kind.bounding_radius() * 0.8)).atan();
+        let mut tilt = support.slope(kind);
         // Bumps of the sponge add a little; the poses preset adds more.
         let jitter = if preset == Preset::Poses { 0.45 } else { 0.12 };
         tilt += rng.random_range(0.0..jitter);
@@ -294,8 +297,7 @@ impl Scene {
     /// [`SETTLE_TOLERANCE_MM`] above its rest on the parts below it is
     /// dropped again at its place. Every other part stays exactly as it is.
     fn settle(&mut self, rng: &mut ChaCha8Rng) {
-        let ppm = self.config.pixels_per_mm();
-        let bin = (self.config.width as f64 / ppm, self.config.height as f64 / ppm);
+        let bin = self.config.size_mm();
         for i in 0..self.parts.len() {
             let part = self.parts[i];
             let p = part.pose;
@@ -324,7 +326,7 @@ fn slide_to_rest(placed: &[Part], kind: PartKind, x: f64, y: f64, yaw: f64, bin:
     for _ in 0..12 {
         let support = Support::under(placed, kind, x, y, yaw);
         let Some(lean) = support.lean else { break };
-        if (support.rise / (2.0 * reach)).atan() <= REPOSE_ANGLE {
+        if support.slope(kind) <= REPOSE_ANGLE {
             break;
         }
         let nx = keep_within(x + reach * lean.cos(), 9.0, bin.0 - 9.0);
@@ -356,6 +358,11 @@ struct Support {
 }
 
 impl Support {
+    /// The slope under a part of `kind`: the rim's rise over its span, radians.
+    fn slope(&self, kind: PartKind) -> f64 {
+        (self.rise / (2.0 * kind.bounding_radius() * 0.8)).atan()
+    }
+
     /// Samples `placed` under the centre and six rim points (at `yaw`) of a
     /// part of `kind` at `(x, y)`.
     fn under(placed: &[Part], kind: PartKind, x: f64, y: f64, yaw: f64) -> Support {
@@ -504,10 +511,7 @@ mod tests {
             ));
         }
         let reach = nut.bounding_radius() * 0.8;
-        let slope = |x: f64, y: f64, yaw: f64| {
-            let support = Support::under(&placed, nut, x, y, yaw);
-            (support.rise / (2.0 * reach)).atan()
-        };
+        let slope = |x: f64, y: f64, yaw: f64| Support::under(&placed, nut, x, y, yaw).slope(nut);
         let (mut steep, mut slid) = (0, 0);
         for seed in 0..20 {
             // On the stack's flank: steep ground under the rim.

@@ -16,11 +16,17 @@ fn plot_error(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::anyhow!("plot: {e}")
 }
 
-/// Creates `path`'s folder and a white SVG canvas of `size` on it.
-fn canvas(path: &Path, size: (u32, u32)) -> anyhow::Result<DrawingArea<SVGBackend<'_>, Shift>> {
+/// Creates the folder `path` will be written in.
+fn create_parent(path: &Path) -> anyhow::Result<()> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
+    Ok(())
+}
+
+/// Creates `path`'s folder and a white SVG canvas of `size` on it.
+fn canvas(path: &Path, size: (u32, u32)) -> anyhow::Result<DrawingArea<SVGBackend<'_>, Shift>> {
+    create_parent(path)?;
     let root = SVGBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(plot_error)?;
     Ok(root)
@@ -262,9 +268,7 @@ pub fn template_strip(path: &Path, title: &str, tiles: &[Tile]) -> anyhow::Resul
         ));
     }
     svg.push_str("</svg>\n");
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    }
+    create_parent(path)?;
     std::fs::write(path, svg).with_context(|| format!("cannot write {}", path.display()))
 }
 

@@ -12,8 +12,9 @@
 
 use anyhow::Context;
 use clap::Args;
+use engine::update::to_latent;
 use engine::{Engine, FrameView, UpdateOutcome, UpdateParams, UpdateStrategy};
-use kernels::cem::CemParams;
+use kernels::cem::{CemParams, Gaussian};
 use kernels::image::GrayImage;
 use kernels::zncc::MatchContext;
 use serde_json::json;
@@ -52,7 +53,7 @@ pub struct SearchStep {
     pub sample_scores: Option<(f64, f64)>,
     /// The template decoded from the mean.
     pub template: GrayImage,
-    /// Its best ZNCC over the frame, and where (top-left corner).
+    /// Its best ZNCC over the frame.
     pub score: f32,
     /// Top-left corner of that best match.
     pub at: (usize, usize),
@@ -70,6 +71,8 @@ pub struct SearchRun {
     pub paper_iterations: usize,
     /// The paper-rule search's final mean (also step `paper_iterations`'s mean).
     pub paper_latent: Latent,
+    /// The frame's 64×64 window where the last step's template fits best.
+    pub window: GrayImage,
 }
 
 /// Runs CEM on `frame` twice from the same seed, with the paper's stop rule
@@ -91,31 +94,21 @@ pub fn search_steps(
         &UpdateStrategy::Cem,
         &UpdateParams { cem, seed, ..UpdateParams::default() },
     )?;
-    let identity: Vec<f64> =
-        (0..LATENT_DIM * LATENT_DIM).map(|e| f64::from(u8::from(e % (LATENT_DIM + 1) == 0))).collect();
-    let start = Step { mean: vec![0.0; LATENT_DIM], covariance: identity };
+    let start = Gaussian::standard(LATENT_DIM)?;
+    let start = Step { mean: start.mean().to_vec(), covariance: start.covariance().to_vec() };
     let distributions: Vec<Stage> = std::iter::once((start, 1.0, None))
         .chain(long.trace.iter().map(|r| {
             let step = Step { mean: r.mean.clone(), covariance: r.covariance.clone() };
             (step, r.det, Some((r.best_score, r.mean_elite_score)))
         }))
         .collect();
-    let latents: Vec<Latent> = distributions
-        .iter()
-        .map(|(s, ..)| {
-            let mut z = [0.0f32; LATENT_DIM];
-            for (dst, &src) in z.iter_mut().zip(&s.mean) {
-                *dst = src as f32;
-            }
-            z
-        })
-        .collect();
+    let latents: Vec<Latent> = distributions.iter().map(|(s, ..)| to_latent(&s.mean)).collect();
     let decoded = engine.models().decoder.decode(&latents)?;
     let batch = decoded.batch()?;
     let gray = engine::frame::to_gray(frame)?;
     let context = MatchContext::new(gray.view(), TEMPLATE_SIDE, TEMPLATE_SIDE)?;
     let best = context.best_batch(&batch.views())?;
-    let steps = distributions
+    let steps: Vec<SearchStep> = distributions
         .into_iter()
         .zip(batch.views())
         .zip(best)
@@ -132,7 +125,9 @@ pub fn search_steps(
             })
         })
         .collect::<anyhow::Result<_>>()?;
-    Ok(SearchRun { steps, paper_iterations: paper.iterations, paper_latent: paper.latent })
+    let last = steps.last().context("the search has no steps")?;
+    let window = gray.crop(last.at.0, last.at.1, TEMPLATE_SIDE, TEMPLATE_SIDE)?;
+    Ok(SearchRun { steps, paper_iterations: paper.iterations, paper_latent: paper.latent, window })
 }
 
 /// Runs the search and writes its table, JSON and the two figures.
@@ -150,7 +145,6 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
     let cem =
         CemParams { det_ratio: args.det_ratio, max_iterations: args.max_iterations, ..CemParams::default() };
     let search = search_steps(&engine, &frame, cem, seed)?;
-    let last = search.steps.last().context("the search has no steps")?;
     let paper_stop = search.paper_iterations;
 
     let mut table = String::from(
@@ -209,8 +203,6 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
         &distributions,
         Some(paper_stop),
     )?;
-    let gray = engine::frame::to_gray(&frame)?;
-    let window = gray.crop(last.at.0, last.at.1, TEMPLATE_SIDE, TEMPLATE_SIDE)?;
     let tiles: Vec<Tile> = search
         .steps
         .iter()
@@ -224,7 +216,7 @@ pub fn run(args: &SearchArgs) -> anyhow::Result<()> {
             detail: format!("ZNCC {:.3}", s.score),
         })
         .chain(std::iter::once(Tile {
-            image: window,
+            image: search.window,
             label: "frame".into(),
             detail: "at the best match".into(),
         }))
