@@ -2,6 +2,9 @@
 //! positions to score (a template the size of its target, or a small window
 //! around a candidate box).
 
+use pulp::{Simd, WithSimd};
+
+use super::simd;
 use crate::image::ImageView;
 
 /// The frame (mean removed) and the template size it will be scored with.
@@ -32,15 +35,36 @@ impl DirectCorrelator {
     /// Calls `sink(y, numerators)` for every valid row, where numerators are
     /// `Σ T'·I` at each position of that row.
     pub(crate) fn correlate(&self, template: &[f32], sink: &mut dyn FnMut(usize, &[f32])) {
-        let (tw, th) = (self.template_width, self.template_height);
-        let mut row = vec![0.0f32; self.out_width];
-        for y in 0..self.out_height {
+        simd::dispatch(Rows { correlator: self, template, sink });
+    }
+}
+
+/// One template's correlation, run inside [`simd::dispatch`] so the row
+/// dot products pay for the instruction-set choice once.
+struct Rows<'a, 'b> {
+    correlator: &'a DirectCorrelator,
+    template: &'a [f32],
+    sink: &'a mut (dyn FnMut(usize, &[f32]) + 'b),
+}
+
+impl WithSimd for Rows<'_, '_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn with_simd<S: Simd>(self, simd: S) {
+        let Rows { correlator: c, template, sink } = self;
+        let (tw, th) = (c.template_width, c.template_height);
+        let mut row = vec![0.0f32; c.out_width];
+        for y in 0..c.out_height {
             for (x, out) in row.iter_mut().enumerate() {
                 let mut total = 0.0f64;
                 for v in 0..th {
-                    let start = (y + v) * self.frame_width + x;
-                    let window = &self.frame[start..start + tw];
-                    total += f64::from(super::simd::dot(&template[v * tw..(v + 1) * tw], window));
+                    let start = (y + v) * c.frame_width + x;
+                    total += f64::from(simd::dot_lanes(
+                        simd,
+                        &template[v * tw..(v + 1) * tw],
+                        &c.frame[start..start + tw],
+                    ));
                 }
                 *out = total as f32;
             }

@@ -33,8 +33,13 @@ pub(crate) const VARIANCE_FLOOR: f64 = 1e-10;
 /// Work each parallel task should carry, in estimated nanoseconds.
 const TASK_NANOS: f64 = 50_000.0;
 
-/// Nanoseconds per multiply-add of the direct path, measured on the
-/// 2-core development machine (80x80 window, 289 positions).
+/// Nanoseconds per multiply-add of the direct path in the cost model that
+/// picks the path and sizes parallel tasks: measured on the 2-core
+/// development machine (80x80 window, 289 positions) with the SSE2 code.
+/// The AVX2 path runs at about 0.15; the model keeps 0.5 because it splits
+/// a crop batch (150 one-position templates) across both threads, which
+/// measured faster than the whole batch on one (medians 150–180 µs against
+/// 200–225 µs).
 const DIRECT_NANOS_PER_MAC: f64 = 0.5;
 
 /// Nanoseconds per `n·log₂n` of one template's share of a paired FFT round
