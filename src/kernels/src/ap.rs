@@ -82,6 +82,38 @@ pub fn average_precision(images: &[ImageResult], iou_threshold: f32) -> Option<P
     Some(curve)
 }
 
+/// The highest AP that any scoring of `images`' detections could reach: the
+/// share of ground-truth boxes that are the best-overlapping box (IoU above
+/// `iou_threshold`) of at least one detection. Ranking one such detection per
+/// box first gives precision 1 up to that recall; no ranking recalls a box
+/// that no detection matches. So a re-scorer of fixed proposals (the
+/// hybrid) can never beat it. `None` without ground truth.
+pub fn ap_ceiling(images: &[ImageResult], iou_threshold: f32) -> Option<f64> {
+    let ground_truth: usize = images.iter().map(|i| i.ground_truth.len()).sum();
+    if ground_truth == 0 {
+        return None;
+    }
+    let reachable: usize = images
+        .iter()
+        .map(|img| {
+            let mut reached = vec![false; img.ground_truth.len()];
+            for (bbox, _) in &img.detections {
+                let best = img
+                    .ground_truth
+                    .iter()
+                    .enumerate()
+                    .map(|(g, gt)| (g, bbox.iou(gt)))
+                    .max_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((g, _)) = best.filter(|&(_, iou)| iou > iou_threshold) {
+                    reached[g] = true;
+                }
+            }
+            reached.iter().filter(|&&r| r).count()
+        })
+        .sum();
+    Some(reachable as f64 / ground_truth as f64)
+}
+
 /// Area under the all-point-interpolated precision envelope.
 fn interpolated_area(recall: &[f64], precision: &[f64]) -> f64 {
     let mut mrec = Vec::with_capacity(recall.len() + 2);
@@ -155,5 +187,27 @@ mod tests {
         assert_eq!(average_precision(&[missed], 0.5).map(|c| c.ap), Some(0.0));
         let perfect = ImageResult { detections: vec![(square(0.0), 0.5)], ground_truth: vec![square(0.0)] };
         assert_eq!(average_precision(&[perfect], 0.5).map(|c| c.ap), Some(1.0));
+    }
+
+    #[test]
+    fn ceiling_counts_boxes_some_detection_matches_best() {
+        // Three objects: one matched twice, one only by a box whose best
+        // overlap is an already-counted object, one not at all.
+        let img = ImageResult {
+            detections: vec![(square(0.0), 0.1), (square(1.0), 0.9), (square(100.0), 0.5)],
+            ground_truth: vec![square(0.0), square(4.0), square(50.0)],
+        };
+        // square(1.0): IoU with square(0.0) = 9/11, with square(4.0) = 7/13;
+        // both boxes' best is object 0, so only object 0 (and square(100.0)
+        // nothing) is reachable: 1 of 3.
+        let ceiling = ap_ceiling(std::slice::from_ref(&img), 0.5).expect("has ground truth");
+        assert!((ceiling - 1.0 / 3.0).abs() < 1e-12);
+        // The ceiling bounds the AP of this scoring and of the perfect one.
+        let ap = average_precision(std::slice::from_ref(&img), 0.5).expect("has ground truth").ap;
+        assert!(ap <= ceiling + 1e-12);
+        let moved = ImageResult { detections: vec![(square(4.0), 0.2)], ..img.clone() };
+        let both = ap_ceiling(&[img, moved], 0.5).expect("has ground truth");
+        assert!((both - 2.0 / 6.0).abs() < 1e-12, "pooled over images: {both}");
+        assert!(ap_ceiling(&[ImageResult::default()], 0.5).is_none());
     }
 }

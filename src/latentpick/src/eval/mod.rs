@@ -32,9 +32,10 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use engine::Engine;
 use kernels::boxes::BBox;
+use sim::parts::PartClass;
 use sim::render::render;
 use sim::scene::{Preset, Scene, SceneConfig};
-use sim::truth::ground_truth;
+use sim::truth::{ground_truth, PartTruth, MAX_GRASP_TILT_DEG};
 use vision::models::default_models_dir;
 use vision::{Models, SessionOptions};
 
@@ -134,19 +135,79 @@ struct EvalScene {
     width: usize,
     height: usize,
     truth: Vec<BBox>,
+    /// Every other visible part's box and why it is not a graspable nut.
+    others: Vec<(BBox, NotGraspable)>,
+}
+
+/// Why a visible part is not in the ground truth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum NotGraspable {
+    /// A coin (a distractor).
+    Coin,
+    /// A washer (a distractor).
+    Washer,
+    /// A nut with another part over it within the cup's reach.
+    Covered,
+    /// A nut tilted past the gripper's limit.
+    Tilted,
+    /// A nut hidden below the visible share the rule asks for.
+    Hidden,
+}
+
+impl NotGraspable {
+    /// The reason as the tables print it.
+    fn label(self) -> &'static str {
+        match self {
+            NotGraspable::Coin => "coin",
+            NotGraspable::Washer => "washer",
+            NotGraspable::Covered => "nut, covered at its grasp point",
+            NotGraspable::Tilted => "nut, tilted too far",
+            NotGraspable::Hidden => "nut, too little visible",
+        }
+    }
+
+    /// Why `truth`'s part is not graspable; `None` when it is.
+    fn of(truth: &PartTruth) -> Option<Self> {
+        if truth.graspable {
+            return None;
+        }
+        Some(match truth.class {
+            PartClass::Coin => NotGraspable::Coin,
+            PartClass::Washer => NotGraspable::Washer,
+            PartClass::Nut if !truth.top_most => NotGraspable::Covered,
+            PartClass::Nut if truth.tilt_deg > MAX_GRASP_TILT_DEG => NotGraspable::Tilted,
+            PartClass::Nut => NotGraspable::Hidden,
+        })
+    }
 }
 
 /// Generates and renders the scene of `preset` and `seed`.
 fn eval_scene(preset: Preset, seed: u64) -> EvalScene {
     let scene = Scene::generate(SceneConfig::new(preset, seed));
     let rendered = render(&scene);
-    let truth = ground_truth(&scene, &rendered)
-        .iter()
-        .filter(|t| t.graspable)
-        .filter_map(|t| t.visible_box)
-        .map(|[x1, y1, x2, y2]| BBox::new(x1 as f32, y1 as f32, x2 as f32, y2 as f32))
-        .collect();
-    EvalScene { rgb: rendered.rgb, width: rendered.width, height: rendered.height, truth }
+    let (mut truth, mut others) = (Vec::new(), Vec::new());
+    for part in ground_truth(&scene, &rendered) {
+        let Some([x1, y1, x2, y2]) = part.visible_box else { continue };
+        let bbox = BBox::new(x1 as f32, y1 as f32, x2 as f32, y2 as f32);
+        match NotGraspable::of(&part) {
+            None => truth.push(bbox),
+            Some(reason) => others.push((bbox, reason)),
+        }
+    }
+    EvalScene { rgb: rendered.rgb, width: rendered.width, height: rendered.height, truth, others }
+}
+
+impl EvalScene {
+    /// What a box that matches no graspable nut (IoU ≤ 0.5) lies on, as a
+    /// label: the other part it overlaps best at IoU > 0.3, or "no single
+    /// part". `None` for a box on a graspable nut.
+    fn false_positive_reason(&self, bbox: &BBox) -> Option<&'static str> {
+        if self.truth.iter().any(|t| bbox.iou(t) > 0.5) {
+            return None;
+        }
+        let best = self.others.iter().map(|(b, why)| (bbox.iou(b), *why)).max_by(|a, b| a.0.total_cmp(&b.0));
+        Some(best.filter(|(iou, _)| *iou > 0.3).map_or("no single part", |(_, why)| why.label()))
+    }
 }
 
 /// How this process was started, as the results record it.
@@ -165,5 +226,29 @@ mod tests {
         assert!((sd - 1.290_994_448_735_805_6).abs() < 1e-12);
         assert_eq!(mean_sd(&[7.0]), (7.0, 0.0));
         assert!(mean_sd(&[]).0.is_nan());
+    }
+
+    /// Every graspable nut's own box is no false positive; a coin's box is
+    /// a coin; a box far from every part lies on no single part.
+    #[test]
+    fn false_positives_are_told_by_what_they_lie_on() {
+        let scene = eval_scene(Preset::Coins, 200_000);
+        assert!(!scene.truth.is_empty());
+        for t in &scene.truth {
+            assert_eq!(scene.false_positive_reason(t), None);
+        }
+        let coins: Vec<&BBox> =
+            scene.others.iter().filter(|(_, why)| *why == NotGraspable::Coin).map(|(b, _)| b).collect();
+        assert_eq!(coins.len(), 2, "the coins preset places two coins");
+        for coin in coins.iter().filter(|c| scene.truth.iter().all(|t| c.iou(t) <= 0.5)) {
+            assert_eq!(scene.false_positive_reason(coin), Some("coin"));
+        }
+        let nowhere = BBox::new(-500.0, -500.0, -450.0, -450.0);
+        assert_eq!(scene.false_positive_reason(&nowhere), Some("no single part"));
+        // Each other part has one reason, and ungraspable nuts are among them.
+        assert!(scene.others.iter().any(|(_, why)| matches!(
+            why,
+            NotGraspable::Covered | NotGraspable::Tilted | NotGraspable::Hidden
+        )));
     }
 }
