@@ -165,7 +165,30 @@ async fn hybrid_mode_picks_accepted_yolo_boxes() {
     assert_eq!(r.attempts, 8, "{r:?}");
     assert!(r.success_rate.expect("verified") >= 0.75, "{r:?}");
     assert_eq!(sim.bin.lock().expect("bin").nuts_left() as u64, 25 - r.successes);
-    assert_eq!(r.template_updates, 0, "hybrid mode refines, it does not update a full-frame template");
+    assert_eq!(r.template_updates, 0, "while YOLO proposes boxes, hybrid mode only refines them");
+    server.stop().await;
+}
+
+/// Once YOLO proposes nothing (the nuts left are covered or tilted), hybrid
+/// mode searches the frame with a template for sweep aims, and the sweeps
+/// free the rest: seed 1 stopped at 72 % cleared before.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn hybrid_mode_sweeps_where_a_template_finds_what_yolo_passes_over() {
+    let server = TestServer::start("127.0.0.1:0".parse().expect("addr")).await.expect("server");
+    let records = tempfile::tempdir().expect("tempdir");
+    let (t, sim) =
+        trial(&server.url(), 1, loop_config(Mode::Hybrid), records.path(), StatusBoard::default()).await;
+    let r = &t.report;
+    assert!(t.error.is_none(), "{:?} {r:?}", t.error);
+    assert!(r.sweeps > 0 && r.template_updates > 0, "aims came from template searches: {r:?}");
+    assert_eq!(sim.bin.lock().expect("bin").nuts_left(), 0, "{r:?}");
+    assert_eq!(r.percent_cleared, Some(100.0));
+    assert!(r.success_rate.expect("verified") >= 0.75, "{r:?}");
+    // The aims are never picked: every attempt was at an accepted YOLO box.
+    let frames = read_jsonl(&records.path().join("trial/frames.jsonl")).expect("frames");
+    for f in frames.iter().filter(|f| f["answer"]["updated"] == true) {
+        assert_eq!(f["outcome"], "none_above_threshold", "a template-search frame was picked from: {f}");
+    }
     server.stop().await;
 }
 

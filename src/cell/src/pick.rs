@@ -6,7 +6,11 @@
 //! another part over the grasp point) the cell asks `/v1/template` for a
 //! new template on the same frame; after `halt_after` frames in a row below
 //! threshold it halts, sweeping the pile in between when sweeps are on.
-//! Hybrid mode sends `/v1/refine` and picks the best accepted box.
+//! Hybrid mode sends `/v1/refine` and picks the best accepted box. When
+//! YOLO proposes nothing at all (the nuts left are covered or tilted, which
+//! it was trained to pass over) and sweeps are on, it asks `/v1/template`
+//! for a full-frame search warm from the last accepted box's latent; the
+//! peaks only aim sweeps and are never picked.
 //!
 //! An answer is acted on only if its frame is younger than `max_frame_age`
 //! and the arm has not moved since the frame was taken; a failed request is
@@ -577,13 +581,42 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     .collect();
                 candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
                 let best_score = candidates.first().map(|c| c.score);
-                Ok(Answer {
-                    candidates,
-                    latent: None,
-                    updated: false,
-                    best_score,
-                    server_ms: r.timings.total_ms,
-                })
+                // The best accepted box's template: the warm start of a
+                // search for sweep aims when YOLO proposes nothing.
+                let latent = r
+                    .detections
+                    .iter()
+                    .filter(|d| d.accepted)
+                    .max_by(|a, b| a.score.total_cmp(&b.score))
+                    .and_then(|d| d.latent)
+                    .or(self.latent);
+                let mut server_ms = r.timings.total_ms;
+                if candidates.is_empty() && u64::from(self.config.max_sweeps) > self.sweeps {
+                    // The detector sees no nut (those left are covered or
+                    // tilted, which it was trained to pass over): a
+                    // full-frame template search shows where they lie, so a
+                    // sweep can free them. Its peaks are aims only, never picks.
+                    let aims = self.template_search(image, latent, SWEEP_HINT_SCORE).await?;
+                    server_ms += aims.timings.total_ms;
+                    candidates = aims
+                        .detections
+                        .iter()
+                        .map(|p| Candidate {
+                            center: p.center,
+                            bbox: p.bbox,
+                            score: p.score.min(threshold - f32::EPSILON),
+                            seal_score: p.seal_score,
+                        })
+                        .collect();
+                    return Ok(Answer {
+                        candidates,
+                        latent: Some(aims.latent),
+                        updated: true,
+                        best_score,
+                        server_ms,
+                    });
+                }
+                Ok(Answer { candidates, latent, updated: false, best_score, server_ms })
             }
             Mode::Template => {
                 let peaks = |d: &[api::MatchPeak]| {
@@ -619,15 +652,8 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                         });
                     }
                 }
-                let mut q = self.frame_query();
-                q.push(("strategy", self.config.update_strategy.clone()));
-                q.push(("threshold", report_from.to_string()));
-                if let (Some(z), "cem_warm") = (self.latent, self.config.update_strategy.as_str()) {
-                    q.push(("latent", latent_query(&z)));
-                }
-                let r: api::TemplateResponse = self.server.post_frame("/v1/template", image, &q).await?;
+                let r = self.template_search(image, self.latent, report_from).await?;
                 server_ms += r.timings.total_ms;
-                self.update_status(|s| s.template_updates += 1);
                 Ok(Answer {
                     candidates: peaks(&r.detections),
                     latent: Some(r.latent),
@@ -637,6 +663,27 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                 })
             }
         }
+    }
+
+    /// A template update on `image` (`/v1/template` with the configured
+    /// strategy, warm from `latent` for `cem_warm`), reporting its peaks
+    /// from `report_from`. (`&mut self`: the loop holds a judge that is
+    /// `Send` but not `Sync`, so its futures may not share `&self`.)
+    async fn template_search(
+        &mut self,
+        image: &GrayImage,
+        latent: Option<api::Latent>,
+        report_from: f32,
+    ) -> Result<api::TemplateResponse, ClientError> {
+        let mut q = self.frame_query();
+        q.push(("strategy", self.config.update_strategy.clone()));
+        q.push(("threshold", report_from.to_string()));
+        if let (Some(z), "cem_warm") = (latent, self.config.update_strategy.as_str()) {
+            q.push(("latent", latent_query(&z)));
+        }
+        let r: api::TemplateResponse = self.server.post_frame("/v1/template", image, &q).await?;
+        self.update_status(|s| s.template_updates += 1);
+        Ok(r)
     }
 
     /// Asks the server about `frame`, retrying with backoff; `Stale` once
