@@ -189,6 +189,19 @@ pub struct RefinedDetection {
     pub yolo_confidence: f32,
     /// The best template's ZNCC against the window (absent for strategy `none`).
     pub match_score: Option<f32>,
+    /// Where the template sits best within 8 template pixels of the box's
+    /// centre, frame pixels: the pick point (templates are centred on the
+    /// grasp point). Absent for strategy `none` and from servers before it
+    /// was added.
+    #[serde(default)]
+    #[schema(value_type = Option<Vec<f32>>)]
+    pub grasp_point: Option<[f32; 2]>,
+    /// The template's ZNCC over the suction cup's seal disk alone (20
+    /// template pixels, about 6 mm, around `grasp_point`): well below
+    /// `match_score` when another part lies over the grasp point. Absent
+    /// for strategy `none` and from servers before it was added.
+    #[serde(default)]
+    pub seal_score: Option<f32>,
     /// The deciding score.
     pub score: f32,
     /// Whether `score` reaches the acceptance threshold.

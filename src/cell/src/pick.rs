@@ -6,7 +6,8 @@
 //! another part over the grasp point) the cell asks `/v1/template` for a
 //! new template on the same frame; after `halt_after` frames in a row below
 //! threshold it halts, sweeping the pile in between when sweeps are on.
-//! Hybrid mode sends `/v1/refine` and picks the best accepted box. When
+//! Hybrid mode sends `/v1/refine` and picks the best accepted box that
+//! passes the seal check, at its template's grasp point. When
 //! YOLO proposes nothing at all (the nuts left are covered or tilted, which
 //! it was trained to pass over) and sweeps are on, it asks `/v1/template`
 //! for a full-frame search warm from the last accepted box's latent; the
@@ -297,8 +298,8 @@ pub struct Candidate {
     pub bbox: [f32; 4],
     /// Match (template) or combined (hybrid) score.
     pub score: f32,
-    /// The match's score over the cup's seal disk (template mode, from
-    /// servers that report it).
+    /// The match's score over the cup's seal disk (from servers that
+    /// report it).
     pub seal_score: Option<f32>,
 }
 
@@ -572,11 +573,15 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     .iter()
                     .filter(|d| d.accepted || self.config.max_sweeps > 0)
                     .map(|d| Candidate {
-                        center: [(d.bbox[0] + d.bbox[2]) / 2.0, (d.bbox[1] + d.bbox[3]) / 2.0],
+                        // The template's aligned centre where the server
+                        // reports it, else the box's centre.
+                        center: d
+                            .grasp_point
+                            .unwrap_or([(d.bbox[0] + d.bbox[2]) / 2.0, (d.bbox[1] + d.bbox[3]) / 2.0]),
                         bbox: d.bbox,
                         // A box the server did not accept never counts as above threshold.
                         score: if d.accepted { d.score } else { d.score.min(threshold - f32::EPSILON) },
-                        seal_score: None,
+                        seal_score: d.seal_score,
                     })
                     .collect();
                 candidates.sort_by(|a, b| b.score.total_cmp(&a.score));

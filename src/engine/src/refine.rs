@@ -13,7 +13,7 @@ use std::time::Instant;
 use kernels::boxes::{BBox, Detection};
 use kernels::cem::{Cem, CemParams, CemState, Gaussian};
 use kernels::image::GrayImage;
-use kernels::zncc::MatchContext;
+use kernels::zncc::{disk_score, MatchContext};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use vision::{DecodeParams, FrameView, Latent, TEMPLATE_SIDE};
@@ -21,7 +21,7 @@ use vision::{DecodeParams, FrameView, Latent, TEMPLATE_SIDE};
 use crate::frame::{check_scale, to_gray, window};
 use crate::timing::{self, Timings};
 use crate::update::{to_latent, to_latents, WarmStart};
-use crate::{Engine, EngineError, ACCEPT_THRESHOLD};
+use crate::{Engine, EngineError, ACCEPT_THRESHOLD, SEAL_RADIUS_PX};
 
 /// How each proposal is scored.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -136,6 +136,14 @@ pub struct RefinedDetection {
     pub yolo_confidence: f32,
     /// The best template's ZNCC against the window (`None` for [`RefineStrategy::None`]).
     pub match_score: Option<f32>,
+    /// Where the template sits best within [`ALIGN_PX`] template pixels of
+    /// the box's centre, in frame pixels: the grasp point (the VAE's
+    /// templates are centred on it). `None` for [`RefineStrategy::None`].
+    pub grasp_point: Option<[f32; 2]>,
+    /// The template's ZNCC over the suction cup's seal disk
+    /// ([`crate::SEAL_RADIUS_PX`] around `grasp_point`): low when another
+    /// part lies over the grasp point. `None` for [`RefineStrategy::None`].
+    pub seal_score: Option<f32>,
     /// The score that decides: the match score, or YOLO's confidence without one.
     pub score: f32,
     /// Whether `score` reaches the acceptance threshold.
@@ -168,10 +176,30 @@ impl RefineOutcome {
     }
 }
 
-/// One proposal's window and its matching context.
+/// A window's best match: its ZNCC, and the seal-disk ZNCC and grasp
+/// point (frame pixels) of the template aligned near the box's centre.
+#[derive(Debug, Clone, Copy)]
+struct WindowScore {
+    score: f32,
+    seal: f32,
+    grasp: [f32; 2],
+}
+
+/// Template pixels on each side of a box's centre over which the final
+/// template is aligned for the seal check and the grasp point.
+pub const ALIGN_PX: usize = 8;
+
+/// One proposal's window and its matching context, and the wider window
+/// the final template is aligned in.
 struct Window {
     context: MatchContext,
     pixels: GrayImage,
+    aligned: MatchContext,
+    aligned_pixels: GrayImage,
+    /// Frame pixels per window pixel.
+    step: f32,
+    /// The box's centre in frame pixels.
+    centre: (f32, f32),
 }
 
 impl Engine {
@@ -224,11 +252,13 @@ impl Engine {
             .iter()
             .enumerate()
             .map(|(i, p)| {
-                let score = scores[i].unwrap_or(p.score);
+                let score = scores[i].map_or(p.score, |s| s.score);
                 RefinedDetection {
                     bbox: p.bbox,
                     yolo_confidence: p.score,
-                    match_score: scores[i],
+                    match_score: scores[i].map(|s| s.score),
+                    grasp_point: scores[i].map(|s| s.grasp),
+                    seal_score: scores[i].map(|s| s.seal),
                     score,
                     accepted: score >= params.accept_threshold,
                     latent: latents[i],
@@ -257,15 +287,20 @@ impl Engine {
                     CropMode::TemplateScale => params.scale,
                     CropMode::Box => (b.width().max(b.height()) / TEMPLATE_SIDE as f32).max(1e-3),
                 };
-                let half = side as f32 * step / 2.0;
-                let pixels = window(gray.view(), cx - half, cy - half, side, side, step);
-                let context = MatchContext::new(pixels.view(), TEMPLATE_SIDE, TEMPLATE_SIDE)?;
-                Ok(Window { context, pixels })
+                let cut = |side: usize| {
+                    let half = side as f32 * step / 2.0;
+                    let pixels = window(gray.view(), cx - half, cy - half, side, side, step);
+                    MatchContext::new(pixels.view(), TEMPLATE_SIDE, TEMPLATE_SIDE).map(|c| (c, pixels))
+                };
+                let (context, pixels) = cut(side)?;
+                let (aligned, aligned_pixels) = cut(TEMPLATE_SIDE + 2 * ALIGN_PX)?;
+                Ok(Window { context, pixels, aligned, aligned_pixels, step, centre: (cx, cy) })
             })
             .collect()
     }
 
-    /// The best score of each window's template, its latent, and the CEM steps taken.
+    /// The best score (with its seal score) of each window's template, its
+    /// latent, and the CEM steps taken.
     #[allow(clippy::type_complexity)]
     fn score_windows(
         &self,
@@ -274,7 +309,7 @@ impl Engine {
         params: &RefineParams,
         timings: &mut Timings,
         partial: &mut bool,
-    ) -> Result<(Vec<Option<f32>>, Vec<Option<Latent>>, Vec<usize>, usize), EngineError> {
+    ) -> Result<(Vec<Option<WindowScore>>, Vec<Option<Latent>>, Vec<usize>, usize), EngineError> {
         let n = windows.len();
         if n == 0 {
             return Ok((Vec::new(), Vec::new(), Vec::new(), 0));
@@ -326,8 +361,18 @@ impl Engine {
         let views = batch.views();
         let mut scores = Vec::with_capacity(n);
         for (w, view) in windows.iter().zip(&views) {
-            let best = timings.time(timing::matching, || w.context.best(*view))?;
-            scores.push(Some(best.score));
+            let score = timings.time(timing::matching, || -> Result<WindowScore, EngineError> {
+                let best = w.context.best(*view)?;
+                // Where the template sits best near the box's centre: the
+                // grasp point, and the seal disk around it.
+                let at = w.aligned.best(*view)?;
+                let matched = w.aligned_pixels.crop(at.x, at.y, TEMPLATE_SIDE, TEMPLATE_SIDE)?;
+                let seal = disk_score(*view, matched.view(), SEAL_RADIUS_PX)?;
+                let shift = |p: usize| (p as f32 - ALIGN_PX as f32) * w.step;
+                let grasp = [w.centre.0 + shift(at.x), w.centre.1 + shift(at.y)];
+                Ok(WindowScore { score: best.score, seal, grasp })
+            })?;
+            scores.push(Some(score));
         }
         Ok((scores, finals.into_iter().map(Some).collect(), iterations, decoder_calls))
     }

@@ -442,4 +442,22 @@ fn a_part_over_the_grasp_point_lowers_the_seal_score_more_than_the_match_score()
     assert!(after.score >= 0.68, "the whole window still matches: {after:?}");
     assert!(after.seal_score < 0.9, "the seal disk does not: {after:?}");
     assert!(before.score - after.score < before.seal_score - after.seal_score, "{before:?} → {after:?}");
+    // The hybrid reports the same check for a refined box.
+    let [x1, y1, x2, y2] = nut.visible_box.expect("a graspable nut is visible");
+    let proposal =
+        [Detection { bbox: BBox::new(x1 as f32, y1 as f32, x2 as f32, y2 as f32), score: 0.9, class: 0 }];
+    let params = RefineParams { strategy: RefineStrategy::CemWarm, ..RefineParams::default() };
+    let refined = |frame: &FrameView<'_>| {
+        ENGINE.refine_proposals(frame, &proposal, &params).expect("refine").detections[0].clone()
+    };
+    let (clean, covered) = (refined(&shot.view()), refined(&covered));
+    let seal = |d: &engine::RefinedDetection| d.seal_score.expect("a template was scored");
+    assert!(seal(&clean) > 0.95, "{clean:?}");
+    let [px, py] = clean.grasp_point.expect("a template was aligned");
+    let off = (f64::from(px) - nut.grasp_px[0]).hypot(f64::from(py) - nut.grasp_px[1]);
+    assert!(off <= 2.0, "grasp point {off:.1} px from the truth: {clean:?}");
+    assert!(covered.accepted && seal(&covered) < 0.9, "{covered:?}");
+    let none = RefineParams { strategy: RefineStrategy::None, ..params };
+    let yolo = ENGINE.refine_proposals(&shot.view(), &proposal, &none).expect("none");
+    assert_eq!(yolo.detections[0].seal_score, None, "YOLO alone scores no template");
 }

@@ -167,6 +167,8 @@ impl Latentpick for Service {
                         r#box: boxed(d.bbox),
                         yolo_confidence: d.yolo_confidence,
                         match_score: d.match_score,
+                        seal_score: d.seal_score,
+                        grasp_point: d.grasp_point.map(|p| p.to_vec()).unwrap_or_default(),
                         score: d.score,
                         accepted: d.accepted,
                         latent: d.latent.map(|z| z.to_vec()).unwrap_or_default(),

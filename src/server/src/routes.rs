@@ -245,6 +245,8 @@ pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<Ref
             bbox: offset_box(&det.bbox, offset),
             yolo_confidence: det.yolo_confidence,
             match_score: det.match_score,
+            seal_score: det.seal_score,
+            grasp_point: det.grasp_point.map(|[x, y]| [x + offset.0, y + offset.1]),
             score: det.score,
             accepted: det.accepted,
             latent: det.latent,
