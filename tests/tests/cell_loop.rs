@@ -169,9 +169,10 @@ async fn hybrid_mode_picks_accepted_yolo_boxes() {
     server.stop().await;
 }
 
-/// Once YOLO proposes nothing (the nuts left are covered or tilted), hybrid
-/// mode searches the frame with a template for sweep aims, and the sweeps
-/// free the rest: seed 1 stopped at 72 % cleared before.
+/// Once no box can be picked (YOLO proposes none of the covered or tilted
+/// nuts left, or they fail the seal check), hybrid mode searches the frame
+/// with a template for sweep aims, and the sweeps free the rest: seed 1
+/// stopped at 72 % cleared before.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn hybrid_mode_sweeps_where_a_template_finds_what_yolo_passes_over() {
     let server = TestServer::start("127.0.0.1:0".parse().expect("addr")).await.expect("server");

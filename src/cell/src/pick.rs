@@ -7,11 +7,12 @@
 //! new template on the same frame; after `halt_after` frames in a row below
 //! threshold it halts, sweeping the pile in between when sweeps are on.
 //! Hybrid mode sends `/v1/refine` and picks the best accepted box that
-//! passes the seal check, at its template's grasp point. When
-//! YOLO proposes nothing at all (the nuts left are covered or tilted, which
-//! it was trained to pass over) and sweeps are on, it asks `/v1/template`
-//! for a full-frame search warm from the last accepted box's latent; the
-//! peaks only aim sweeps and are never picked.
+//! passes the seal check, at its template's grasp point. When no box can
+//! be picked (YOLO proposes none, as once the nuts left are covered or
+//! tilted, which it was trained to pass over, or every box fails the seal
+//! check) and sweeps are left, it asks `/v1/template` for a full-frame
+//! search warm from the last accepted box's latent; the peaks only aim
+//! sweeps and are never picked.
 //!
 //! An answer is acted on only if its frame is younger than `max_frame_age`
 //! and the arm has not moved since the frame was taken; a failed request is
@@ -587,7 +588,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                 candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
                 let best_score = candidates.first().map(|c| c.score);
                 // The best accepted box's template: the warm start of a
-                // search for sweep aims when YOLO proposes nothing.
+                // search for sweep aims when no box can be picked.
                 let latent = r
                     .detections
                     .iter()
@@ -596,11 +597,13 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     .and_then(|d| d.latent)
                     .or(self.latent);
                 let mut server_ms = r.timings.total_ms;
-                if candidates.is_empty() && u64::from(self.config.max_sweeps) > self.sweeps {
-                    // The detector sees no nut (those left are covered or
-                    // tilted, which it was trained to pass over): a
-                    // full-frame template search shows where they lie, so a
-                    // sweep can free them. Its peaks are aims only, never picks.
+                let pickable = candidates.iter().any(|c| c.pickable(threshold, self.seal_floor()));
+                if !pickable && u64::from(self.config.max_sweeps) > self.sweeps {
+                    // No box to pick: YOLO proposes none (the nuts left are
+                    // covered or tilted, which it was trained to pass over)
+                    // or every box fails the seal check. A full-frame
+                    // template search shows where the nuts lie, so a sweep
+                    // can free them; its peaks are aims only, never picks.
                     let aims = self.template_search(image, latent, SWEEP_HINT_SCORE).await?;
                     server_ms += aims.timings.total_ms;
                     candidates = aims
