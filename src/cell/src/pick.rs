@@ -305,6 +305,11 @@ pub struct Candidate {
 }
 
 impl Candidate {
+    /// A full-frame matching peak as a candidate, at its own score.
+    fn from_peak(p: &api::MatchPeak) -> Self {
+        Self { center: p.center, bbox: p.bbox, score: p.score, seal_score: p.seal_score }
+    }
+
     /// Whether the loop may pick it: its score reaches `threshold` and its
     /// seal score (when the server reports one) reaches `min_seal_score`
     /// (0 or less: no seal check).
@@ -610,10 +615,8 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                         .detections
                         .iter()
                         .map(|p| Candidate {
-                            center: p.center,
-                            bbox: p.bbox,
                             score: p.score.min(threshold - f32::EPSILON),
-                            seal_score: p.seal_score,
+                            ..Candidate::from_peak(p)
                         })
                         .collect();
                     return Ok(Answer {
@@ -628,15 +631,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             }
             Mode::Template => {
                 let peaks = |d: &[api::MatchPeak]| {
-                    let mut c: Vec<Candidate> = d
-                        .iter()
-                        .map(|p| Candidate {
-                            center: p.center,
-                            bbox: p.bbox,
-                            score: p.score,
-                            seal_score: p.seal_score,
-                        })
-                        .collect();
+                    let mut c: Vec<Candidate> = d.iter().map(Candidate::from_peak).collect();
                     c.sort_by(|a, b| b.score.total_cmp(&a.score));
                     c
                 };
