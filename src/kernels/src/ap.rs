@@ -93,25 +93,30 @@ pub fn ap_ceiling(images: &[ImageResult], iou_threshold: f32) -> Option<f64> {
     if ground_truth == 0 {
         return None;
     }
-    let reachable: usize = images
-        .iter()
-        .map(|img| {
-            let mut reached = vec![false; img.ground_truth.len()];
-            for (bbox, _) in &img.detections {
-                let best = img
-                    .ground_truth
-                    .iter()
-                    .enumerate()
-                    .map(|(g, gt)| (g, bbox.iou(gt)))
-                    .max_by(|a, b| a.1.total_cmp(&b.1));
-                if let Some((g, _)) = best.filter(|&(_, iou)| iou > iou_threshold) {
-                    reached[g] = true;
-                }
-            }
-            reached.iter().filter(|&&r| r).count()
-        })
-        .sum();
+    let reachable: usize =
+        images.iter().map(|img| img.reached_ground_truth(iou_threshold).iter().filter(|&&r| r).count()).sum();
     Some(reachable as f64 / ground_truth as f64)
+}
+
+impl ImageResult {
+    /// For each ground-truth box, whether it is the best-overlapping box
+    /// (IoU above `iou_threshold`) of at least one detection: the boxes some
+    /// re-scoring of these detections can recall ([`ap_ceiling`]).
+    pub fn reached_ground_truth(&self, iou_threshold: f32) -> Vec<bool> {
+        let mut reached = vec![false; self.ground_truth.len()];
+        for (bbox, _) in &self.detections {
+            let best = self
+                .ground_truth
+                .iter()
+                .enumerate()
+                .map(|(g, gt)| (g, bbox.iou(gt)))
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((g, _)) = best.filter(|&(_, iou)| iou > iou_threshold) {
+                reached[g] = true;
+            }
+        }
+        reached
+    }
 }
 
 /// Area under the all-point-interpolated precision envelope.
@@ -202,6 +207,7 @@ mod tests {
         // nothing) is reachable: 1 of 3.
         let ceiling = ap_ceiling(std::slice::from_ref(&img), 0.5).expect("has ground truth");
         assert!((ceiling - 1.0 / 3.0).abs() < 1e-12);
+        assert_eq!(img.reached_ground_truth(0.5), [true, false, false]);
         // The ceiling bounds the AP of this scoring and of the perfect one.
         let ap = average_precision(std::slice::from_ref(&img), 0.5).expect("has ground truth").ap;
         assert!(ap <= ceiling + 1e-12);

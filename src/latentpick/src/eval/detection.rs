@@ -57,6 +57,20 @@ struct MethodResult {
     false_positives: BTreeMap<&'static str, usize>,
 }
 
+/// The graspable nuts over a condition's trials, and those no proposal
+/// reaches, in all and beside a coin or washer.
+#[derive(Default)]
+struct ProposalReach {
+    /// Graspable nuts.
+    graspable: usize,
+    /// Graspable nuts that touch a coin or a washer.
+    graspable_beside_distractor: usize,
+    /// Graspable nuts with no proposal at IoU > 0.5.
+    unproposed: usize,
+    /// Those of them that touch a coin or a washer.
+    unproposed_beside_distractor: usize,
+}
+
 /// Runs the detection evaluation and writes its table, JSON and plots.
 pub fn run(args: &DetectionArgs) -> anyhow::Result<()> {
     let trials = args.common.trials(10, 3);
@@ -70,7 +84,7 @@ pub fn run(args: &DetectionArgs) -> anyhow::Result<()> {
     for &preset in &args.conditions {
         let mut results: Vec<MethodResult> = METHODS.iter().map(|_| MethodResult::default()).collect();
         let mut ceilings = Vec::with_capacity(trials);
-        let (mut graspable, mut unproposed) = (0, 0);
+        let mut reach = ProposalReach::default();
         for t in 0..trials {
             let seed = args.common.seed + t as u64;
             let scene = eval_scene(preset, seed);
@@ -99,8 +113,15 @@ pub fn run(args: &DetectionArgs) -> anyhow::Result<()> {
                 if *strategy == RefineStrategy::None {
                     let ceiling = ap_ceiling(std::slice::from_ref(&ranked), 0.5).unwrap_or(f64::NAN);
                     ceilings.push(ceiling);
-                    graspable += scene.truth.len();
-                    unproposed += scene.truth.len() - (ceiling * scene.truth.len() as f64).round() as usize;
+                    for (t, reached) in scene.truth.iter().zip(ranked.reached_ground_truth(0.5)) {
+                        let beside = usize::from(scene.touches_distractor(t));
+                        reach.graspable += 1;
+                        reach.graspable_beside_distractor += beside;
+                        if !reached {
+                            reach.unproposed += 1;
+                            reach.unproposed_beside_distractor += beside;
+                        }
+                    }
                 }
                 let r = &mut results[m];
                 for (bbox, _) in &accepted.detections {
@@ -161,7 +182,7 @@ pub fn run(args: &DetectionArgs) -> anyhow::Result<()> {
             at_least(&results[2], &results[1]),
             at_least(&results[3], &results[1]),
         ));
-        breakdowns.push_str(&false_positive_table(preset, &results, graspable, unproposed));
+        breakdowns.push_str(&false_positive_table(preset, &results, &reach));
         if preset == Preset::Coins {
             let needed = yolo + COINS_GAIN_GOAL;
             let beyond = if needed > 1.0 { ", above AP's maximum of 1" } else { "" };
@@ -179,7 +200,9 @@ pub fn run(args: &DetectionArgs) -> anyhow::Result<()> {
             "condition": preset.name(), "trials": trials, "seeds": [args.common.seed, args.common.seed + trials as u64 - 1],
             "methods": json_methods, "plot": plot,
             "proposal_threshold": args.proposal_threshold, "ap_ceiling": ceilings,
-            "graspable_nuts": graspable, "graspable_nuts_without_proposal": unproposed,
+            "graspable_nuts": reach.graspable, "graspable_nuts_touching_a_distractor": reach.graspable_beside_distractor,
+            "graspable_nuts_without_proposal": reach.unproposed,
+            "graspable_nuts_without_proposal_touching_a_distractor": reach.unproposed_beside_distractor,
         }));
     }
     let command = command_line();
@@ -198,18 +221,20 @@ pub fn run(args: &DetectionArgs) -> anyhow::Result<()> {
 
 /// The accepted boxes that lie on no graspable nut, by what they lie on,
 /// per method, and the graspable nuts no proposal reaches: where AP is lost.
-fn false_positive_table(
-    preset: Preset,
-    results: &[MethodResult],
-    graspable: usize,
-    unproposed: usize,
-) -> String {
+fn false_positive_table(preset: Preset, results: &[MethodResult], reach: &ProposalReach) -> String {
+    let distractor = if preset == Preset::Washers { "washer" } else { "coin" };
     let mut reasons: Vec<&str> = results.iter().flat_map(|r| r.false_positives.keys().copied()).collect();
     reasons.sort_unstable();
     reasons.dedup();
     let mut out = format!(
-        "{}: {unproposed} of {graspable} graspable nuts have no proposal at IoU > 0.5. Accepted boxes on no graspable nut, all trials:\n\n| lies on | {} |\n|---|{}\n",
+        "{}: {} of {} graspable nuts have no proposal at IoU > 0.5: {} of the {} that touch a {distractor}, {} of the {} that do not. Accepted boxes on no graspable nut, all trials:\n\n| lies on | {} |\n|---|{}\n",
         preset.name(),
+        reach.unproposed,
+        reach.graspable,
+        reach.unproposed_beside_distractor,
+        reach.graspable_beside_distractor,
+        reach.unproposed - reach.unproposed_beside_distractor,
+        reach.graspable - reach.graspable_beside_distractor,
         METHODS.map(|(name, _)| name).join(" | "),
         "---|".repeat(METHODS.len()),
     );

@@ -208,6 +208,14 @@ impl EvalScene {
         let best = self.others.iter().map(|(b, why)| (bbox.iou(b), *why)).max_by(|a, b| a.0.total_cmp(&b.0));
         Some(best.filter(|(iou, _)| *iou > 0.3).map_or("no single part", |(_, why)| why.label()))
     }
+
+    /// Whether `bbox` overlaps the visible box of a coin or a washer: the
+    /// out-of-training parts whose neighbourhood can blind YOLO to a nut.
+    fn touches_distractor(&self, bbox: &BBox) -> bool {
+        self.others.iter().any(|(b, why)| {
+            matches!(why, NotGraspable::Coin | NotGraspable::Washer) && bbox.intersection(b).is_some()
+        })
+    }
 }
 
 /// How this process was started, as the results record it.
@@ -245,6 +253,13 @@ mod tests {
         }
         let nowhere = BBox::new(-500.0, -500.0, -450.0, -450.0);
         assert_eq!(scene.false_positive_reason(&nowhere), Some("no single part"));
+        assert!(!scene.touches_distractor(&nowhere));
+        assert!(coins.iter().all(|c| scene.touches_distractor(c)));
+        // Seed 200 006 has a graspable nut lying on a coin, among nuts
+        // that touch none.
+        let scene = eval_scene(Preset::Coins, 200_006);
+        assert!(scene.truth.iter().any(|t| scene.touches_distractor(t)));
+        assert!(scene.truth.iter().any(|t| !scene.touches_distractor(t)));
         // Each other part has one reason, and ungraspable nuts are among them.
         assert!(scene.others.iter().any(|(_, why)| matches!(
             why,
