@@ -43,6 +43,35 @@ impl std::str::FromStr for UpdateStrategyName {
     }
 }
 
+/// A refine strategy as `/v1/refine`'s `strategy` names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RefineStrategyName {
+    /// `cem`: the paper's CEM from N(0, I) per proposal.
+    Cem,
+    /// `cem_warm`: CEM from the encoder's latent of each proposal's window.
+    CemWarm,
+    /// `reconstruction`: encode the window, decode its mean, score that.
+    Reconstruction,
+    /// `none`: YOLO alone.
+    None,
+}
+
+impl std::str::FromStr for RefineStrategyName {
+    type Err = String;
+
+    /// Parses `cem_warm`, `cem`, `reconstruction` or `none`; the error says
+    /// what is accepted.
+    fn from_str(name: &str) -> Result<Self, String> {
+        match name {
+            "cem" => Ok(Self::Cem),
+            "cem_warm" => Ok(Self::CemWarm),
+            "reconstruction" => Ok(Self::Reconstruction),
+            "none" => Ok(Self::None),
+            other => Err(format!("strategy {other:?}: use cem_warm, cem, reconstruction or none")),
+        }
+    }
+}
+
 /// Accepts `[a, b, c, d]` or `"a,b,c,d"` (the query-string form).
 fn four_floats<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Option<[f32; 4]>, D::Error> {
     #[derive(Deserialize)]
@@ -404,6 +433,10 @@ mod tests {
     fn update_strategy_names_parse_and_bad_ones_say_what_is_accepted() {
         assert_eq!("cem".parse(), Ok(UpdateStrategyName::Cem));
         assert_eq!("cem_warm".parse(), Ok(UpdateStrategyName::CemWarm));
+        assert_eq!("reconstruction".parse(), Ok(RefineStrategyName::Reconstruction));
+        assert_eq!("none".parse(), Ok(RefineStrategyName::None));
+        let err = "linear:3".parse::<RefineStrategyName>().expect_err("no linear refine");
+        assert!(err.contains("cem_warm, cem, reconstruction or none"), "{err}");
         assert_eq!("linear:150".parse(), Ok(UpdateStrategyName::Linear(150)));
         for bad in ["linear:0", "linear", "linear:x", "linear:-3", "random", "", "CEM"] {
             let e = bad.parse::<UpdateStrategyName>().expect_err(bad);

@@ -208,7 +208,8 @@ pub struct PickSection {
     /// Seal score (the match's ZNCC over the cup's seal disk) a candidate
     /// needs to be picked; below it another part likely lies over the grasp
     /// point, and the frame counts as below threshold, so the pile gets
-    /// swept (0: off, the paper's loop; template mode only).
+    /// swept (0: off, the paper's loop). In hybrid mode it applies to the
+    /// seal score the server reports at each refined box's grasp point.
     pub min_seal_score: f32,
 }
 
@@ -358,6 +359,9 @@ impl CellConfig {
         if let Err(e) = self.pick.update_strategy.parse::<api::UpdateStrategyName>() {
             return bad(format!("pick.update_strategy: {e}"));
         }
+        if let Err(e) = self.pick.refine_strategy.parse::<api::RefineStrategyName>() {
+            return bad(format!("pick.refine_strategy: {e}"));
+        }
         let seal = self.pick.min_seal_score;
         if !(seal.is_finite() && (0.0..=1.0).contains(&seal)) {
             return bad(format!("pick.min_seal_score {seal} must lie in 0..=1 (0 turns the seal check off)"));
@@ -427,6 +431,10 @@ mod tests {
             c.pick.min_seal_score = bad;
             assert!(c.validate().is_err(), "min_seal_score {bad}");
         }
+        c.pick.refine_strategy = "linear:150".into();
+        let err = c.validate().expect_err("linear search is no refine strategy").to_string();
+        assert!(err.contains("pick.refine_strategy"), "{err}");
+        c.pick.refine_strategy = "reconstruction".into();
         c.pick.min_seal_score = 0.0;
         c.validate().expect("0 turns the seal check off");
         c.pick.update_strategy = "linear:0".into();

@@ -137,8 +137,8 @@ pub struct LoopConfig {
     /// changes: a part that keeps its high score but cannot be grasped would
     /// otherwise take every attempt left (0: never, the paper's loop).
     pub stuck_after: u32,
-    /// Seal score a template-mode candidate needs to be picked (0: off, the
-    /// paper's loop); see [`MIN_SEAL_SCORE`].
+    /// Seal score a candidate needs to be picked, in either mode (0: off,
+    /// the paper's loop); see [`MIN_SEAL_SCORE`].
     pub min_seal_score: f32,
 }
 

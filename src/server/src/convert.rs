@@ -76,17 +76,13 @@ fn cem_params(
 
 /// `/v1/refine` parameters for the engine.
 pub fn refine_params(p: &api::RefineParams) -> Result<RefineParams, ApiError> {
-    let strategy = match p.strategy.as_deref().unwrap_or("cem_warm") {
-        "cem" => RefineStrategy::Cem,
-        "cem_warm" => RefineStrategy::CemWarm,
-        "reconstruction" => RefineStrategy::Reconstruction,
-        "none" => RefineStrategy::None,
-        other => {
-            return Err(ApiError::invalid_params(format!(
-                "strategy {other:?}: use cem_warm, cem, reconstruction or none"
-            )))
-        }
-    };
+    let strategy =
+        match p.strategy.as_deref().unwrap_or("cem_warm").parse().map_err(ApiError::invalid_params)? {
+            api::RefineStrategyName::Cem => RefineStrategy::Cem,
+            api::RefineStrategyName::CemWarm => RefineStrategy::CemWarm,
+            api::RefineStrategyName::Reconstruction => RefineStrategy::Reconstruction,
+            api::RefineStrategyName::None => RefineStrategy::None,
+        };
     let crop = match p.crop.as_deref().unwrap_or("template_scale") {
         "template_scale" => CropMode::TemplateScale,
         "box" => CropMode::Box,

@@ -34,6 +34,29 @@ fn lanes_total<S: Simd>(accumulators: &[S::f32s]) -> f64 {
     bytemuck::cast_slice::<S::f32s, f32>(accumulators).iter().map(|&v| f64::from(v)).sum()
 }
 
+/// Folds `a` into [`ACCUMULATORS`] independent lane accumulators with
+/// `step(accumulator, lanes)`, and returns them and the scalar tail of `a`
+/// left over.
+#[inline(always)]
+fn fold_lanes<S: Simd>(
+    simd: S,
+    a: &[f32],
+    step: impl Fn(S::f32s, S::f32s) -> S::f32s,
+) -> ([S::f32s; ACCUMULATORS], &[f32]) {
+    let (lanes, tail) = S::as_simd_f32s(a);
+    let (groups, rest) = pulp::as_arrays::<ACCUMULATORS, _>(lanes);
+    let mut acc = [simd.splat_f32s(0.0); ACCUMULATORS];
+    for group in groups {
+        for i in 0..ACCUMULATORS {
+            acc[i] = step(acc[i], group[i]);
+        }
+    }
+    for (i, &x) in rest.iter().enumerate() {
+        acc[i] = step(acc[i], x);
+    }
+    (acc, tail)
+}
+
 /// [`ACCUMULATORS`] pairs of lane accumulators.
 type Pairs<S> = [[<S as Simd>::f32s; 2]; ACCUMULATORS];
 
@@ -108,18 +131,18 @@ impl WithSimd for Reduction<'_> {
     fn with_simd<S: Simd>(self, simd: S) -> Self::Output {
         match self {
             Reduction::Sum { a } => {
-                let (acc, tail, _) = fold_pairs(simd, a, a, |[s, d], x, _| [simd.add_f32s(s, x), d]);
-                (pairs_total::<S>(&acc, 0) + tail.iter().map(|&v| f64::from(v)).sum::<f64>(), 0.0)
+                let (acc, tail) = fold_lanes(simd, a, |s, x| simd.add_f32s(s, x));
+                (lanes_total::<S>(&acc) + tail.iter().map(|&v| f64::from(v)).sum::<f64>(), 0.0)
             }
             Reduction::SumAndDot { a, b } => sum_and_dot_lanes(simd, a, b),
             Reduction::SquaredDeviation { a, shift } => {
                 let m = simd.splat_f32s(shift);
-                let (acc, tail, _) = fold_pairs(simd, a, a, |[s, d], x, _| {
+                let (acc, tail) = fold_lanes(simd, a, |s, x| {
                     let v = simd.sub_f32s(x, m);
-                    [simd.mul_add_f32s(v, v, s), d]
+                    simd.mul_add_f32s(v, v, s)
                 });
                 let tail: f64 = tail.iter().map(|&v| f64::from((v - shift) * (v - shift))).sum();
-                (pairs_total::<S>(&acc, 0) + tail, 0.0)
+                (lanes_total::<S>(&acc) + tail, 0.0)
             }
         }
     }

@@ -17,9 +17,17 @@ pub struct PickingArgs {
     /// Conditions (bin presets).
     #[arg(long, value_delimiter = ',', default_value = "poses,overlap,lighting")]
     pub conditions: Vec<String>,
-    /// Update strategies: cem, cem_warm, linear:N.
+    /// Update strategies: cem, cem_warm, linear:N. In hybrid mode they
+    /// make the full-frame template search the cell falls back on.
     #[arg(long, value_delimiter = ',', default_value = "cem,linear:150,linear:300,linear:600,linear:1500")]
     pub strategies: Vec<String>,
+    /// The cell's loop: template (paper §4.1, the paper's picking trials)
+    /// or hybrid (§4.2: YOLO proposals refined by templates).
+    #[arg(long, value_enum, default_value = "template")]
+    pub mode: cell::pick::Mode,
+    /// Hybrid mode's refine strategy: cem, cem_warm, reconstruction, none.
+    #[arg(long, default_value = "cem_warm")]
+    pub refine_strategy: String,
     /// Nuts per bin (10 with --quick).
     #[arg(long)]
     pub nuts: Option<usize>,
@@ -106,10 +114,19 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     for s in &args.strategies {
         s.parse::<api::UpdateStrategyName>().map_err(|e| anyhow::anyhow!("update strategy: {e}"))?;
     }
+    let mode_text = match args.mode {
+        cell::pick::Mode::Template => "template mode".to_string(),
+        cell::pick::Mode::Hybrid => format!("hybrid mode (refine strategy {})", args.refine_strategy),
+    };
     let addr = crate::demo::start_server(args.common.models.clone()).await?;
     let records = args.common.out.join("picking-records");
-    let mut table = String::from(
-        "| condition | strategy | success rate | percent cleared | picks per hour | attempts | template updates |\n|---|---|---|---|---|---|---|\n",
+    // In hybrid mode `/v1/template` is asked only for the fallback search.
+    let searches = match args.mode {
+        cell::pick::Mode::Template => "template updates",
+        cell::pick::Mode::Hybrid => "fallback template searches",
+    };
+    let mut table = format!(
+        "| condition | strategy | success rate | percent cleared | picks per hour | attempts | {searches} |\n|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     let mut plotted = Vec::new();
@@ -122,7 +139,8 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 let mut config = cell::config::CellConfig::default();
                 config.server.url = format!("http://{addr}");
                 config.status.addr = None;
-                config.pick.mode = cell::pick::Mode::Template;
+                config.pick.mode = args.mode;
+                config.pick.refine_strategy = args.refine_strategy.clone();
                 config.pick.update_strategy = strategy.clone();
                 config.pick.seed = Some(seed);
                 config.pick.min_seal_score = args.min_seal_score;
@@ -138,6 +156,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 config.sim.bin.nuts = nuts;
                 let dir = records.join(condition).join(strategy.replace(':', "-"));
                 config.record.dir = Some(dir.clone());
+                config.validate().with_context(|| format!("{condition} {strategy}: the cell's settings"))?;
                 let trial = cell::daemon::run(&config, Arc::default()).await?;
                 if let Some(e) = &trial.error {
                     anyhow::bail!("{condition} {strategy} seed {seed}: the trial failed: {e}");
@@ -204,12 +223,15 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "our loop (retry memory, stuck spots, seal check and pile sweeps on)"
     };
     let md = format!(
-        "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, template mode, {loop_kind}; \
+        "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, {mode_text}, {loop_kind}; \
          mean ± sd over trials. Picks per hour: sensing + computation as measured + robot time from the simulated arm's motion model.\n\n{table}"
     );
     print!("{md}");
     write(&args.common.out, "picking.md", &md)?;
-    let doc = json!({"command": command, "trials": trials, "nuts": nuts, "paper_loop": args.paper_loop, "rows": rows, "plot": plot});
+    let doc = json!({
+        "command": command, "trials": trials, "nuts": nuts, "mode": args.mode, "refine_strategy": args.refine_strategy,
+        "paper_loop": args.paper_loop, "rows": rows, "plot": plot,
+    });
     write(&args.common.out, "picking.json", &serde_json::to_string_pretty(&doc)?)?;
     Ok(())
 }
