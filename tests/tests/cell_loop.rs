@@ -64,7 +64,7 @@ async fn trial(
 }
 
 fn loop_config(mode: Mode) -> LoopConfig {
-    LoopConfig { robot_time_scale: SPEEDUP, seed: Some(7), max_attempts: 60, ..LoopConfig::paper(mode) }
+    LoopConfig { robot_time_scale: SPEEDUP, seed: Some(7), max_attempts: 60, ..LoopConfig::new(mode) }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

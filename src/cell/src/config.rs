@@ -213,6 +213,18 @@ pub struct PickSection {
     pub min_seal_score: f32,
 }
 
+impl PickSection {
+    /// Turns off what our loop adds to the paper's, as
+    /// [`LoopConfig::paper_loop`] does: retry memory, stuck spots, sweeps
+    /// and the seal check.
+    pub fn paper_loop(&mut self) {
+        self.avoid_repeat_frames = 0;
+        self.stuck_after = 0;
+        self.max_sweeps = 0;
+        self.min_seal_score = 0.0;
+    }
+}
+
 impl Default for PickSection {
     fn default() -> Self {
         Self {
@@ -411,6 +423,35 @@ mod tests {
         let e = CellConfig::parse("[pick]\nmodee = \"hybrid\"\n").expect_err("typo");
         assert!(e.to_string().contains("modee"), "{e}");
         assert!(CellConfig::parse("[pick]\nmode = \"both\"\n").is_err());
+    }
+
+    /// `LoopConfig::new` is the default configuration's loop, and both
+    /// `paper_loop`s turn off the same four additions.
+    #[test]
+    fn loop_defaults_come_from_the_configuration_and_the_paper_loop_drops_four_additions() {
+        for mode in [Mode::Template, Mode::Hybrid] {
+            let mut c = CellConfig::default();
+            c.pick.mode = mode;
+            let ours = LoopConfig::new(mode);
+            assert_eq!(ours, LoopConfig { robot_time_scale: 1.0, ..c.loop_config() });
+            assert_eq!(ours.threshold, mode.default_threshold());
+            assert!(ours.max_sweeps > 0 && ours.stuck_after > 0 && ours.avoid_repeat_frames > 0);
+            assert!(ours.min_seal_score > 0.0);
+            let paper = ours.clone().paper_loop();
+            assert_eq!((paper.avoid_repeat_frames, paper.stuck_after, paper.max_sweeps), (0, 0, 0));
+            assert_eq!(paper.min_seal_score, 0.0);
+            // Nothing else changes.
+            let restored = LoopConfig {
+                avoid_repeat_frames: ours.avoid_repeat_frames,
+                stuck_after: ours.stuck_after,
+                max_sweeps: ours.max_sweeps,
+                min_seal_score: ours.min_seal_score,
+                ..paper.clone()
+            };
+            assert_eq!(restored, ours);
+            c.pick.paper_loop();
+            assert_eq!(LoopConfig { robot_time_scale: 1.0, ..c.loop_config() }, paper);
+        }
     }
 
     #[test]

@@ -230,33 +230,20 @@ pub const SWEEP_AIMS: usize = 3;
 pub const SWEEP_HINT_SCORE: f32 = 0.3;
 
 impl LoopConfig {
-    /// The paper's settings for `mode`.
-    pub fn paper(mode: Mode) -> Self {
-        Self {
-            mode,
-            threshold: mode.default_threshold(),
-            halt_after: 5,
-            max_attempts: 100,
-            update_strategy: "cem".into(),
-            refine_strategy: "cem_warm".into(),
-            pick_z_mm: -50.0,
-            place: [150.0, 200.0, 0.0, 0.0],
-            crop: None,
-            max_frame_age: Duration::from_secs(3),
-            backoff: Backoff::default(),
-            server_patience: Duration::from_secs(300),
-            camera_retries: 5,
-            camera_retry_delay: Duration::from_millis(200),
-            robot_time_scale: 1.0,
-            seed: None,
-            avoid_repeat_px: 15.0,
-            avoid_repeat_frames: 3,
-            sweep_after: 2,
-            max_sweeps: 20,
-            sweep_length_mm: 40.0,
-            stuck_after: 3,
-            min_seal_score: MIN_SEAL_SCORE,
-        }
+    /// The loop's defaults for `mode`: what a default cell configuration
+    /// gives ([`crate::config::CellConfig::loop_config`], so the defaults
+    /// live in one place), with robot time unscaled. They include our four
+    /// additions to the paper's loop; [`LoopConfig::paper_loop`] removes them.
+    pub fn new(mode: Mode) -> Self {
+        let mut config = crate::config::CellConfig::default();
+        config.pick.mode = mode;
+        Self { robot_time_scale: 1.0, ..config.loop_config() }
+    }
+
+    /// The paper's loop as written: no retry memory, no stuck spots, no
+    /// sweeps and no seal check.
+    pub fn paper_loop(self) -> Self {
+        Self { avoid_repeat_frames: 0, stuck_after: 0, max_sweeps: 0, min_seal_score: 0.0, ..self }
     }
 }
 
@@ -1059,7 +1046,7 @@ mod spot_tests {
             avoid_repeat_px: 15.0,
             avoid_repeat_frames: window,
             stuck_after,
-            ..LoopConfig::paper(Mode::Template)
+            ..LoopConfig::new(Mode::Template)
         })
     }
 

@@ -35,7 +35,7 @@ async fn a_frame_of_another_size_than_the_calibration_stops_the_trial() {
     // Nothing listens here: the guard must fire before any request.
     let server = unreachable_server();
     let mut pick = PickLoop::new(
-        LoopConfig::paper(Mode::Template),
+        LoopConfig::new(Mode::Template),
         camera,
         sim.arm,
         server,
@@ -76,7 +76,7 @@ async fn camera_errors_are_retried_then_stop_the_trial_with_the_last_error() {
     let config = LoopConfig {
         camera_retries: 3,
         camera_retry_delay: Duration::from_millis(5),
-        ..LoopConfig::paper(Mode::Hybrid)
+        ..LoopConfig::new(Mode::Hybrid)
     };
     let mut pick = PickLoop::new(
         config,

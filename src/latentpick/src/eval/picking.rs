@@ -145,10 +145,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 config.pick.seed = Some(seed);
                 config.pick.min_seal_score = args.min_seal_score;
                 if args.paper_loop {
-                    config.pick.avoid_repeat_frames = 0;
-                    config.pick.max_sweeps = 0;
-                    config.pick.stuck_after = 0;
-                    config.pick.min_seal_score = 0.0;
+                    config.pick.paper_loop();
                 }
                 config.sim.speedup = args.speedup;
                 config.sim.bin.preset = condition.clone();
