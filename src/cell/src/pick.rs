@@ -422,7 +422,8 @@ pub struct PickLoop<C, R> {
     motion_epoch: u64,
     seq: u64,
     spots: SpotMemory,
-    /// Sweeps made this trial.
+    /// Sweeps made this trial (the report's count, kept here because the
+    /// seal floor and the hybrid fallback read it mid-trial).
     sweeps: u64,
     rng: rand_chacha::ChaCha8Rng,
 }
@@ -904,15 +905,14 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     break Ok(format!("{below} frames in a row below threshold"));
                 }
                 let due = self.config.sweep_after > 0 && below.is_multiple_of(self.config.sweep_after);
-                if due && report.sweeps < u64::from(self.config.max_sweeps) {
-                    if let Some((from, to)) = self.sweep_stroke(&answer, report.sweeps) {
+                if due && self.sweeps < u64::from(self.config.max_sweeps) {
+                    if let Some((from, to)) = self.sweep_stroke(&answer, self.sweeps) {
                         self.motion_epoch += 1;
                         let robot_started = Instant::now();
                         let swept = self.robot.sweep(from, to).await;
                         report.t_robot_s +=
                             robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
-                        report.sweeps += 1;
-                        self.sweeps = report.sweeps;
+                        self.sweeps += 1;
                         self.spots.pile_changed();
                         // A new pile: the halt rule counts its frames afresh.
                         below = 0;
@@ -995,6 +995,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             }
         };
         report.frames = self.seq;
+        report.sweeps = self.sweeps;
         if let Ok(s) = self.status.lock() {
             report.template_updates = s.template_updates;
             report.server_retries = s.server_retries;
