@@ -114,6 +114,9 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     for s in &args.strategies {
         s.parse::<api::UpdateStrategyName>().map_err(|e| anyhow::anyhow!("update strategy: {e}"))?;
     }
+    args.refine_strategy
+        .parse::<api::RefineStrategyName>()
+        .map_err(|e| anyhow::anyhow!("refine strategy: {e}"))?;
     let mode_text = match args.mode {
         cell::pick::Mode::Template => "template mode".to_string(),
         cell::pick::Mode::Hybrid => format!("hybrid mode (refine strategy {})", args.refine_strategy),
