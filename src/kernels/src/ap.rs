@@ -60,13 +60,7 @@ pub fn average_precision(images: &[ImageResult], iou_threshold: f32) -> Option<P
         true_positives: 0,
     };
     for (image, bbox, score) in ranked {
-        let best = images[image]
-            .ground_truth
-            .iter()
-            .enumerate()
-            .map(|(g, gt)| (g, bbox.iou(gt)))
-            .max_by(|a, b| a.1.total_cmp(&b.1));
-        match best {
+        match best_overlap(&images[image].ground_truth, &bbox) {
             Some((g, iou)) if iou > iou_threshold && !matched[image][g] => {
                 matched[image][g] = true;
                 tp += 1;
@@ -105,18 +99,20 @@ impl ImageResult {
     pub fn reached_ground_truth(&self, iou_threshold: f32) -> Vec<bool> {
         let mut reached = vec![false; self.ground_truth.len()];
         for (bbox, _) in &self.detections {
-            let best = self
-                .ground_truth
-                .iter()
-                .enumerate()
-                .map(|(g, gt)| (g, bbox.iou(gt)))
-                .max_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some((g, _)) = best.filter(|&(_, iou)| iou > iou_threshold) {
+            if let Some((g, _)) =
+                best_overlap(&self.ground_truth, bbox).filter(|&(_, iou)| iou > iou_threshold)
+            {
                 reached[g] = true;
             }
         }
         reached
     }
+}
+
+/// The ground-truth box `bbox` overlaps best, as `(index, IoU)`: the one a
+/// detection is matched against. `None` without ground truth.
+fn best_overlap(ground_truth: &[BBox], bbox: &BBox) -> Option<(usize, f32)> {
+    ground_truth.iter().enumerate().map(|(g, gt)| (g, bbox.iou(gt))).max_by(|a, b| a.1.total_cmp(&b.1))
 }
 
 /// Area under the all-point-interpolated precision envelope.
