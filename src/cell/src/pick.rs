@@ -532,11 +532,16 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
         }
     }
 
+    /// Whether this trial may still sweep the pile (`max_sweeps` not reached).
+    fn sweeps_left(&self) -> bool {
+        self.sweeps < u64::from(self.config.max_sweeps)
+    }
+
     /// The seal score a candidate needs now: `min_seal_score` while a sweep
     /// can still change the pile, then none (a nut the check passes over,
     /// such as one lit oddly against the wall, is tried rather than left).
     fn seal_floor(&self) -> f32 {
-        if self.sweeps < u64::from(self.config.max_sweeps) {
+        if self.sweeps_left() {
             self.config.min_seal_score
         } else {
             0.0
@@ -591,7 +596,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     .or(self.latent);
                 let mut server_ms = r.timings.total_ms;
                 let pickable = candidates.iter().any(|c| c.pickable(threshold, self.seal_floor()));
-                if !pickable && u64::from(self.config.max_sweeps) > self.sweeps {
+                if !pickable && self.sweeps_left() {
                     // No box to pick: YOLO proposes none (the nuts left are
                     // covered or tilted, which it was trained to pass over)
                     // or every box fails the seal check. A full-frame
@@ -905,7 +910,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     break Ok(format!("{below} frames in a row below threshold"));
                 }
                 let due = self.config.sweep_after > 0 && below.is_multiple_of(self.config.sweep_after);
-                if due && self.sweeps < u64::from(self.config.max_sweeps) {
+                if due && self.sweeps_left() {
                     if let Some((from, to)) = self.sweep_stroke(&answer, self.sweeps) {
                         self.motion_epoch += 1;
                         let robot_started = Instant::now();
