@@ -100,6 +100,37 @@ struct PickTrial {
     cycles: Vec<(f64, bool)>,
 }
 
+/// The cell's settings for one trial: `strategy` on a `condition` bin of
+/// `nuts` from `seed`, against the server at `url`, recording under
+/// `records/<condition>/<strategy>`.
+fn trial_config(
+    args: &PickingArgs,
+    url: &str,
+    condition: &str,
+    strategy: &str,
+    seed: u64,
+    nuts: usize,
+    records: &std::path::Path,
+) -> cell::config::CellConfig {
+    let mut config = cell::config::CellConfig::default();
+    config.server.url = url.to_string();
+    config.status.addr = None;
+    config.pick.mode = args.mode;
+    config.pick.refine_strategy = args.refine_strategy.clone();
+    config.pick.update_strategy = strategy.to_string();
+    config.pick.seed = Some(seed);
+    config.pick.min_seal_score = args.min_seal_score;
+    if args.paper_loop {
+        config.pick.paper_loop();
+    }
+    config.sim.speedup = args.speedup;
+    config.sim.bin.preset = condition.to_string();
+    config.sim.bin.seed = seed;
+    config.sim.bin.nuts = nuts;
+    config.record.dir = Some(records.join(condition).join(strategy.replace(':', "-")));
+    config
+}
+
 /// Runs every condition × strategy for the trials and writes the table,
 /// JSON and the score-per-cycle plot.
 pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
@@ -111,23 +142,25 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     for c in &args.conditions {
         crate::simulate::parse_preset(c).map_err(|e| anyhow::anyhow!(e))?;
     }
-    for s in &args.strategies {
-        s.parse::<api::UpdateStrategyName>().map_err(|e| anyhow::anyhow!("update strategy: {e}"))?;
+    let records = args.common.out.join("picking-records");
+    // Every trial's settings are checked before the server starts; only the
+    // server's address and the seed differ between trials of a row.
+    for condition in &args.conditions {
+        for strategy in &args.strategies {
+            trial_config(args, "http://127.0.0.1", condition, strategy, args.common.seed, nuts, &records)
+                .validate()
+                .with_context(|| format!("{condition} {strategy}: the cell's settings"))?;
+        }
     }
-    args.refine_strategy
-        .parse::<api::RefineStrategyName>()
-        .map_err(|e| anyhow::anyhow!("refine strategy: {e}"))?;
-    let mode_text = match args.mode {
-        cell::pick::Mode::Template => "template mode".to_string(),
-        cell::pick::Mode::Hybrid => format!("hybrid mode (refine strategy {})", args.refine_strategy),
+    // In hybrid mode `/v1/template` is asked only for the fallback search.
+    let (mode_text, searches) = match args.mode {
+        cell::pick::Mode::Template => ("template mode".to_string(), "template updates"),
+        cell::pick::Mode::Hybrid => {
+            (format!("hybrid mode (refine strategy {})", args.refine_strategy), "fallback template searches")
+        }
     };
     let addr = crate::demo::start_server(args.common.models.clone()).await?;
-    let records = args.common.out.join("picking-records");
-    // In hybrid mode `/v1/template` is asked only for the fallback search.
-    let searches = match args.mode {
-        cell::pick::Mode::Template => "template updates",
-        cell::pick::Mode::Hybrid => "fallback template searches",
-    };
+    let url = format!("http://{addr}");
     let mut table = format!(
         "| condition | strategy | success rate | percent cleared | picks per hour | attempts | {searches} |\n|---|---|---|---|---|---|---|\n",
     );
@@ -139,24 +172,8 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
             let mut results = Vec::new();
             for t in 0..trials {
                 let seed = args.common.seed + t as u64;
-                let mut config = cell::config::CellConfig::default();
-                config.server.url = format!("http://{addr}");
-                config.status.addr = None;
-                config.pick.mode = args.mode;
-                config.pick.refine_strategy = args.refine_strategy.clone();
-                config.pick.update_strategy = strategy.clone();
-                config.pick.seed = Some(seed);
-                config.pick.min_seal_score = args.min_seal_score;
-                if args.paper_loop {
-                    config.pick.paper_loop();
-                }
-                config.sim.speedup = args.speedup;
-                config.sim.bin.preset = condition.clone();
-                config.sim.bin.seed = seed;
-                config.sim.bin.nuts = nuts;
-                let dir = records.join(condition).join(strategy.replace(':', "-"));
-                config.record.dir = Some(dir.clone());
-                config.validate().with_context(|| format!("{condition} {strategy}: the cell's settings"))?;
+                let config = trial_config(args, &url, condition, strategy, seed, nuts, &records);
+                let dir = config.record.dir.clone().context("a trial records its attempts")?;
                 let trial = cell::daemon::run(&config, Arc::default()).await?;
                 if let Some(e) = &trial.error {
                     anyhow::bail!("{condition} {strategy} seed {seed}: the trial failed: {e}");
