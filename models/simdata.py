@@ -21,6 +21,15 @@ BUILD = MODELS / "build"
 # Presets without distractors: the detector and the VAE never see coins or washers.
 NUT_ONLY_PRESETS = ("poses", "overlap", "lighting")
 
+# Seeds of the data sets. The paper style trains on 0.., is held out at
+# HELD_OUT_SEED..; the randomized style trains on RANDOMIZED_SEED.. and is
+# validated on RANDOMIZED_VAL_SEED... The evaluation uses 200 000.. and
+# tuning 300 000.., so none of these meet it; the held_out style is never
+# exported for training.
+HELD_OUT_SEED = 100_000
+RANDOMIZED_SEED = 1_000_000
+RANDOMIZED_VAL_SEED = 1_100_000
+
 
 def latentpick_binary() -> Path:
     """Builds (if needed) and returns the release `latentpick` binary."""
@@ -33,12 +42,16 @@ def latentpick_binary() -> Path:
     return REPO / "target" / "release" / "latentpick"
 
 
-def export(out: Path, presets: tuple[str, ...], seed: int, count: int) -> Path:
-    """Exports `count` scenes per preset, seeds `seed..seed+count`, into `out`.
+def export(out: Path, presets: tuple[str, ...], seed: int, count: int, style: str = "paper") -> Path:
+    """Exports `count` scenes per preset in `style`, seeds `seed..seed+count`, into `out`.
 
     A folder that already holds an export of the same request is reused.
     """
+    if style == "held_out":
+        raise SystemExit("the held_out style is for evaluation only; never train on it")
     request = {"presets": list(presets), "seed": seed, "count": count}
+    if style != "paper":
+        request["style"] = style
     stamp = out / "request.json"
     if stamp.exists() and json.loads(stamp.read_text()) == request:
         return out
@@ -49,12 +62,41 @@ def export(out: Path, presets: tuple[str, ...], seed: int, count: int) -> Path:
     cmd = [
         str(latentpick_binary()), "sim", "export",
         "--presets", ",".join(presets),
-        "--seed", str(seed), "--count", str(count), "--out", str(out),
+        "--seed", str(seed), "--count", str(count), "--out", str(out), "--style", style,
     ]
     print("+", " ".join(cmd), file=sys.stderr)
     subprocess.run(cmd, check=True, stderr=subprocess.DEVNULL)
     stamp.write_text(json.dumps(request))
     return out
+
+
+def training_data(work: Path, seed: int, paper: int, randomized: int, held_out: int) -> tuple[list[Path], list[Path]]:
+    """The training and validation exports: `paper` scenes per preset of the
+    paper style and `randomized` of the randomized style (seeds offset by
+    `seed`), and `held_out` validation scenes per preset of each style in
+    use. Returns (training folders, validation folders)."""
+    train = [export(work / "train", NUT_ONLY_PRESETS, seed, paper)] if paper > 0 else []
+    val = [export(work / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + seed, held_out)] if paper > 0 else []
+    if randomized > 0:
+        train.append(export(work / "train_randomized", NUT_ONLY_PRESETS, RANDOMIZED_SEED + seed, randomized,
+                            "randomized"))
+        val.append(export(work / "val_randomized", NUT_ONLY_PRESETS, RANDOMIZED_VAL_SEED + seed, held_out,
+                          "randomized"))
+    return train, val
+
+
+def data_manifest(seed: int, paper: int, randomized: int, held_out: int, frames: int, boxes: int) -> dict:
+    """The manifest's record of the data `training_data` made."""
+    sets = []
+    if paper > 0:
+        sets.append({"style": "paper", "presets": list(NUT_ONLY_PRESETS), "train_seeds": [seed, seed + paper],
+                     "held_out_seeds": [HELD_OUT_SEED + seed, HELD_OUT_SEED + seed + held_out]})
+    if randomized > 0:
+        sets.append({"style": "randomized", "presets": list(NUT_ONLY_PRESETS),
+                     "train_seeds": [RANDOMIZED_SEED + seed, RANDOMIZED_SEED + seed + randomized],
+                     "held_out_seeds": [RANDOMIZED_VAL_SEED + seed, RANDOMIZED_VAL_SEED + seed + held_out]})
+    return {"sets": sets, "train_frames": frames, "train_boxes": boxes,
+            "never_trained_on": "the held_out style, coins and washers"}
 
 
 def sha256(path: Path) -> str:

@@ -4,9 +4,12 @@
     .venv-train/bin/python models/train_yolo.py --smoke    # tiny data, one epoch
 
 Training frames come from the nut-only presets (no coins, no washers: the
-detector never sees the distractors, as in the paper); the held-out frames use
-other seeds of the same presets. Writes `models/detector.onnx`, its reference
-input and outputs under `models/reference/`, and its manifest entry.
+detector never sees the distractors, as in the paper), in the paper style and
+in the randomized style (perspective camera, random lights, floors, finishes
+and camera effects; see src/sim/src/look.rs); the validation frames use other
+seeds of the same presets and styles. The held_out style is never used here.
+Writes `models/detector.onnx`, its reference input and outputs under
+`models/reference/`, and its manifest entry.
 """
 
 from __future__ import annotations
@@ -23,9 +26,8 @@ os.environ.setdefault("YOLO_VERBOSE", "False")
 
 import numpy as np  # noqa: E402
 
-from simdata import BUILD, MODELS, NUT_ONLY_PRESETS, export, sha256, update_manifest  # noqa: E402
-
-HELD_OUT_SEED = 100_000
+from simdata import (BUILD, HELD_OUT_SEED, MODELS, NUT_ONLY_PRESETS, data_manifest, export, sha256,  # noqa: E402
+                     training_data, update_manifest)
 
 
 def add_records(train_dir: Path, trials: list[Path], include_unreviewed: bool) -> int:
@@ -63,12 +65,18 @@ def add_records(train_dir: Path, trials: list[Path], include_unreviewed: bool) -
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="first scene seed and the training seed")
-    parser.add_argument("--scenes", type=int, default=70, help="training scenes per preset")
-    parser.add_argument("--held-out", type=int, default=20, help="held-out scenes per preset")
+    parser.add_argument("--scenes", type=int, default=70, help="paper-style training scenes per preset")
+    parser.add_argument("--randomized-scenes", type=int, default=0,
+                        help="randomized-style training scenes per preset")
+    parser.add_argument("--held-out", type=int, default=20, help="validation scenes per preset and style")
     parser.add_argument("--epochs", type=int, default=120)
+    parser.add_argument("--degrees", type=float, default=0.0, help="ultralytics' random rotation, degrees")
+    parser.add_argument("--scale", type=float, default=0.5, help="ultralytics' random scale gain")
     parser.add_argument("--imgsz", type=int, default=320, help="network input side (multiple of 32)")
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--smoke", action="store_true", help="tiny data and one epoch; writes under models/build/smoke")
+    parser.add_argument("--trial", metavar="NAME",
+                        help="a trial run: writes under models/build/NAME and leaves the shipped model and manifest alone")
     parser.add_argument("--records", nargs="*", type=Path, default=[],
                         help="cell trial folders (latentpick-cell's record dir) to add to the training set")
     parser.add_argument("--include-unreviewed", action="store_true",
@@ -81,23 +89,27 @@ def main() -> None:
         return
     if args.smoke:
         args.scenes, args.held_out, args.epochs = 2, 1, 1
+        args.randomized_scenes = min(args.randomized_scenes, 1)
 
     from ultralytics import YOLO
     import torch
 
     torch.set_num_threads(max(1, os.cpu_count() or 1))
     work = BUILD / ("smoke" if args.smoke else "yolo")
-    train_dir = export(work / "train", NUT_ONLY_PRESETS, args.seed, args.scenes)
-    val_dir = export(work / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + args.seed, args.held_out)
+    out_dir = BUILD / "smoke" if args.smoke else (BUILD / args.trial if args.trial else MODELS)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    train_dirs, val_dirs = training_data(work, args.seed, args.scenes, args.randomized_scenes, args.held_out)
+    train_dir, val_dir = train_dirs[0], val_dirs[0]
     added = add_records(train_dir, args.records, args.include_unreviewed)
     if args.records:
         print(f"added {added} recorded frames from {len(args.records)} trial folder(s)", file=sys.stderr)
     data_yaml = work / "data.yaml"
+    listing = lambda dirs: "[" + ", ".join(str(d / "images") for d in dirs) + "]"  # noqa: E731
     data_yaml.write_text(
-        f"path: {work}\ntrain: {train_dir / 'images'}\nval: {val_dir / 'images'}\nnames:\n  0: nut\n"
+        f"path: {work}\ntrain: {listing(train_dirs)}\nval: {listing(val_dirs)}\nnames:\n  0: nut\n"
     )
-    n_train = len(list((train_dir / "images").glob("*.png")))
-    n_boxes = sum(len(p.read_text().split("\n")) - 1 for p in (train_dir / "labels").glob("*.txt"))
+    n_train = sum(len(list((d / "images").glob("*.png"))) for d in train_dirs)
+    n_boxes = sum(len(p.read_text().split("\n")) - 1 for d in train_dirs for p in (d / "labels").glob("*.txt"))
     print(f"training on {n_train} frames with {n_boxes} labelled graspable nuts", file=sys.stderr)
 
     model = YOLO("yolov8n.yaml")
@@ -106,23 +118,27 @@ def main() -> None:
         data=str(data_yaml), epochs=args.epochs, imgsz=args.imgsz, batch=args.batch,
         device="cpu", workers=0, pretrained=False, amp=False, plots=False,
         seed=args.seed, deterministic=True, project=str(work), name="run", exist_ok=True,
-        cache="ram", verbose=False, patience=0,
+        cache="ram", verbose=False, patience=0, degrees=args.degrees, scale=args.scale,
     )
     train_seconds = time.time() - started
-    metrics = model.val(data=str(data_yaml), imgsz=args.imgsz, batch=args.batch, device="cpu",
-                        plots=False, workers=0, split="val", verbose=False)
-    map50, map50_95 = float(metrics.box.map50), float(metrics.box.map)
-    print(f"held-out mAP50 {map50:.3f}, mAP50-95 {map50_95:.3f}", file=sys.stderr)
+    held_out = {}
+    for d in val_dirs:
+        one = work / f"val_{d.name}.yaml"
+        one.write_text(f"path: {work}\ntrain: {train_dir / 'images'}\nval: {d / 'images'}\nnames:\n  0: nut\n")
+        metrics = model.val(data=str(one), imgsz=args.imgsz, batch=args.batch, device="cpu",
+                            plots=False, workers=0, split="val", verbose=False)
+        map50, map50_95 = float(metrics.box.map50), float(metrics.box.map)
+        held_out[d.name] = {"map50": round(map50, 4), "map50_95": round(map50_95, 4)}
+        print(f"{d.name}: mAP50 {map50:.3f}, mAP50-95 {map50_95:.3f}", file=sys.stderr)
 
     exported = Path(model.export(format="onnx", imgsz=args.imgsz, dynamic=False, simplify=False,
                                  opset=17, half=False, device="cpu"))
-    out_dir = work if args.smoke else MODELS
     target = out_dir / "detector.onnx"
     shutil.copyfile(exported, target)
     reference = write_reference(target, val_dir, args.imgsz, out_dir / "reference")
 
-    if args.smoke:
-        print(f"smoke run done: {target}", file=sys.stderr)
+    if args.smoke or args.trial:
+        print(f"{'smoke' if args.smoke else 'trial'} run done: {target}", file=sys.stderr)
         return
     update_manifest("detector", {
         "path": "detector.onnx",
@@ -134,11 +150,9 @@ def main() -> None:
         "outputs": [{"name": "output0", "shape": [1, 5, anchors(args.imgsz)], "type": "float32",
                      "layout": "rows cx, cy, w, h (input pixels), then one score per class"}],
         "command": "models/train_yolo.py " + " ".join(
-            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k not in ("smoke", "reference_only")),
-        "data": {"presets": list(NUT_ONLY_PRESETS), "train_seeds": [args.seed, args.seed + args.scenes],
-                 "held_out_seeds": [HELD_OUT_SEED + args.seed, HELD_OUT_SEED + args.seed + args.held_out],
-                 "train_frames": n_train, "train_boxes": n_boxes},
-        "held_out": {"map50": round(map50, 4), "map50_95": round(map50_95, 4)},
+            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k not in ("smoke", "reference_only", "trial", "records", "include_unreviewed")),
+        "data": data_manifest(args.seed, args.scenes, args.randomized_scenes, args.held_out, n_train, n_boxes),
+        "held_out": held_out,
         "train_seconds": round(train_seconds),
         "reference": reference,
     })

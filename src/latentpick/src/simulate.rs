@@ -6,6 +6,8 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use serde_json::{json, Value};
+use sim::camera::Camera;
+use sim::look::Style;
 use sim::render::render;
 use sim::scene::{Preset, Scene, SceneConfig};
 use sim::truth::{ground_truth, PartTruth};
@@ -34,9 +36,20 @@ pub struct ExportArgs {
     /// Output folder: `images/`, `labels/`, `crops/` and `scenes/` go inside.
     #[arg(long)]
     out: PathBuf,
-    /// Side of the crops around grasp points.
+    /// Side of the crops around grasp points (at the templates' scale).
     #[arg(long, default_value_t = 64)]
     crop_size: usize,
+    /// How scenes are rendered: paper (the presets' overhead look),
+    /// randomized (the training style) or held_out (never train on it).
+    #[arg(long, default_value = "paper", value_parser = parse_style)]
+    style: Style,
+    /// Nuts per scene; styled scenes draw 10–35 from their seed when unset,
+    /// paper scenes have 25.
+    #[arg(long)]
+    nuts: Option<usize>,
+    /// Scenes rendered at once (default: the machine's cores).
+    #[arg(long)]
+    jobs: Option<usize>,
 }
 
 /// Arguments of `latentpick sim render`.
@@ -57,6 +70,9 @@ pub struct RenderArgs {
     /// Number of nuts.
     #[arg(long, default_value_t = 25)]
     nuts: usize,
+    /// How the scene is rendered: paper, randomized or held_out.
+    #[arg(long, default_value = "paper", value_parser = parse_style)]
+    style: Style,
     /// The rendered frame (PNG).
     #[arg(long, default_value = "scene.png")]
     out: PathBuf,
@@ -71,6 +87,32 @@ pub fn parse_preset(name: &str) -> Result<Preset, String> {
         let names: Vec<_> = Preset::ALL.iter().map(|p| p.name()).collect();
         format!("unknown preset {name:?}: use one of {}", names.join(", "))
     })
+}
+
+/// Parses a style name for clap.
+pub fn parse_style(name: &str) -> Result<Style, String> {
+    Style::from_name(name).ok_or_else(|| {
+        let names: Vec<_> = Style::ALL.iter().map(|s| s.name()).collect();
+        format!("unknown style {name:?}: use one of {}", names.join(", "))
+    })
+}
+
+/// The configuration of export scene `seed` of `preset` in `style`: paper
+/// scenes as the presets make them; styled scenes with `nuts`, or 10–35
+/// nuts drawn from the seed.
+pub fn export_config(preset: Preset, style: Style, seed: u64, nuts: Option<usize>) -> SceneConfig {
+    let drawn = 10 + (seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 32) as usize % 26;
+    let nuts = nuts.unwrap_or(if style == Style::Paper { 25 } else { drawn });
+    SceneConfig { nuts, ..SceneConfig::styled(preset, style, seed) }
+}
+
+/// A file stem naming a scene: `<preset>_<seed>`, with the style in front
+/// when it is not the paper's.
+pub fn scene_stem(config: &SceneConfig) -> String {
+    match config.style {
+        Style::Paper => format!("{}_{:05}", config.preset.name(), config.seed),
+        style => format!("{}_{}_{:06}", style.name(), config.preset.name(), config.seed),
+    }
 }
 
 /// Runs a `sim` subcommand.
@@ -100,13 +142,28 @@ fn truth_json(t: &PartTruth) -> Value {
     })
 }
 
-fn scene_json(config: &SceneConfig, truth: &[PartTruth]) -> Value {
+/// A scene's truth file: its settings, its camera and every part's truth.
+pub fn scene_json(scene: &Scene, truth: &[PartTruth]) -> Value {
+    let config = &scene.config;
+    let camera = match scene.camera() {
+        Camera::Overhead { ppm } => json!({"model": "overhead", "pixels_per_mm": ppm}),
+        Camera::Pinhole(c) => json!({
+            "model": "pinhole",
+            "position_mm": [c.position.x, c.position.y, c.position.z],
+            "axes": c.axes.map(|a| [a.x, a.y, a.z]),
+            "fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy, "k1": c.k1, "k2": c.k2,
+        }),
+    };
+    let centre = (config.width as f64 / 2.0, config.height as f64 / 2.0);
     json!({
         "preset": config.preset.name(),
+        "style": config.style.name(),
         "seed": config.seed,
         "width": config.width,
         "height": config.height,
-        "pixels_per_mm": config.pixels_per_mm(),
+        "pixels_per_mm": scene.camera().pixels_per_mm_at(centre.0, centre.1, 0.0),
+        "camera": camera,
+        "floor": scene.look.as_ref().map(|l| format!("{:?}", l.floor.family)),
         "parts": truth.iter().map(truth_json).collect::<Vec<_>>(),
     })
 }
@@ -116,42 +173,86 @@ fn write_json(path: &std::path::Path, value: &Value) -> anyhow::Result<()> {
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
+/// What one exported scene added.
+#[derive(Default)]
+struct Exported {
+    crops: usize,
+    labelled: usize,
+}
+
+fn export_one(config: SceneConfig, args: &ExportArgs, dirs: &[PathBuf; 4]) -> anyhow::Result<Exported> {
+    let [images, labels, crops_dir, scenes] = dirs;
+    let scene = Scene::generate(config);
+    let frame = render(&scene);
+    let truth = ground_truth(&scene, &frame);
+    let stem = scene_stem(&config);
+    let (w, h) = (frame.width as u32, frame.height as u32);
+    let lines = sim::export::yolo_labels(&truth, frame.width, frame.height);
+    std::fs::write(labels.join(format!("{stem}.txt")), lines.join("\n") + "\n")
+        .with_context(|| format!("cannot write labels of {stem}"))?;
+    let mut done = Exported { labelled: lines.len(), crops: 0 };
+    for crop in sim::export::template_crops(&scene, &frame, &truth, args.crop_size) {
+        let side = crop.size as u32;
+        let image = image::GrayImage::from_raw(side, side, crop.pixels).context("crop size")?;
+        image.save(crops_dir.join(format!("{stem}_{:03}.png", crop.index)))?;
+        done.crops += 1;
+    }
+    write_json(&scenes.join(format!("{stem}.json")), &scene_json(&scene, &truth))?;
+    let rgb = image::RgbImage::from_raw(w, h, frame.rgb).context("frame size")?;
+    rgb.save(images.join(format!("{stem}.png")))?;
+    Ok(done)
+}
+
 fn export(args: &ExportArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.crop_size >= 8, "crops must be at least 8 pixels");
     let dirs = ["images", "labels", "crops", "scenes"].map(|d| args.out.join(d));
     for dir in &dirs {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
-    let [images, labels, crops_dir, scenes] = &dirs;
-    let total = args.presets.len() as u64 * args.count;
-    let (mut done, mut crops, mut labelled) = (0u64, 0usize, 0usize);
-    for &preset in &args.presets {
-        for k in 0..args.count {
-            let config = SceneConfig::new(preset, args.seed + k);
-            let scene = Scene::generate(config);
-            let frame = render(&scene);
-            let truth = ground_truth(&scene, &frame);
-            let stem = format!("{}_{:05}", preset.name(), config.seed);
-            let (w, h) = (frame.width as u32, frame.height as u32);
-            let lines = sim::export::yolo_labels(&truth, frame.width, frame.height);
-            labelled += lines.len();
-            std::fs::write(labels.join(format!("{stem}.txt")), lines.join("\n") + "\n")
-                .with_context(|| format!("cannot write labels of {stem}"))?;
-            for crop in sim::export::grasp_crops(&frame, &truth, args.crop_size) {
-                let side = crop.size as u32;
-                let image = image::GrayImage::from_raw(side, side, crop.pixels).context("crop size")?;
-                image.save(crops_dir.join(format!("{stem}_{:03}.png", crop.index)))?;
-                crops += 1;
-            }
-            write_json(&scenes.join(format!("{stem}.json")), &scene_json(&config, &truth))?;
-            let rgb = image::RgbImage::from_raw(w, h, frame.rgb).context("frame size")?;
-            rgb.save(images.join(format!("{stem}.png")))?;
-            done += 1;
-            eprint!("\rexporting scenes: {done}/{total}, {crops} crops, {labelled} labelled nuts");
+    let configs: Vec<SceneConfig> = args
+        .presets
+        .iter()
+        .flat_map(|&p| (0..args.count).map(move |k| (p, k)))
+        .map(|(preset, k)| export_config(preset, args.style, args.seed + k, args.nuts))
+        .collect();
+    let total = configs.len();
+    let jobs =
+        args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())).max(1);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let progress = std::sync::Mutex::new((0usize, Exported::default()));
+    std::thread::scope(|s| -> anyhow::Result<()> {
+        let workers: Vec<_> = (0..jobs)
+            .map(|_| {
+                s.spawn(|| -> anyhow::Result<()> {
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(&config) = configs.get(i) else { return Ok(()) };
+                        let one = export_one(config, args, &dirs)?;
+                        let mut p = progress.lock().map_err(|_| anyhow::anyhow!("a worker panicked"))?;
+                        p.0 += 1;
+                        p.1.crops += one.crops;
+                        p.1.labelled += one.labelled;
+                        eprint!(
+                            "\rexporting scenes: {}/{total}, {} crops, {} labelled nuts",
+                            p.0, p.1.crops, p.1.labelled
+                        );
+                    }
+                })
+            })
+            .collect();
+        for w in workers {
+            w.join().map_err(|_| anyhow::anyhow!("an export worker panicked"))??;
         }
-    }
+        Ok(())
+    })?;
     eprintln!();
-    println!("{total} scenes, {labelled} labelled nuts, {crops} crops -> {}", args.out.display());
+    let done = progress.into_inner().map_err(|_| anyhow::anyhow!("a worker panicked"))?.1;
+    println!(
+        "{total} scenes, {} labelled nuts, {} crops -> {}",
+        done.labelled,
+        done.crops,
+        args.out.display()
+    );
     Ok(())
 }
 
@@ -164,7 +265,7 @@ fn render_one(args: &RenderArgs) -> anyhow::Result<()> {
         width: args.width,
         height: args.height,
         nuts: args.nuts,
-        ..SceneConfig::new(args.preset, args.seed)
+        ..SceneConfig::styled(args.preset, args.style, args.seed)
     };
     let started = Instant::now();
     let scene = Scene::generate(config);
@@ -187,7 +288,7 @@ fn render_one(args: &RenderArgs) -> anyhow::Result<()> {
         args.out.display()
     );
     if let Some(path) = &args.truth {
-        write_json(path, &scene_json(&config, &truth))?;
+        write_json(path, &scene_json(&scene, &truth))?;
     }
     Ok(())
 }

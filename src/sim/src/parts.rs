@@ -121,6 +121,19 @@ pub struct Hit {
     pub local: Vec3,
 }
 
+/// Where a ray in any direction meets a part ([`Part::cast`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayHit {
+    /// Distance along the ray from its origin, mm.
+    pub t: f64,
+    /// Outward surface normal, world coordinates.
+    pub normal: Vec3,
+    /// The surface hit.
+    pub surface: Surface,
+    /// The hit point in the part's local frame.
+    pub local: Vec3,
+}
+
 /// A part placed in the bin.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Part {
@@ -201,8 +214,16 @@ impl Part {
     /// this part, or `None`.
     pub fn hit_from_above(&self, x: f64, y: f64) -> Option<Hit> {
         let start = self.pose.position.z + self.kind.bounding_radius() + 1.0;
-        let origin = self.pose.to_local(Vec3::new(x, y, start));
-        let dir = self.pose.unrotate(Vec3::new(0.0, 0.0, -1.0));
+        let hit = self.cast(Vec3::new(x, y, start), Vec3::new(0.0, 0.0, -1.0))?;
+        Some(Hit { z: start - hit.t, normal: hit.normal, surface: hit.surface, local: hit.local })
+    }
+
+    /// Where the ray `origin + t·dir` (world, `dir` of unit length, `t > 0`
+    /// only when the origin lies outside the part) first meets this part,
+    /// or `None`: the perspective camera's and the shadow rays' query.
+    pub fn cast(&self, origin: Vec3, dir: Vec3) -> Option<RayHit> {
+        let origin = self.pose.to_local(origin);
+        let dir = self.pose.unrotate(dir);
         let half = self.kind.thickness() / 2.0;
         let mut span = Interval {
             enter: f64::NEG_INFINITY,
@@ -238,20 +259,20 @@ impl Part {
         if span.enter > span.exit {
             return None;
         }
-        let (mut t, mut normal, mut surface) = (span.enter, span.normal, span.surface);
-        if let Some((c0, c1)) = hole.and_then(|r| cylinder(origin, dir, r)) {
-            if t > c0 && t < c1 {
-                if c1 > span.exit {
-                    return None;
-                }
-                t = c1;
-                let p = origin + dir * t;
-                normal = Vec3::new(-p.x, -p.y, 0.0).normalized();
-                surface = Surface::HoleWall;
-            }
-        }
+        // The solid along the ray is [enter, exit] less the hole's (c0, c1):
+        // the first point of it at t >= 0 (an origin inside the metal sees
+        // no hit, so a shadow ray never stops in the part it leaves).
+        let bore = hole.and_then(|r| cylinder(origin, dir, r));
+        let in_bore = |t: f64| bore.is_some_and(|(c0, c1)| t > c0 && t < c1);
+        let (t, normal, surface) = if span.enter >= 0.0 && !in_bore(span.enter) {
+            (span.enter, span.normal, span.surface)
+        } else {
+            let (_, c1) = bore.filter(|&(_, c1)| c1 >= span.enter.max(0.0) && c1 <= span.exit)?;
+            let p = origin + dir * c1;
+            (c1, Vec3::new(-p.x, -p.y, 0.0).normalized(), Surface::HoleWall)
+        };
         let local = origin + dir * t;
-        Some(Hit { z: start - t, normal: self.pose.rotate(normal), surface, local })
+        Some(RayHit { t, normal: self.pose.rotate(normal), surface, local })
     }
 
     /// Clips `span` to the inside of the cylinder of `radius`; `None` when

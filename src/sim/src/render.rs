@@ -121,8 +121,12 @@ fn background(scene: &Scene) -> Vec<[f64; 3]> {
         .collect()
 }
 
-/// Renders `scene`: the same scene always gives the same bytes.
+/// Renders `scene`: the same scene always gives the same bytes. A styled
+/// scene goes through its camera ([`crate::shade`]).
 pub fn render(scene: &Scene) -> Rendered {
+    if let Some(look) = &scene.look {
+        return crate::shade::render_styled(scene, look);
+    }
     let (w, h) = (scene.config.width, scene.config.height);
     let ppm = scene.config.pixels_per_mm();
     let mut height = vec![f64::NEG_INFINITY; w * h];

@@ -8,7 +8,9 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::camera::Camera;
 use crate::geometry::{Pose, Vec3};
+use crate::look::{from_angles, Light, Look, Style};
 use crate::parts::{Part, PartKind};
 
 /// The paper's experimental conditions, plus distractor sets.
@@ -76,6 +78,9 @@ pub struct SceneConfig {
     pub coin: PartKind,
     /// The washer's (in the `washers` preset).
     pub washer: PartKind,
+    /// How it is rendered: the paper's overhead look, or a styled camera
+    /// and appearance drawn from the seed ([`crate::look`]).
+    pub style: Style,
 }
 
 impl SceneConfig {
@@ -90,17 +95,26 @@ impl SceneConfig {
             nut: PartKind::M8_NUT,
             coin: PartKind::YEN_100,
             washer: PartKind::M8_WASHER,
+            style: Style::Paper,
         }
     }
 
-    /// Pixels per millimetre: a 13 mm nut spans about 45 px at 640x480,
-    /// inside the paper's 64x64 annotation window; other sizes scale with
-    /// the width so the workspace stays the same.
+    /// The same, rendered in `style`.
+    pub fn styled(preset: Preset, style: Style, seed: u64) -> Self {
+        Self { style, ..Self::new(preset, seed) }
+    }
+
+    /// Pixels per millimetre of the paper style's overhead camera: a 13 mm
+    /// nut spans about 45 px at 640x480, inside the paper's 64x64
+    /// annotation window; other sizes scale with the width so the
+    /// workspace stays the same. (A styled scene's scale is its camera's:
+    /// [`Scene::camera`].)
     pub fn pixels_per_mm(&self) -> f64 {
         3.4 * self.width as f64 / 640.0
     }
 
-    /// The bin's width and height, mm.
+    /// The paper style's bin width and height, mm (a styled scene's bin is
+    /// what its camera sees: [`Scene::bin_mm`]).
     pub fn size_mm(&self) -> (f64, f64) {
         let ppm = self.pixels_per_mm();
         (self.width as f64 / ppm, self.height as f64 / ppm)
@@ -118,7 +132,14 @@ pub struct Scene {
     pub extra_light: Option<ExtraLight>,
     /// Phase of the sponge's bump pattern.
     pub background_phase: [f64; 4],
+    /// The bin's width and height, mm: parts lie in `0..w` by `0..h`.
+    pub bin_mm: (f64, f64),
+    /// A styled scene's camera and appearance (`None` in the paper style).
+    pub look: Option<Look>,
 }
+
+/// Salt of a styled scene's look, drawn apart from its parts.
+const LOOK_SALT: u64 = 0x100c_5a17_0000_0017;
 
 /// A uniform draw from `lo..hi`, or the middle when the range is empty (a
 /// workspace narrower than a part).
@@ -149,8 +170,13 @@ impl Scene {
     /// the same scene.
     pub fn generate(config: SceneConfig) -> Scene {
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        let (w_mm, h_mm) = config.size_mm();
-        let mut kinds = vec![config.nut; config.nuts];
+        let mut look_rng = ChaCha8Rng::seed_from_u64(config.seed ^ LOOK_SALT);
+        let look = (config.style != Style::Paper)
+            .then(|| Look::draw(config.style, config.width, config.height, &mut look_rng));
+        let (w_mm, h_mm) = look.as_ref().map_or_else(|| config.size_mm(), |l| l.bin_mm);
+        // A styled bin holds nuts of its own size around the configured one.
+        let nut = if look.is_some() { vary_nut(config.nut, &mut look_rng) } else { config.nut };
+        let mut kinds = vec![nut; config.nuts];
         match config.preset {
             Preset::Coins => kinds.extend([config.coin; 2]),
             Preset::Washers => kinds.extend(vec![config.washer; (config.nuts / 4).max(3)]),
@@ -183,7 +209,35 @@ impl Scene {
             color: [0.55, 0.32, 0.12],
         });
         let background_phase = [(); 4].map(|_| rng.random_range(0.0..std::f64::consts::TAU));
-        Scene { config, parts, extra_light, background_phase }
+        let mut look = look;
+        let extra_light = match look.as_mut() {
+            // The lighting condition in a styled scene: a strong coloured lamp besides the look's.
+            Some(look) => {
+                if let Some(extra) = extra_light {
+                    let hue = crate::look::hsv(look_rng.random_range(0.0..360.0), 0.8, 1.0);
+                    let strength = look_rng.random_range(0.4..1.0);
+                    look.lights.push(Light {
+                        direction: from_angles(
+                            look_rng.random_range(0.5..1.3),
+                            extra.direction.y.atan2(extra.direction.x),
+                        ),
+                        radius: look_rng.random_range(0.01..0.2),
+                        color: hue.map(|c| c * strength),
+                    });
+                }
+                None
+            }
+            None => extra_light,
+        };
+        Scene { config, parts, extra_light, background_phase, bin_mm: (w_mm, h_mm), look }
+    }
+
+    /// The camera that sees the scene.
+    pub fn camera(&self) -> Camera {
+        match &self.look {
+            Some(look) => Camera::Pinhole(look.camera),
+            None => Camera::Overhead { ppm: self.config.pixels_per_mm() },
+        }
     }
 
     /// The outcome of a grasp on part `index`: on success the part leaves
@@ -202,7 +256,7 @@ impl Scene {
             return Some(taken);
         }
         let centre = self.parts[index].pose.position;
-        let (w_mm, h_mm) = self.config.size_mm();
+        let (w_mm, h_mm) = self.bin_mm;
         let old = std::mem::take(&mut self.parts);
         let mut chacha = ChaCha8Rng::seed_from_u64(rng.random());
         for part in old {
@@ -244,7 +298,7 @@ impl Scene {
             return;
         }
         let part = self.parts.remove(index);
-        let (w_mm, h_mm) = self.config.size_mm();
+        let (w_mm, h_mm) = self.bin_mm;
         let x = keep_within(part.pose.position.x + dx, 9.0, w_mm - 9.0);
         let y = keep_within(part.pose.position.y + dy, 9.0, h_mm - 9.0);
         let mut chacha = ChaCha8Rng::seed_from_u64(rng.random());
@@ -297,7 +351,7 @@ impl Scene {
     /// [`SETTLE_TOLERANCE_MM`] above its rest on the parts below it is
     /// dropped again at its place. Every other part stays exactly as it is.
     fn settle(&mut self, rng: &mut ChaCha8Rng) {
-        let bin = self.config.size_mm();
+        let bin = self.bin_mm;
         for i in 0..self.parts.len() {
             let part = self.parts[i];
             let p = part.pose;
@@ -309,6 +363,23 @@ impl Scene {
                 self.parts[i] = Self::drop_part(rng, below, part.kind, x, y, self.config.preset, Some(bin));
             }
         }
+    }
+}
+
+/// A nut like `nut` as one bin of another maker's might hold: across
+/// flats ±8 %, thickness 42–62 % and hole 48–56 % of it (thin, regular and
+/// heavy nuts around M8).
+fn vary_nut(nut: PartKind, rng: &mut impl Rng) -> PartKind {
+    match nut {
+        PartKind::HexNut { across_flats, .. } => {
+            let af = across_flats * rng.random_range(0.92..1.08);
+            PartKind::HexNut {
+                across_flats: af,
+                thickness: af * rng.random_range(0.42..0.62),
+                hole: af * rng.random_range(0.48..0.56),
+            }
+        }
+        other => other,
     }
 }
 

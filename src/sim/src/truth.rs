@@ -1,6 +1,7 @@
 //! Ground truth per part, from the scene and its rendered id buffer.
 
-use crate::parts::PartClass;
+use crate::occlusion::Occluders;
+use crate::parts::{Part, PartClass};
 use crate::render::Rendered;
 use crate::scene::Scene;
 
@@ -43,8 +44,14 @@ pub struct PartTruth {
     pub graspable: bool,
 }
 
-/// Ground truth of every part of `scene` as `rendered` shows it.
+/// Ground truth of every part of `scene` as `rendered` shows it. A styled
+/// scene is seen through its pinhole camera, and whether a part is
+/// top-most is asked of the pile itself (nothing above its face within
+/// the gripper's reach, looking straight down), not of the view.
 pub fn ground_truth(scene: &Scene, rendered: &Rendered) -> Vec<PartTruth> {
+    if scene.look.is_some() {
+        return styled_truth(scene, rendered);
+    }
     let (w, h) = (rendered.width, rendered.height);
     let ppm = scene.config.pixels_per_mm();
     scene
@@ -99,6 +106,94 @@ pub fn ground_truth(scene: &Scene, rendered: &Rendered) -> Vec<PartTruth> {
                     && top_most
                     && visible_fraction >= MIN_VISIBLE_FRACTION
                     && tilt_deg <= MAX_GRASP_TILT_DEG,
+            }
+        })
+        .collect()
+}
+
+/// Spacing of the table grid on which the styled truth asks what lies on a part, mm.
+const TOP_SAMPLE_MM: f64 = 0.3;
+
+/// Whether another part lies over `part` (index `index`) within `radius`
+/// mm of the table point `centre`, looking straight down.
+pub fn covered_near(
+    occluders: &Occluders<'_>,
+    index: usize,
+    part: &Part,
+    centre: [f64; 2],
+    radius: f64,
+) -> bool {
+    let steps = (radius / TOP_SAMPLE_MM).ceil() as i64;
+    for j in -steps..=steps {
+        for i in -steps..=steps {
+            let (dx, dy) = (i as f64 * TOP_SAMPLE_MM, j as f64 * TOP_SAMPLE_MM);
+            if dx.hypot(dy) > radius {
+                continue;
+            }
+            let (x, y) = (centre[0] + dx, centre[1] + dy);
+            if part.hit_from_above(x, y).is_none() {
+                continue;
+            }
+            if occluders.top_at(x, y).is_some_and(|(top, _)| top != index) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+fn styled_truth(scene: &Scene, rendered: &Rendered) -> Vec<PartTruth> {
+    let (w, h) = (rendered.width, rendered.height);
+    let camera = scene.camera();
+    let occluders = Occluders::new(&scene.parts);
+    scene
+        .parts
+        .iter()
+        .enumerate()
+        .map(|(index, part)| {
+            let top = part.pose.position + part.pose.axis() * (part.kind.thickness() / 2.0);
+            let grasp_px = camera.project(top).unwrap_or([f64::NAN; 2]);
+            let (xs, ys) = camera.sphere_window(part.pose.position, part.kind.bounding_radius(), w, h);
+            let (mut silhouette, mut visible) = (0, 0);
+            let mut bounds: Option<[usize; 4]> = None;
+            for py in ys {
+                for px in xs.clone() {
+                    let (origin, dir) = camera.ray(px as f64 + 0.5, py as f64 + 0.5);
+                    if part.cast(origin, dir).is_none() {
+                        continue;
+                    }
+                    silhouette += 1;
+                    if rendered.part_ids[py * w + px] == index as u32 {
+                        visible += 1;
+                        let b = bounds.get_or_insert([px, py, px + 1, py + 1]);
+                        *b = [b[0].min(px), b[1].min(py), b[2].max(px + 1), b[3].max(py + 1)];
+                    }
+                }
+            }
+            let visible_fraction = if silhouette > 0 { visible as f64 / silhouette as f64 } else { 0.0 };
+            let tilt_deg = part.pose.tilt.to_degrees();
+            let reach = part.kind.bounding_radius() * 0.8;
+            let top_most = visible > 0 && !covered_near(&occluders, index, part, [top.x, top.y], reach);
+            let class = part.kind.class();
+            PartTruth {
+                index,
+                class,
+                position_mm: [part.pose.position.x, part.pose.position.y, part.pose.position.z],
+                yaw_deg: part.pose.yaw.to_degrees(),
+                tilt_deg,
+                tilt_axis_deg: part.pose.tilt_axis.to_degrees(),
+                visible_box: bounds,
+                visible_pixels: visible,
+                silhouette_pixels: silhouette,
+                visible_fraction,
+                top_most,
+                grasp_px,
+                grasp_mm: [top.x, top.y, top.z],
+                graspable: class == PartClass::Nut
+                    && top_most
+                    && visible_fraction >= MIN_VISIBLE_FRACTION
+                    && tilt_deg <= MAX_GRASP_TILT_DEG
+                    && grasp_px.iter().all(|v| v.is_finite()),
             }
         })
         .collect()
