@@ -21,6 +21,7 @@
 //! held-out (100 000–100 019) seed of the shipped models.
 
 mod detection;
+mod generalization;
 mod picking;
 mod plots;
 mod search;
@@ -40,6 +41,7 @@ use vision::models::default_models_dir;
 use vision::{Models, SessionOptions};
 
 pub use detection::DetectionArgs;
+pub use generalization::GeneralizationArgs;
 pub use picking::PickingArgs;
 pub use search::SearchArgs;
 pub use update_cost::UpdateCostArgs;
@@ -58,6 +60,9 @@ pub enum EvalCommand {
     Picking(PickingArgs),
     /// One CEM search step by step: latent trajectory and decoded templates (Figs. 9–10).
     Search(SearchArgs),
+    /// AP in style and out of style: the paper and randomized styles we
+    /// train on, our held-out style and another renderer's scenes.
+    Generalization(GeneralizationArgs),
 }
 
 /// What every evaluation takes.
@@ -93,6 +98,7 @@ pub fn run(command: &EvalCommand) -> anyhow::Result<()> {
         EvalCommand::Detection(a) => detection::run(a),
         EvalCommand::UpdateCost(a) => update_cost::run(a),
         EvalCommand::Search(a) => search::run(a),
+        EvalCommand::Generalization(a) => generalization::run(a),
         EvalCommand::Picking(a) => {
             server::init_logging_with_default("text", "error");
             let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
@@ -129,7 +135,7 @@ fn write(out: &Path, name: &str, text: &str) -> anyhow::Result<()> {
     std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
 }
 
-/// A scene of `preset` rendered, with its graspable nuts' visible boxes.
+/// A scene rendered, with its graspable nuts' visible boxes.
 struct EvalScene {
     rgb: Vec<u8>,
     width: usize,
@@ -137,6 +143,31 @@ struct EvalScene {
     truth: Vec<BBox>,
     /// Every other visible part's box and why it is not a graspable nut.
     others: Vec<(BBox, NotGraspable)>,
+    /// Frame pixels per template pixel, as a cell's calibration gives it:
+    /// the camera's pixels per millimetre on the table at the frame's
+    /// centre over the templates' ([`sim::export::TEMPLATE_PIXELS_PER_MM`]).
+    scale: f32,
+}
+
+/// What the evaluation needs of one part's truth.
+struct TruthRow {
+    class: PartClass,
+    graspable: bool,
+    top_most: bool,
+    tilt_deg: f64,
+    visible_box: Option<[usize; 4]>,
+}
+
+impl From<&PartTruth> for TruthRow {
+    fn from(t: &PartTruth) -> Self {
+        Self {
+            class: t.class,
+            graspable: t.graspable,
+            top_most: t.top_most,
+            tilt_deg: t.tilt_deg,
+            visible_box: t.visible_box,
+        }
+    }
 }
 
 /// Why a visible part is not in the ground truth.
@@ -167,7 +198,7 @@ impl NotGraspable {
     }
 
     /// Why `truth`'s part is not graspable; `None` when it is.
-    fn of(truth: &PartTruth) -> Option<Self> {
+    fn of(truth: &TruthRow) -> Option<Self> {
         if truth.graspable {
             return None;
         }
@@ -181,20 +212,73 @@ impl NotGraspable {
     }
 }
 
-/// Generates and renders the scene of `preset` and `seed`.
+/// Generates and renders the paper-style scene of `preset` and `seed`.
 fn eval_scene(preset: Preset, seed: u64) -> EvalScene {
-    let scene = Scene::generate(SceneConfig::new(preset, seed));
-    let rendered = render(&scene);
-    let (mut truth, mut others) = (Vec::new(), Vec::new());
-    for part in ground_truth(&scene, &rendered) {
-        let Some([x1, y1, x2, y2]) = part.visible_box else { continue };
-        let bbox = BBox::new(x1 as f32, y1 as f32, x2 as f32, y2 as f32);
-        match NotGraspable::of(&part) {
-            None => truth.push(bbox),
-            Some(reason) => others.push((bbox, reason)),
-        }
+    EvalScene::generate(SceneConfig::new(preset, seed))
+}
+
+impl EvalScene {
+    /// Generates and renders the scene `config` describes, in its style.
+    fn generate(config: SceneConfig) -> EvalScene {
+        let scene = Scene::generate(config);
+        let rendered = render(&scene);
+        let rows: Vec<TruthRow> = ground_truth(&scene, &rendered).iter().map(TruthRow::from).collect();
+        let (cx, cy) = (rendered.width as f64 / 2.0, rendered.height as f64 / 2.0);
+        let ppm = scene.camera().pixels_per_mm_at(cx, cy, 0.0);
+        Self::from_rows(rendered.rgb, rendered.width, rendered.height, &rows, ppm)
     }
-    EvalScene { rgb: rendered.rgb, width: rendered.width, height: rendered.height, truth, others }
+
+    fn from_rows(rgb: Vec<u8>, width: usize, height: usize, rows: &[TruthRow], ppm: f64) -> EvalScene {
+        let (mut truth, mut others) = (Vec::new(), Vec::new());
+        for part in rows {
+            let Some([x1, y1, x2, y2]) = part.visible_box else { continue };
+            let bbox = BBox::new(x1 as f32, y1 as f32, x2 as f32, y2 as f32);
+            match NotGraspable::of(part) {
+                None => truth.push(bbox),
+                Some(reason) => others.push((bbox, reason)),
+            }
+        }
+        let scale = (ppm / sim::export::TEMPLATE_PIXELS_PER_MM) as f32;
+        EvalScene { rgb, width, height, truth, others, scale }
+    }
+
+    /// A committed scene: `stem.png` and its truth `stem.json`, in the
+    /// schema `latentpick sim export` writes (`models/blender_bins.py`
+    /// writes it too).
+    fn load(png: &Path) -> anyhow::Result<EvalScene> {
+        let json_path = png.with_extension("json");
+        let text = std::fs::read_to_string(&json_path)
+            .with_context(|| format!("cannot read {}", json_path.display()))?;
+        let doc: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("{} is not JSON", json_path.display()))?;
+        let image = image::open(png).with_context(|| format!("cannot read {}", png.display()))?.to_rgb8();
+        let (width, height) = (image.width() as usize, image.height() as usize);
+        let ppm = doc["pixels_per_mm"].as_f64().context("truth without pixels_per_mm")?;
+        let parts = doc["parts"].as_array().context("truth without parts")?;
+        let rows = parts
+            .iter()
+            .map(|p| {
+                let class = match p["class"].as_str() {
+                    Some("nut") => PartClass::Nut,
+                    Some("coin") => PartClass::Coin,
+                    Some("washer") => PartClass::Washer,
+                    other => anyhow::bail!("{}: unknown class {other:?}", json_path.display()),
+                };
+                let visible_box = p["visible_box_xyxy"].as_array().and_then(|b| {
+                    let v: Vec<usize> = b.iter().filter_map(|x| x.as_u64().map(|x| x as usize)).collect();
+                    (v.len() == 4).then(|| [v[0], v[1], v[2], v[3]])
+                });
+                Ok(TruthRow {
+                    class,
+                    graspable: p["graspable"].as_bool().unwrap_or(false),
+                    top_most: p["top_most"].as_bool().unwrap_or(false),
+                    tilt_deg: p["tilt_deg"].as_f64().unwrap_or(90.0),
+                    visible_box,
+                })
+            })
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        Ok(Self::from_rows(image.into_raw(), width, height, &rows, ppm))
+    }
 }
 
 impl EvalScene {

@@ -1,0 +1,310 @@
+//! `latentpick eval generalization`: detection AP in the styles the models
+//! were trained on and in styles they never saw.
+//!
+//! Conditions, each with coins and with washers:
+//! - in style: the paper presets (`paper`) and the randomized style
+//!   (`randomized`), both generated on other seeds than training's;
+//! - out of style: our held-out family (`held_out`: ring light, perforated
+//!   steel and terrazzo floors, yellow-zinc nuts, barrel distortion,
+//!   chromatic aberration, heavy JPEG), never trained or tuned on, and
+//!   scenes from another renderer (`blender`: Cycles path tracing, rigid-body
+//!   piles, committed under `models/eval/blender/` by
+//!   `models/blender_bins.py`).
+//!
+//! Methods: YOLO alone (accepting at confidence 0.5), reconstruction, the
+//! hybrid (CEM warm start), and the hybrid with extra proposals from the
+//! peaks of a full-frame template search. Every frame is matched at the
+//! scale its camera gives (pixels per millimetre on the table, as a cell's
+//! calibration measures it, over the templates').
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use engine::{FrameView, RefineParams, RefineStrategy, UpdateParams, UpdateStrategy};
+use kernels::ap::{ap_ceiling, average_precision, ImageResult};
+use kernels::boxes::{BBox, Detection};
+use serde_json::json;
+use sim::look::Style;
+use sim::scene::{Preset, SceneConfig};
+
+use super::{command_line, load_engine, mean_sd, write, CommonArgs, EvalScene, NotGraspable};
+
+/// `latentpick eval generalization` flags.
+#[derive(Debug, Clone, Args)]
+pub struct GeneralizationArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Folder of another renderer's scenes: `coins/` and `washers/`, each of
+    /// PNG frames with their truth JSON beside them.
+    #[arg(long, default_value = "models/eval/blender")]
+    pub blender: PathBuf,
+    /// Styles to evaluate (paper, randomized, held_out, blender).
+    #[arg(long, value_delimiter = ',', default_value = "paper,randomized,held_out,blender")]
+    pub styles: Vec<String>,
+    /// Seal score a template-peak proposal needs to be kept (the seal check
+    /// that passes over covered nuts).
+    #[arg(long, default_value_t = 0.8)]
+    pub peak_seal: f32,
+}
+
+/// The methods compared.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Method {
+    Yolo,
+    Reconstruction,
+    Hybrid,
+    HybridWithPeaks,
+}
+
+const METHODS: [(Method, &str); 4] = [
+    (Method::Yolo, "YOLO alone"),
+    (Method::Reconstruction, "reconstruction"),
+    (Method::Hybrid, "hybrid (warm start)"),
+    (Method::HybridWithPeaks, "hybrid + template-peak proposals"),
+];
+
+/// Whether a style is one the models were trained on.
+fn in_style(style: &str) -> bool {
+    matches!(style, "paper" | "randomized")
+}
+
+/// The scenes of one condition.
+fn scenes(
+    args: &GeneralizationArgs,
+    style: &str,
+    preset: Preset,
+    trials: usize,
+) -> anyhow::Result<Vec<EvalScene>> {
+    let seeds = (0..trials as u64).map(|t| args.common.seed + t);
+    match style {
+        "blender" => {
+            let dir = args.blender.join(preset.name());
+            let mut pngs: Vec<PathBuf> = std::fs::read_dir(&dir)
+                .with_context(|| {
+                    format!("cannot read {} (render it with models/blender_bins.py)", dir.display())
+                })?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|e| e == "png"))
+                .collect();
+            pngs.sort();
+            pngs.truncate(trials);
+            anyhow::ensure!(!pngs.is_empty(), "no scenes in {}", dir.display());
+            pngs.iter().map(|p| EvalScene::load(p)).collect()
+        }
+        name => {
+            let style = Style::from_name(name).with_context(|| format!("unknown style {name:?}"))?;
+            Ok(seeds.map(|seed| EvalScene::generate(SceneConfig::styled(preset, style, seed))).collect())
+        }
+    }
+}
+
+/// One method's figures over a condition.
+#[derive(Default)]
+struct Figures {
+    ap: Vec<f64>,
+    ms: Vec<f64>,
+    pooled: Vec<ImageResult>,
+    /// Accepted boxes on a coin or a washer.
+    on_distractors: usize,
+}
+
+/// Proposals from the peaks of a full-frame template search, as boxes the
+/// size of a nut (0.7 of the template's footprint) around each peak, where
+/// no YOLO proposal already covers the peak.
+fn peak_proposals(
+    engine: &engine::Engine,
+    frame: &FrameView<'_>,
+    yolo: &[Detection],
+    scene: &EvalScene,
+    seed: u64,
+) -> anyhow::Result<Vec<Detection>> {
+    let params = UpdateParams { threshold: 0.5, scale: scene.scale, seed, ..UpdateParams::default() };
+    let search = engine.update_template(frame, &UpdateStrategy::Cem, &params)?;
+    let half = 0.35 * vision::TEMPLATE_SIDE as f32 * scene.scale;
+    Ok(search
+        .detections
+        .iter()
+        .filter(|p| {
+            let (cx, cy) = p.center();
+            !yolo.iter().any(|d| d.bbox.x1 <= cx && cx <= d.bbox.x2 && d.bbox.y1 <= cy && cy <= d.bbox.y2)
+        })
+        .map(|p| {
+            let (cx, cy) = p.center();
+            Detection { bbox: BBox::new(cx - half, cy - half, cx + half, cy + half), score: 0.0, class: 0 }
+        })
+        .collect())
+}
+
+/// Runs `method` on one scene: its accepted boxes with their scores.
+fn detect(
+    engine: &engine::Engine,
+    scene: &EvalScene,
+    method: Method,
+    seed: u64,
+    peak_seal: f32,
+) -> anyhow::Result<Vec<(BBox, f32)>> {
+    let frame = FrameView::rgb(scene.width, scene.height, &scene.rgb)?;
+    let strategy = match method {
+        Method::Yolo => RefineStrategy::None,
+        Method::Reconstruction => RefineStrategy::Reconstruction,
+        Method::Hybrid | Method::HybridWithPeaks => RefineStrategy::CemWarm,
+    };
+    let params = RefineParams { strategy, seed, scale: scene.scale, ..RefineParams::default() };
+    if method != Method::HybridWithPeaks {
+        let outcome = engine.refine(&frame, &params)?;
+        return Ok(outcome.accepted().iter().map(|d| (d.bbox, d.score)).collect());
+    }
+    let decode = vision::DecodeParams {
+        confidence: params.proposal_threshold,
+        iou: params.nms_iou,
+        max_detections: params.max_proposals,
+    };
+    let yolo = engine.models().detector.detect(&frame, &decode)?;
+    let peaks = peak_proposals(engine, &frame, &yolo, scene, seed)?;
+    let from_peak = |i: usize| i >= yolo.len();
+    let proposals: Vec<Detection> = yolo.iter().chain(&peaks).copied().collect();
+    let outcome = engine.refine_proposals(&frame, &proposals, &params)?;
+    Ok(outcome
+        .detections
+        .iter()
+        .enumerate()
+        .filter(|(i, d)| d.accepted && (!from_peak(*i) || d.seal_score.is_some_and(|s| s >= peak_seal)))
+        .map(|(_, d)| (d.bbox, d.score))
+        .collect())
+}
+
+/// Runs the generalization evaluation and writes its table and JSON.
+pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
+    let trials = args.common.trials(10, 3);
+    let engine = load_engine(&args.common)?;
+    let mut table = String::from(
+        "| condition | style | in style? | scenes | graspable nuts | YOLO alone | reconstruction | hybrid (warm) | hybrid + peaks | proposal ceiling | hybrid − YOLO | accepted on distractors (YOLO / hybrid) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut json_rows = Vec::new();
+    for style in &args.styles {
+        for preset in [Preset::Coins, Preset::Washers] {
+            let scenes = scenes(args, style, preset, trials)?;
+            let mut figures: Vec<Figures> = METHODS.iter().map(|_| Figures::default()).collect();
+            let mut ceilings = Vec::new();
+            let mut graspable = 0;
+            for (k, scene) in scenes.iter().enumerate() {
+                let seed = args.common.seed + k as u64;
+                graspable += scene.truth.len();
+                for (m, (method, _)) in METHODS.iter().enumerate() {
+                    let started = Instant::now();
+                    let detections = detect(&engine, scene, *method, seed, args.peak_seal)?;
+                    let ms = started.elapsed().as_secs_f64() * 1e3;
+                    let result = ImageResult { detections, ground_truth: scene.truth.clone() };
+                    let f = &mut figures[m];
+                    f.on_distractors += result
+                        .detections
+                        .iter()
+                        .filter(|(b, _)| {
+                            scene.others.iter().any(|(o, why)| {
+                                matches!(why, NotGraspable::Coin | NotGraspable::Washer) && b.iou(o) > 0.5
+                            })
+                        })
+                        .count();
+                    f.ap.push(
+                        average_precision(std::slice::from_ref(&result), 0.5).map_or(f64::NAN, |c| c.ap),
+                    );
+                    f.ms.push(ms);
+                    f.pooled.push(result);
+                }
+                ceilings.push(ceiling(&engine, scene)?);
+                eprintln!("{style} {} scene {}/{} done", preset.name(), k + 1, scenes.len());
+            }
+            let cell = |f: &Figures| {
+                let (m, sd) = mean_sd(&f.ap);
+                format!("{m:.3} ± {sd:.3}")
+            };
+            let means: Vec<f64> = figures.iter().map(|f| mean_sd(&f.ap).0).collect();
+            let (ceiling_mean, _) = mean_sd(&ceilings);
+            table.push_str(&format!(
+                "| {} | {style} | {} | {} | {graspable} | {} | {} | {} | {} | {ceiling_mean:.3} | {:+.3} | {} / {} |\n",
+                preset.name(),
+                if in_style(style) { "yes" } else { "**no**" },
+                scenes.len(),
+                cell(&figures[0]),
+                cell(&figures[1]),
+                cell(&figures[2]),
+                cell(&figures[3]),
+                means[2] - means[0],
+                figures[0].on_distractors,
+                figures[2].on_distractors,
+            ));
+            json_rows.push(json!({
+                "condition": preset.name(), "style": style, "in_style": in_style(style),
+                "scenes": scenes.len(), "graspable_nuts": graspable,
+                "proposal_ceiling": ceilings,
+                "methods": METHODS.iter().zip(&figures).map(|((_, name), f)| json!({
+                    "method": name, "ap": f.ap, "ap_mean": mean_sd(&f.ap).0, "ap_sd": mean_sd(&f.ap).1,
+                    "pooled_ap": average_precision(&f.pooled, 0.5).map(|c| c.ap),
+                    "ms_per_frame": f.ms, "accepted_on_distractors": f.on_distractors,
+                })).collect::<Vec<_>>(),
+            }));
+        }
+    }
+    let command = command_line();
+    let md = format!(
+        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained or tuned on: our held-out family and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}"
+    );
+    print!("{md}");
+    write(&args.common.out, "generalization.md", &md)?;
+    let doc = json!({"command": command, "rows": json_rows});
+    write(&args.common.out, "generalization.json", &serde_json::to_string_pretty(&doc)?)?;
+    eprintln!("wrote generalization.md and generalization.json to {}", args.common.out.display());
+    Ok(())
+}
+
+/// The proposal ceiling of one scene: the AP of a perfect re-scoring of YOLO's proposals.
+fn ceiling(engine: &engine::Engine, scene: &EvalScene) -> anyhow::Result<f64> {
+    let frame = FrameView::rgb(scene.width, scene.height, &scene.rgb)?;
+    let params =
+        RefineParams { strategy: RefineStrategy::None, scale: scene.scale, ..RefineParams::default() };
+    let outcome = engine.refine(&frame, &params)?;
+    let ranked = ImageResult {
+        detections: outcome.detections.iter().map(|d| (d.bbox, d.score)).collect(),
+        ground_truth: scene.truth.clone(),
+    };
+    Ok(ap_ceiling(std::slice::from_ref(&ranked), 0.5).unwrap_or(f64::NAN))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A committed scene loads with its truth: boxes, reasons and scale.
+    #[test]
+    fn a_scene_file_loads_with_its_truth_and_scale() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let png = dir.path().join("0000.png");
+        image::RgbImage::from_pixel(64, 48, image::Rgb([10, 20, 30])).save(&png).expect("png");
+        let truth = json!({
+            "pixels_per_mm": 6.8,
+            "parts": [
+                {"class": "nut", "graspable": true, "top_most": true, "tilt_deg": 3.0, "visible_box_xyxy": [1, 2, 11, 12]},
+                {"class": "coin", "graspable": false, "top_most": true, "tilt_deg": 0.0, "visible_box_xyxy": [20, 20, 40, 40]},
+                {"class": "nut", "graspable": false, "top_most": false, "tilt_deg": 0.0, "visible_box_xyxy": [30, 5, 40, 15]},
+                {"class": "nut", "graspable": false, "top_most": true, "tilt_deg": 0.0, "visible_box_xyxy": null},
+            ]
+        });
+        std::fs::write(dir.path().join("0000.json"), truth.to_string()).expect("json");
+        let scene = EvalScene::load(&png).expect("loads");
+        assert_eq!((scene.width, scene.height, scene.rgb.len()), (64, 48, 64 * 48 * 3));
+        assert_eq!(scene.truth, vec![BBox::new(1.0, 2.0, 11.0, 12.0)]);
+        let reasons: Vec<NotGraspable> = scene.others.iter().map(|(_, r)| *r).collect();
+        assert_eq!(reasons, vec![NotGraspable::Coin, NotGraspable::Covered]);
+        assert!((scene.scale - 2.0).abs() < 1e-6, "6.8 px/mm over the templates' 3.4");
+        std::fs::write(dir.path().join("0000.json"), r#"{"parts": []}"#).expect("json");
+        assert!(EvalScene::load(&png).is_err(), "no pixels_per_mm");
+    }
+
+    #[test]
+    fn styles_are_told_in_or_out() {
+        assert!(in_style("paper") && in_style("randomized"));
+        assert!(!in_style("held_out") && !in_style("blender"));
+    }
+}
