@@ -17,24 +17,27 @@ import sys
 import numpy as np
 from PIL import Image
 
-from simdata import BUILD, MODELS, NUT_ONLY_PRESETS, export, sha256, update_manifest
+from simdata import BUILD, MODELS, data_manifest, sha256, training_data, update_manifest
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="first scene seed and the draw's seed")
-    parser.add_argument("--scenes", type=int, default=70, help="training scenes per preset")
+    parser.add_argument("--scenes", type=int, default=70, help="paper-style training scenes per preset")
+    parser.add_argument("--randomized-scenes", type=int, default=0,
+                        help="randomized-style training scenes per preset (their crops join the draw)")
     parser.add_argument("--count", type=int, default=1500, help="templates to keep")
     parser.add_argument("--smoke", action="store_true", help="tiny data; writes under models/build/smoke")
     args = parser.parse_args()
     if args.smoke:
         args.scenes, args.count = 2, 20
+        args.randomized_scenes = min(args.randomized_scenes, 1)
 
     work = BUILD / ("smoke" if args.smoke else "yolo")
-    folder = export(work / "train", NUT_ONLY_PRESETS, args.seed, args.scenes)
-    paths = sorted((folder / "crops").glob("*.png"))
+    folders, _ = training_data(work, args.seed, args.scenes, args.randomized_scenes, 0)
+    paths = sorted(p for folder in folders for p in (folder / "crops").glob("*.png"))
     if len(paths) < args.count:
-        sys.exit(f"only {len(paths)} crops in {folder}; need {args.count} (raise --scenes)")
+        sys.exit(f"only {len(paths)} crops in {', '.join(map(str, folders))}; need {args.count} (raise --scenes)")
     order = np.random.default_rng(args.seed).choice(len(paths), size=args.count, replace=False)
     crops = np.stack([np.asarray(Image.open(paths[i]).convert("L"), np.uint8) for i in order])
     out = (work if args.smoke else MODELS) / "templates.npy"
@@ -48,9 +51,10 @@ def main() -> None:
         "format": "numpy uint8 [N, 64, 64], gray crops centred on the grasp point, in seeded random order",
         "inputs": [],
         "outputs": [{"name": "templates", "shape": [len(crops), 64, 64], "type": "uint8"}],
-        "command": f"models/build_library.py --seed {args.seed} --scenes {args.scenes} --count {args.count}",
-        "data": {"presets": list(NUT_ONLY_PRESETS), "train_seeds": [args.seed, args.seed + args.scenes],
-                 "drawn_from": len(paths)},
+        "command": f"models/build_library.py --seed {args.seed} --scenes {args.scenes} "
+                   f"--randomized-scenes {args.randomized_scenes} --count {args.count}",
+        "data": {**{k: v for k, v in data_manifest(args.seed, args.scenes, args.randomized_scenes, 0, 0, 0).items()
+                    if k == "sets"}, "drawn_from": len(paths)},
     })
 
 

@@ -74,14 +74,15 @@ def training_data(work: Path, seed: int, paper: int, randomized: int, held_out: 
     """The training and validation exports: `paper` scenes per preset of the
     paper style and `randomized` of the randomized style (seeds offset by
     `seed`), and `held_out` validation scenes per preset of each style in
-    use. Returns (training folders, validation folders)."""
+    use (none when `held_out` is 0). Returns (training folders, validation folders)."""
     train = [export(work / "train", NUT_ONLY_PRESETS, seed, paper)] if paper > 0 else []
-    val = [export(work / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + seed, held_out)] if paper > 0 else []
+    val = [export(work / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + seed, held_out)] if paper > 0 and held_out > 0 else []
     if randomized > 0:
         train.append(export(work / "train_randomized", NUT_ONLY_PRESETS, RANDOMIZED_SEED + seed, randomized,
                             "randomized"))
-        val.append(export(work / "val_randomized", NUT_ONLY_PRESETS, RANDOMIZED_VAL_SEED + seed, held_out,
-                          "randomized"))
+        if held_out > 0:
+            val.append(export(work / "val_randomized", NUT_ONLY_PRESETS, RANDOMIZED_VAL_SEED + seed, held_out,
+                              "randomized"))
     return train, val
 
 

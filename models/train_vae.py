@@ -15,7 +15,10 @@ slower on CPU for no visible gain on these crops). Loss: per-image summed square
 N(0, I); Adam.
 
 Crops come from `latentpick sim export` on the nut-only presets (they are the
-crops of graspable nuts); held-out crops come from other seeds. Writes
+crops of graspable nuts), in the paper style and the randomized style, every
+crop at the templates' scale (3.4 pixels per millimetre, the manifest's
+`template_pixels_per_mm`: a styled camera's crops are resampled to it);
+held-out crops come from other seeds. The held_out style is never used. Writes
 `models/decoder.onnx` and `models/encoder.onnx` (weights embedded, dynamic
 batch), reference inputs and outputs under `models/reference/`, the figures
 `models/figures/vae_reconstructions.png` and `models/figures/vae_latent_axes.png`,
@@ -34,11 +37,12 @@ import torch
 from PIL import Image
 from torch import nn
 
-from simdata import BUILD, MODELS, NUT_ONLY_PRESETS, export, sha256, update_manifest
+from simdata import BUILD, MODELS, data_manifest, sha256, training_data, update_manifest
 
 LATENT = 4
 SIDE = 64
-HELD_OUT_SEED = 100_000
+# Pixels per millimetre of every crop (sim::export::TEMPLATE_PIXELS_PER_MM).
+TEMPLATE_PIXELS_PER_MM = 3.4
 # Channels from the image to the (512, 2, 2) bottleneck; the decoder mirrors them.
 CHANNELS = (1, 16, 32, 64, 128, 512)
 
@@ -137,22 +141,36 @@ def grid(rows: list[np.ndarray], pad: int = 2) -> Image.Image:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="first scene seed and the training seed")
-    parser.add_argument("--scenes", type=int, default=70, help="training scenes per preset")
-    parser.add_argument("--held-out", type=int, default=20, help="held-out scenes per preset")
+    parser.add_argument("--scenes", type=int, default=70, help="paper-style training scenes per preset")
+    parser.add_argument("--randomized-scenes", type=int, default=0,
+                        help="randomized-style training scenes per preset")
+    parser.add_argument("--max-randomized-crops", type=int, default=4000,
+                        help="at most this many randomized-style crops (a seeded draw)")
+    parser.add_argument("--held-out", type=int, default=20, help="held-out scenes per preset and style")
     parser.add_argument("--epochs", type=int, default=150)
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--smoke", action="store_true", help="tiny data and a few steps; writes under models/build/smoke")
+    parser.add_argument("--trial", metavar="NAME",
+                        help="a trial run: writes under models/build/NAME and leaves the shipped models and manifest alone")
     args = parser.parse_args()
     if args.smoke:
         args.scenes, args.held_out, args.epochs = 2, 1, 2
+        args.randomized_scenes = min(args.randomized_scenes, 1)
 
     torch.manual_seed(args.seed)
     torch.use_deterministic_algorithms(True)
     work = BUILD / ("smoke" if args.smoke else "yolo")  # the same exports as the detector's
-    train = load_crops(export(work / "train", NUT_ONLY_PRESETS, args.seed, args.scenes))
-    held = load_crops(export(work / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + args.seed, args.held_out))
-    print(f"{len(train)} training crops, {len(held)} held-out crops", file=sys.stderr)
+    train_dirs, val_dirs = training_data(work, args.seed, args.scenes, args.randomized_scenes, args.held_out)
+    parts = [load_crops(d) for d in train_dirs]
+    if len(parts) > 1 and len(parts[1]) > args.max_randomized_crops:
+        keep = np.random.default_rng(args.seed).permutation(len(parts[1]))[:args.max_randomized_crops]
+        parts[1] = parts[1][np.sort(keep)]
+    train = np.concatenate(parts)
+    held_sets = {d.name: load_crops(d) for d in val_dirs}
+    held = np.concatenate(list(held_sets.values()))
+    print(f"{len(train)} training crops ({' + '.join(str(len(p)) for p in parts)}), {len(held)} held-out crops",
+          file=sys.stderr)
 
     vae = Vae()
     opt = torch.optim.Adam(vae.parameters(), lr=args.lr)
@@ -184,31 +202,42 @@ def main() -> None:
     mse = float(((recon - held) ** 2).mean())
     scores = zncc(recon, held)
     print(f"held-out reconstruction MSE {mse:.5f}, ZNCC median {np.median(scores):.3f}", file=sys.stderr)
+    per_set = {}
+    with torch.no_grad():
+        for name, crops in held_sets.items():
+            rec = vae.decode(vae.encode(torch.from_numpy(crops))[0]).numpy()
+            z = zncc(rec, crops)
+            per_set[name] = {"crops": len(crops), "reconstruction_zncc_median": round(float(np.median(z)), 4),
+                             "reconstruction_zncc_p10": round(float(np.percentile(z, 10)), 4)}
+            print(f"  {name}: ZNCC median {np.median(z):.3f}, p10 {np.percentile(z, 10):.3f}", file=sys.stderr)
 
-    out_dir = BUILD / "smoke" if args.smoke else MODELS
+    out_dir = BUILD / "smoke" if args.smoke else (BUILD / args.trial if args.trial else MODELS)
     decoder_path, encoder_path = out_dir / "decoder.onnx", out_dir / "encoder.onnx"
     export_onnx(vae, decoder_path, encoder_path)
     reference = write_reference(vae, held, out_dir / "reference", args.seed)
     write_figures(vae, held, mu.numpy(), out_dir / "figures")
-    if args.smoke:
-        print(f"smoke run done: {decoder_path}, {encoder_path}", file=sys.stderr)
+    if args.smoke or args.trial:
+        print(f"{'smoke' if args.smoke else 'trial'} run done: {decoder_path}, {encoder_path}", file=sys.stderr)
         return
 
     command = "models/train_vae.py " + " ".join(
-        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "smoke")
-    data_info = {"presets": list(NUT_ONLY_PRESETS), "train_seeds": [args.seed, args.seed + args.scenes],
-                 "held_out_seeds": [HELD_OUT_SEED + args.seed, HELD_OUT_SEED + args.seed + args.held_out],
-                 "train_crops": len(train), "held_out_crops": len(held)}
+        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k not in ("smoke", "trial"))
+    data_info = data_manifest(args.seed, args.scenes, args.randomized_scenes, args.held_out, len(train), 0)
+    data_info.pop("train_boxes")
+    data_info.pop("train_frames")
+    data_info.update({"train_crops": len(train), "held_out_crops": len(held)})
     held_out = {"reconstruction_mse": round(mse, 6),
                 "reconstruction_zncc_median": round(float(np.median(scores)), 4),
                 "reconstruction_zncc_p10": round(float(np.percentile(scores, 10)), 4),
-                "latent_mu_std": [round(float(s), 3) for s in mu.numpy().std(0)]}
+                "latent_mu_std": [round(float(s), 3) for s in mu.numpy().std(0)],
+                "per_set": per_set}
     common = {"architecture": f"paper §3.3 / Fig. 6 VAE, 4-D latent, 4x4 stride-2 convolutions, channels {list(CHANNELS)}", "command": command, "data": data_info,
               "held_out": held_out, "train_seconds": round(train_seconds), "reference": reference}
     update_manifest("decoder", {
         "path": "decoder.onnx", "sha256": sha256(decoder_path),
         "inputs": [{"name": "z", "shape": ["N", LATENT], "type": "float32"}],
         "outputs": [{"name": "image", "shape": ["N", 1, SIDE, SIDE], "type": "float32", "layout": "gray 0..1"}],
+        "template_pixels_per_mm": TEMPLATE_PIXELS_PER_MM,
         **common})
     update_manifest("encoder", {
         "path": "encoder.onnx", "sha256": sha256(encoder_path),

@@ -175,6 +175,11 @@ pub struct FrameParams {
     pub best_so_far: Option<bool>,
     /// Frame pixels per template pixel (1 for the training scale, 3 for 1920-wide frames of the same workspace).
     pub scale: Option<f32>,
+    /// The frame's pixels per millimetre on the working plane, as the
+    /// cell's calibration measures it: the server divides it by its
+    /// templates' pixels per millimetre (the model manifest's) for the
+    /// scale. Ignored when `scale` is given.
+    pub pixels_per_mm: Option<f32>,
     /// Seed of the search (0).
     pub seed: Option<u64>,
 }

@@ -379,6 +379,23 @@ impl Calibration {
         apply(&self.matrix, pixel)
     }
 
+    /// Pixels per millimetre of the calibrated plane at the workspace
+    /// image's centre: one over the square root of the area in mm² that one
+    /// pixel there maps to.
+    pub fn pixels_per_mm(&self) -> f64 {
+        let [w, h] = self.image_size.map(f64::from);
+        let (u, v) = (w / 2.0, h / 2.0);
+        let [x0, y0] = self.pixel_to_robot([u, v]);
+        let [xu, yu] = self.pixel_to_robot([u + 1.0, v]);
+        let [xv, yv] = self.pixel_to_robot([u, v + 1.0]);
+        let area = ((xu - x0) * (yv - y0) - (xv - x0) * (yu - y0)).abs();
+        if area > 0.0 && area.is_finite() {
+            1.0 / area.sqrt()
+        } else {
+            0.0
+        }
+    }
+
     /// The robot target for a pixel at height `z`, refused when the pixel is
     /// off the image, the point is off the calibrated workspace, or `z` is
     /// outside the limits.
@@ -455,6 +472,16 @@ pub fn read_pairs(text: &str) -> Result<Vec<PointPair>, String> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn pixels_per_mm_is_the_map_s_local_scale() {
+        let pairs: Vec<PointPair> = [[0.0, 0.0], [640.0, 0.0], [0.0, 480.0], [640.0, 480.0], [320.0, 100.0]]
+            .iter()
+            .map(|&[u, v]| PointPair { pixel: [u, v], robot_mm: [200.0 + v / 3.4, -u / 3.4] })
+            .collect();
+        let c = super::Calibration::fit(MapKind::Affine, &pairs, [640, 480], None, None, [-60.0, 60.0]).expect("fits");
+        assert!((c.pixels_per_mm() - 3.4).abs() < 1e-6, "{}", c.pixels_per_mm());
+    }
+
     use super::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;

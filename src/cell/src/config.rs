@@ -211,6 +211,10 @@ pub struct PickSection {
     /// swept (0: off, the paper's loop). In hybrid mode it applies to the
     /// seal score the server reports at each refined box's grasp point.
     pub min_seal_score: f32,
+    /// The workspace image's pixels per millimetre, sent with each request
+    /// so the server matches its templates at this camera's scale; unset:
+    /// measured from the calibration (the usual case).
+    pub pixels_per_mm: Option<f64>,
 }
 
 impl PickSection {
@@ -243,6 +247,7 @@ impl Default for PickSection {
             sweep_length_mm: 40.0,
             stuck_after: 3,
             min_seal_score: crate::pick::MIN_SEAL_SCORE,
+            pixels_per_mm: None,
         }
     }
 }
@@ -354,6 +359,7 @@ impl CellConfig {
             sweep_length_mm: self.pick.sweep_length_mm,
             stuck_after: self.pick.stuck_after,
             min_seal_score: self.pick.min_seal_score,
+            pixels_per_mm: self.pick.pixels_per_mm,
         }
     }
 
@@ -396,6 +402,15 @@ impl CellConfig {
         }
         if self.sim.speedup.is_nan() || self.sim.speedup <= 0.0 {
             return bad("sim.speedup must be positive".into());
+        }
+        if self.simulated() {
+            self.sim.bin.preset().map_err(|e| anyhow::anyhow!("sim.bin.preset: {e}"))?;
+            self.sim.bin.style().map_err(|e| anyhow::anyhow!("sim.bin.style: {e}"))?;
+        }
+        if let Some(ppm) = self.pick.pixels_per_mm {
+            if !(ppm.is_finite() && ppm > 0.0) {
+                return bad(format!("pick.pixels_per_mm {ppm} must be positive"));
+            }
         }
         Ok(())
     }

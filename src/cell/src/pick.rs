@@ -140,6 +140,9 @@ pub struct LoopConfig {
     /// Seal score a candidate needs to be picked, in either mode (0: off,
     /// the paper's loop); see [`MIN_SEAL_SCORE`].
     pub min_seal_score: f32,
+    /// The frame's pixels per millimetre, sent so the server matches at the
+    /// right scale; `None`: measured from the calibration.
+    pub pixels_per_mm: Option<f64>,
 }
 
 /// The default seal score a candidate needs. Chosen by running 3 trials ×
@@ -221,6 +224,24 @@ impl SpotMemory {
     pub fn pile_changed(&mut self) {
         self.failures.clear();
     }
+}
+
+/// Pixels per millimetre of the shipped templates (the manifest's
+/// `template_pixels_per_mm`); frames this close to it go unscaled.
+pub const TEMPLATE_PIXELS_PER_MM: f64 = 3.4;
+
+/// Relative scale difference under which a frame is sent unscaled.
+pub const SCALE_SNAP: f64 = 0.02;
+
+/// The pixels per millimetre a cell sends for the server to scale its
+/// templates by: `configured` when set, else the calibration's; `None`
+/// (the templates' own scale) for one within [`SCALE_SNAP`] of the
+/// templates' pixels per millimetre, where resampling would only soften
+/// the frame, or for one that is not a positive number.
+pub fn pixels_per_mm_to_send(configured: Option<f64>, calibrated: f64) -> Option<f64> {
+    let ppm = configured.unwrap_or(calibrated);
+    let near = (ppm / TEMPLATE_PIXELS_PER_MM - 1.0).abs() <= SCALE_SNAP;
+    (ppm.is_finite() && ppm > 0.0 && !near).then_some(ppm)
 }
 
 /// How many of the strongest weak matches successive sweeps aim at in turn.
@@ -387,6 +408,9 @@ pub struct TrialReport {
     pub refused_targets: u64,
     /// Sweeps made to spread a pile.
     pub sweeps: u64,
+    /// The frame the first pick attempt acted on (1 = the first frame).
+    #[serde(default)]
+    pub first_attempt_frame: Option<u64>,
     /// Total sensing seconds.
     pub t_sense_s: f64,
     /// Total computation seconds.
@@ -553,7 +577,15 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
         if let Some(seed) = self.config.seed {
             q.push(("seed", (seed ^ self.seq).to_string()));
         }
+        if let Some(ppm) = self.frame_pixels_per_mm() {
+            q.push(("pixels_per_mm", format!("{ppm:.4}")));
+        }
         q
+    }
+
+    /// The frame's pixels per millimetre for the server ([`pixels_per_mm_to_send`]).
+    fn frame_pixels_per_mm(&self) -> Option<f64> {
+        pixels_per_mm_to_send(self.config.pixels_per_mm, self.calibration.pixels_per_mm())
     }
 
     async fn query(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
@@ -859,6 +891,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             server_retries: 0,
             refused_targets: 0,
             sweeps: 0,
+            first_attempt_frame: None,
             t_sense_s: 0.0,
             t_compute_s: 0.0,
             t_robot_s: 0.0,
@@ -947,6 +980,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             let t_robot = robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
             report.t_robot_s += t_robot;
             report.attempts += 1;
+            report.first_attempt_frame.get_or_insert(frame.seq);
             let (outcome, detail) = match &moved {
                 Err(e) => ("robot_error".to_string(), e.to_string()),
                 Ok(()) => match self.judge.outcome() {
@@ -1036,6 +1070,16 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
 #[cfg(test)]
 mod spot_tests {
     use super::*;
+
+    #[test]
+    fn the_frame_scale_is_sent_unless_it_is_the_templates_own() {
+        assert_eq!(pixels_per_mm_to_send(None, 3.4), None);
+        assert_eq!(pixels_per_mm_to_send(None, 3.45), None, "within 2 %");
+        assert_eq!(pixels_per_mm_to_send(None, 2.9), Some(2.9));
+        assert_eq!(pixels_per_mm_to_send(Some(4.0), 3.4), Some(4.0), "the configured value wins");
+        assert_eq!(pixels_per_mm_to_send(None, 0.0), None, "a degenerate calibration sends nothing");
+        assert_eq!(pixels_per_mm_to_send(Some(f64::NAN), 3.0), None);
+    }
 
     #[test]
     fn a_candidate_needs_its_score_and_its_seal() {

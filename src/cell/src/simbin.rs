@@ -9,6 +9,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+use sim::look::Style;
+use sim::occlusion::Occluders;
 use sim::render::{render, Rendered, NO_PART};
 use sim::scene::{Preset, Scene, SceneConfig};
 use sim::truth::ground_truth;
@@ -25,6 +27,10 @@ pub const TABLE_Z_MM: f64 = -55.0;
 pub struct SimBinConfig {
     /// The scene preset (`poses`, `overlap`, `lighting`, `coins`, `washers`).
     pub preset: String,
+    /// How the camera sees it: `paper` (the presets' overhead camera, the
+    /// default), `randomized` or `held_out` (a pinhole camera and a look
+    /// drawn from the seed; see the `sim` crate's `look`).
+    pub style: String,
     /// Seed of the scene and of grasp outcomes.
     pub seed: u64,
     /// Nuts in the bin.
@@ -43,6 +49,7 @@ impl Default for SimBinConfig {
     fn default() -> Self {
         Self {
             preset: String::new(),
+            style: String::new(),
             seed: 1,
             nuts: 25,
             width: 640,
@@ -59,7 +66,18 @@ impl SimBinConfig {
         let name = if self.preset.is_empty() { "lighting" } else { self.preset.as_str() };
         Preset::from_name(name).ok_or_else(|| format!("unknown preset {name:?}"))
     }
+
+    /// The style, `paper` when unset.
+    pub fn style(&self) -> Result<Style, String> {
+        let name = if self.style.is_empty() { "paper" } else { self.style.as_str() };
+        Style::from_name(name).ok_or_else(|| format!("unknown style {name:?}: use paper, randomized or held_out"))
+    }
 }
+
+/// Height above the table of the calibration markers on a styled bin's
+/// (perspective) camera, mm: at about a nut's top, so the calibration's
+/// plane is where picks happen.
+pub const MARKER_HEIGHT_MM: f64 = 6.5;
 
 /// Radius of the suction cup's seal on a part's face, mm.
 pub const CUP_SEAL_RADIUS_MM: f64 = 6.0;
@@ -93,19 +111,18 @@ pub struct SimBin {
 }
 
 /// The true map from workspace millimetres (the scene's frame) to robot
-/// millimetres: the bin centred 220 mm in front of the arm, turned 92°.
-pub fn workspace_to_robot(config: &SceneConfig, [x, y]: [f64; 2]) -> [f64; 2] {
-    let ppm = config.pixels_per_mm();
-    let (cx, cy) = (config.width as f64 / ppm / 2.0, config.height as f64 / ppm / 2.0);
+/// millimetres: the bin (of `bin_mm`, [`Scene::bin_mm`]) centred 220 mm in
+/// front of the arm, turned 92°.
+pub fn workspace_to_robot(bin_mm: (f64, f64), [x, y]: [f64; 2]) -> [f64; 2] {
+    let (cx, cy) = (bin_mm.0 / 2.0, bin_mm.1 / 2.0);
     let (dx, dy) = (x - cx, y - cy);
     let t = 92f64.to_radians();
     [220.0 + t.cos() * dx - t.sin() * dy, t.sin() * dx + t.cos() * dy]
 }
 
 /// The inverse of [`workspace_to_robot`].
-pub fn robot_to_workspace(config: &SceneConfig, [x, y]: [f64; 2]) -> [f64; 2] {
-    let ppm = config.pixels_per_mm();
-    let (cx, cy) = (config.width as f64 / ppm / 2.0, config.height as f64 / ppm / 2.0);
+pub fn robot_to_workspace(bin_mm: (f64, f64), [x, y]: [f64; 2]) -> [f64; 2] {
+    let (cx, cy) = (bin_mm.0 / 2.0, bin_mm.1 / 2.0);
     let (dx, dy) = (x - 220.0, y);
     let t = 92f64.to_radians();
     [cx + t.cos() * dx + t.sin() * dy, cy - t.sin() * dx + t.cos() * dy]
@@ -122,7 +139,7 @@ impl SimBin {
             nuts: config.nuts,
             width: config.width,
             height: config.height,
-            ..SceneConfig::new(preset, config.seed)
+            ..SceneConfig::styled(preset, config.style()?, config.seed)
         };
         let scene = Scene::generate(scene_config);
         let initial_nuts = Self::count_nuts(&scene);
@@ -181,10 +198,22 @@ impl SimBin {
         self.last.take()
     }
 
+    /// Where pixel `(u, v)` sees the calibration plane, workspace mm: the
+    /// table for the paper style's overhead camera, [`MARKER_HEIGHT_MM`]
+    /// up for a styled bin's pinhole.
+    fn pixel_to_workspace(&self, [u, v]: [f64; 2]) -> [f64; 2] {
+        match self.scene.camera() {
+            sim::camera::Camera::Overhead { ppm } => [u / ppm, v / ppm],
+            sim::camera::Camera::Pinhole(c) => {
+                let p = c.on_plane(u, v, MARKER_HEIGHT_MM).unwrap_or_default();
+                [p.x, p.y]
+            }
+        }
+    }
+
     /// Robot XY of a pixel, by the true map.
-    pub fn pixel_to_robot(&self, [u, v]: [f64; 2]) -> [f64; 2] {
-        let ppm = self.scene.config.pixels_per_mm();
-        workspace_to_robot(&self.scene.config, [u / ppm, v / ppm])
+    pub fn pixel_to_robot(&self, pixel: [f64; 2]) -> [f64; 2] {
+        workspace_to_robot(self.scene.bin_mm, self.pixel_to_workspace(pixel))
     }
 
     /// Calibration markers on a `grid`×`grid` lattice inset `inset_px` from
@@ -214,11 +243,8 @@ impl SimBin {
         if self.held.is_some() {
             return miss("the effector already holds a part", None);
         }
-        let config = self.scene.config;
-        let ppm = config.pixels_per_mm();
-        let [wx, wy] = robot_to_workspace(&config, [f64::from(at[0]), f64::from(at[1])]);
-        let (px, py) = ((wx * ppm).floor(), (wy * ppm).floor());
-        if px < 0.0 || py < 0.0 || px >= config.width as f64 || py >= config.height as f64 {
+        let [wx, wy] = robot_to_workspace(self.scene.bin_mm, [f64::from(at[0]), f64::from(at[1])]);
+        if !self.inside_bin(wx, wy) {
             return miss("outside the bin", None);
         }
         let scene = self.scene.clone();
@@ -232,8 +258,8 @@ impl SimBin {
         // the part seen under it (a nut's grasp point is over its hole).
         let under =
             truth.iter().filter(near).max_by(|a, b| a.grasp_mm[2].total_cmp(&b.grasp_mm[2])).or_else(|| {
-                let id = rendered.part_ids[py as usize * config.width + px as usize];
-                (id != NO_PART).then(|| truth.get(id as usize)).flatten()
+                let id = self.seen_from_above(&rendered, wx, wy)?;
+                truth.get(id)
             });
         let Some(t) = under else { return miss("nothing under the cup", None) };
         let id = t.index;
@@ -279,55 +305,91 @@ impl SimBin {
 }
 
 impl SimBin {
-    /// The part seen most over part `index`'s face near `centre_mm`, if any.
-    fn top_cover(&self, rendered: &Rendered, index: usize, centre_mm: [f64; 2]) -> Option<usize> {
-        let part = self.scene.parts.get(index)?;
-        let ppm = self.scene.config.pixels_per_mm();
-        let w = rendered.width;
-        let r = CUP_SEAL_RADIUS_MM * ppm;
-        let (cx, cy) = (centre_mm[0] * ppm, centre_mm[1] * ppm);
-        let mut counts = std::collections::HashMap::<u32, usize>::new();
-        for py in (cy - r).floor().max(0.0) as usize..((cy + r).ceil().max(0.0) as usize).min(rendered.height)
-        {
-            for px in (cx - r).floor().max(0.0) as usize..((cx + r).ceil().max(0.0) as usize).min(w) {
-                let (u, v) = (px as f64 + 0.5, py as f64 + 0.5);
-                let id = rendered.part_ids[py * w + px];
-                if id != index as u32 && id != NO_PART && part.hit_from_above(u / ppm, v / ppm).is_some() {
-                    *counts.entry(id).or_default() += 1;
-                }
+    /// Whether workspace point `(x, y)` mm lies inside the bin.
+    fn inside_bin(&self, x: f64, y: f64) -> bool {
+        match self.scene.camera() {
+            // The paper style's bin is its frame (as it always was, in pixels).
+            sim::camera::Camera::Overhead { ppm } => {
+                let (px, py) = ((x * ppm).floor(), (y * ppm).floor());
+                px >= 0.0 && py >= 0.0 && px < self.scene.config.width as f64 && py < self.scene.config.height as f64
+            }
+            sim::camera::Camera::Pinhole(_) => {
+                let (w, h) = self.scene.bin_mm;
+                (0.0..w).contains(&x) && (0.0..h).contains(&y)
             }
         }
-        counts.into_iter().max_by_key(|(id, n)| (*n, *id)).map(|(id, _)| id as usize)
+    }
+
+    /// The part seen first looking straight down at workspace `(x, y)`:
+    /// the overhead frame's id there, or for a styled bin (whose frame is
+    /// a perspective view) the pile itself.
+    fn seen_from_above(&self, rendered: &Rendered, x: f64, y: f64) -> Option<usize> {
+        match self.scene.camera() {
+            sim::camera::Camera::Overhead { ppm } => {
+                let (px, py) = ((x * ppm).floor(), (y * ppm).floor());
+                if px < 0.0 || py < 0.0 || px >= rendered.width as f64 || py >= rendered.height as f64 {
+                    return None;
+                }
+                let id = rendered.part_ids[py as usize * rendered.width + px as usize];
+                (id != NO_PART).then_some(id as usize)
+            }
+            sim::camera::Camera::Pinhole(_) => Occluders::new(&self.scene.parts).top_at(x, y).map(|(i, _)| i),
+        }
+    }
+
+    /// The part seen first from above at each sample point of part
+    /// `index`'s face within the cup's seal radius of `centre_mm` (the
+    /// disk, or with `square` the square around it): the overhead frame's
+    /// pixel centres, or a 0.3 mm grid on a styled bin.
+    fn seal_samples(&self, rendered: &Rendered, index: usize, centre_mm: [f64; 2], square: bool) -> Vec<Option<usize>> {
+        let Some(part) = self.scene.parts.get(index) else { return Vec::new() };
+        let overhead = match self.scene.camera() {
+            sim::camera::Camera::Overhead { ppm } => Some(ppm),
+            sim::camera::Camera::Pinhole(_) => None,
+        };
+        let step = overhead.map_or(0.3, |ppm| 1.0 / ppm);
+        let occluders = Occluders::new(&self.scene.parts);
+        let r = CUP_SEAL_RADIUS_MM;
+        let cells = |c: f64| ((c - r) / step).floor().max(0.0) as usize..((c + r) / step).ceil().max(0.0) as usize;
+        let mut out = Vec::new();
+        for py in cells(centre_mm[1]) {
+            for px in cells(centre_mm[0]) {
+                if overhead.is_some() && (px >= rendered.width || py >= rendered.height) {
+                    continue;
+                }
+                let (x, y) = ((px as f64 + 0.5) * step, (py as f64 + 0.5) * step);
+                let outside = !square && (x - centre_mm[0]).hypot(y - centre_mm[1]) > r;
+                if outside || part.hit_from_above(x, y).is_none() {
+                    continue;
+                }
+                out.push(match overhead {
+                    Some(_) => Some(rendered.part_ids[py * rendered.width + px]).filter(|id| *id != NO_PART).map(|id| id as usize),
+                    None => occluders.top_at(x, y).map(|(i, _)| i),
+                });
+            }
+        }
+        out
+    }
+
+    /// The part seen most over part `index`'s face near `centre_mm`, if any.
+    fn top_cover(&self, rendered: &Rendered, index: usize, centre_mm: [f64; 2]) -> Option<usize> {
+        let mut counts = std::collections::HashMap::<usize, usize>::new();
+        for id in self.seal_samples(rendered, index, centre_mm, true).into_iter().flatten() {
+            if id != index {
+                *counts.entry(id).or_default() += 1;
+            }
+        }
+        counts.into_iter().max_by_key(|(id, n)| (*n, *id)).map(|(id, _)| id)
     }
 
     /// Share of part `index`'s face within the cup's seal radius of
     /// `centre_mm` that another part covers (1.0 when none of it is face).
     fn covered_fraction(&self, rendered: &Rendered, index: usize, centre_mm: [f64; 2]) -> f64 {
-        let Some(part) = self.scene.parts.get(index) else { return 1.0 };
-        let ppm = self.scene.config.pixels_per_mm();
-        let (w, h) = (rendered.width, rendered.height);
-        let r = CUP_SEAL_RADIUS_MM * ppm;
-        let (cx, cy) = (centre_mm[0] * ppm, centre_mm[1] * ppm);
-        let (mut face, mut covered) = (0usize, 0usize);
-        let (x0, x1) = ((cx - r).floor().max(0.0) as usize, ((cx + r).ceil().max(0.0) as usize).min(w));
-        let (y0, y1) = ((cy - r).floor().max(0.0) as usize, ((cy + r).ceil().max(0.0) as usize).min(h));
-        for py in y0..y1 {
-            for px in x0..x1 {
-                let (u, v) = (px as f64 + 0.5, py as f64 + 0.5);
-                if (u - cx).hypot(v - cy) > r || part.hit_from_above(u / ppm, v / ppm).is_none() {
-                    continue;
-                }
-                face += 1;
-                if rendered.part_ids[py * w + px] != index as u32 {
-                    covered += 1;
-                }
-            }
+        let samples = self.seal_samples(rendered, index, centre_mm, false);
+        if samples.is_empty() {
+            return 1.0;
         }
-        if face == 0 {
-            1.0
-        } else {
-            covered as f64 / face as f64
-        }
+        samples.iter().filter(|id| **id != Some(index)).count() as f64 / samples.len() as f64
     }
 }
 
@@ -340,9 +402,8 @@ impl Workcell for SimBin {
         if f64::from(from[2].max(to[2])) > TABLE_Z_MM + 25.0 {
             return;
         }
-        let config = self.scene.config;
-        let a = robot_to_workspace(&config, [f64::from(from[0]), f64::from(from[1])]);
-        let b = robot_to_workspace(&config, [f64::from(to[0]), f64::from(to[1])]);
+        let a = robot_to_workspace(self.scene.bin_mm, [f64::from(from[0]), f64::from(from[1])]);
+        let b = robot_to_workspace(self.scene.bin_mm, [f64::from(to[0]), f64::from(to[1])]);
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         let length = dx.hypot(dy);
         if length < 1e-6 {
@@ -380,13 +441,8 @@ impl Workcell for SimBin {
 
     fn release(&mut self, at: [f32; 3]) {
         if let Some(part) = self.held.take() {
-            let [wx, wy] = robot_to_workspace(&self.scene.config, [f64::from(at[0]), f64::from(at[1])]);
-            let ppm = self.scene.config.pixels_per_mm();
-            let inside = wx >= 0.0
-                && wy >= 0.0
-                && wx * ppm < self.scene.config.width as f64
-                && wy * ppm < self.scene.config.height as f64;
-            if inside {
+            let [wx, wy] = robot_to_workspace(self.scene.bin_mm, [f64::from(at[0]), f64::from(at[1])]);
+            if self.inside_bin(wx, wy) {
                 // Released over the bin: the part falls back in.
                 self.scene.parts.push(part);
                 self.rendered = None;
@@ -405,9 +461,9 @@ mod tests {
     fn the_true_map_round_trips_and_stays_in_reach() {
         let config = SceneConfig::new(Preset::Overlap, 1);
         for p in [[0.0, 0.0], [188.0, 141.0], [50.0, 100.0]] {
-            let back = robot_to_workspace(&config, workspace_to_robot(&config, p));
+            let back = robot_to_workspace(config.size_mm(), workspace_to_robot(config.size_mm(), p));
             assert!((back[0] - p[0]).abs() < 1e-9 && (back[1] - p[1]).abs() < 1e-9);
-            let r = workspace_to_robot(&config, p);
+            let r = workspace_to_robot(config.size_mm(), p);
             assert!((130.0..320.0).contains(&r[0].hypot(r[1])), "{r:?} reachable");
         }
     }
@@ -431,5 +487,43 @@ mod tests {
         // Nothing at the robot base's side of the table.
         bin.grasp([140.0, -90.0, -50.0]);
         assert!(!bin.take_outcome().expect("an outcome").success);
+    }
+
+    #[test]
+    fn a_styled_bin_is_calibrated_through_its_camera_and_picked_by_the_pile() {
+        let config = SimBinConfig { style: "held_out".into(), slip_probability: 0.0, ..SimBinConfig::default() };
+        let mut bin = SimBin::new(config).expect("bin");
+        assert!(bin.scene.look.is_some());
+        let pairs = bin.marker_pairs(4, 24.0, 0.0, 1);
+        let calibration = crate::calibration::Calibration::fit(
+            crate::calibration::MapKind::Homography,
+            &pairs,
+            [640, 480],
+            None,
+            None,
+            [-60.0, 100.0],
+        )
+        .expect("fits");
+        // The held-out lens is distorted: a homography holds to a couple of millimetres.
+        assert!(calibration.residuals.max_mm < 3.0, "{:?}", calibration.residuals);
+        let camera = bin.scene.camera();
+        let ppm = camera.pixels_per_mm_at(320.0, 240.0, MARKER_HEIGHT_MM);
+        assert!((calibration.pixels_per_mm() / ppm - 1.0).abs() < 0.03, "{} vs {ppm}", calibration.pixels_per_mm());
+        let scene = bin.scene.clone();
+        let rendered = bin.rendered().clone();
+        let truth = ground_truth(&scene, &rendered);
+        let t = truth.iter().find(|t| t.graspable && t.grasp_mm[2] < 9.0).expect("a graspable nut on the table");
+        let [x, y] = workspace_to_robot(scene.bin_mm, [t.grasp_mm[0], t.grasp_mm[1]]);
+        bin.grasp([x as f32, y as f32, (TABLE_Z_MM + t.grasp_mm[2] - 3.0) as f32]);
+        assert!(bin.take_outcome().expect("an outcome").success);
+        // A nut another part lies on is refused by the pile, not the view.
+        if let Some(c) = truth.iter().find(|c| c.class == sim::parts::PartClass::Nut && !c.top_most && c.visible_pixels > 0) {
+            let [x, y] = workspace_to_robot(scene.bin_mm, [c.grasp_mm[0], c.grasp_mm[1]]);
+            let z = (TABLE_Z_MM + c.grasp_mm[2] - 3.0) as f32;
+            let mut fresh = SimBin::new(SimBinConfig { style: "held_out".into(), slip_probability: 0.0, ..SimBinConfig::default() }).expect("bin");
+            fresh.grasp([x as f32, y as f32, z]);
+            assert!(!fresh.take_outcome().expect("an outcome").success);
+        }
+        assert!(SimBin::new(SimBinConfig { style: "photoreal".into(), ..SimBinConfig::default() }).is_err());
     }
 }

@@ -74,8 +74,19 @@ fn cem_params(
     Ok(CemParams { samples, det_ratio, max_iterations, ..CemParams::default() })
 }
 
-/// `/v1/refine` parameters for the engine.
-pub fn refine_params(p: &api::RefineParams) -> Result<RefineParams, ApiError> {
+/// The scale a request asks for: `scale`, else its `pixels_per_mm` over
+/// the templates' (`template_pixels_per_mm`), else 1.
+pub fn frame_scale(p: &api::FrameParams, template_pixels_per_mm: f64) -> Result<f32, ApiError> {
+    match (p.scale, p.pixels_per_mm) {
+        (Some(scale), _) => Ok(scale),
+        (None, Some(ppm)) if ppm.is_finite() && ppm > 0.0 => Ok((f64::from(ppm) / template_pixels_per_mm) as f32),
+        (None, Some(ppm)) => Err(ApiError::invalid_params(format!("pixels_per_mm {ppm} must be positive"))),
+        (None, None) => Ok(1.0),
+    }
+}
+
+/// `/v1/refine` parameters for the engine; `template_pixels_per_mm` is the models'.
+pub fn refine_params(p: &api::RefineParams, template_pixels_per_mm: f64) -> Result<RefineParams, ApiError> {
     let strategy =
         match p.strategy.as_deref().unwrap_or("cem_warm").parse().map_err(ApiError::invalid_params)? {
             api::RefineStrategyName::Cem => RefineStrategy::Cem,
@@ -101,7 +112,7 @@ pub fn refine_params(p: &api::RefineParams) -> Result<RefineParams, ApiError> {
         nms_iou: unit("nms_iou", p.nms_iou, defaults.nms_iou)?,
         accept_threshold: accept,
         margin: p.margin.map_or(0, |m| m as usize),
-        scale: p.frame.scale.unwrap_or(1.0),
+        scale: frame_scale(&p.frame, template_pixels_per_mm)?,
         crop,
         cem,
         warm: engine::WarmStart { samples: warm_samples, ..defaults.warm },
@@ -110,8 +121,11 @@ pub fn refine_params(p: &api::RefineParams) -> Result<RefineParams, ApiError> {
     })
 }
 
-/// `/v1/template` parameters for the engine.
-pub fn update_params(p: &api::TemplateParams) -> Result<(UpdateStrategy, UpdateParams, String), ApiError> {
+/// `/v1/template` parameters for the engine; `template_pixels_per_mm` is the models'.
+pub fn update_params(
+    p: &api::TemplateParams,
+    template_pixels_per_mm: f64,
+) -> Result<(UpdateStrategy, UpdateParams, String), ApiError> {
     let name = p.strategy.clone().unwrap_or_else(|| "cem".to_string());
     let strategy = match name.parse::<api::UpdateStrategyName>().map_err(ApiError::invalid_params)? {
         api::UpdateStrategyName::Cem => UpdateStrategy::Cem,
@@ -133,21 +147,24 @@ pub fn update_params(p: &api::TemplateParams) -> Result<(UpdateStrategy, UpdateP
         cem: cem_params(p.samples, p.det_ratio, p.max_iterations, 150)?,
         warm: engine::WarmStart { samples: warm_samples, ..defaults.warm },
         threshold,
-        scale: p.frame.scale.unwrap_or(1.0),
+        scale: frame_scale(&p.frame, template_pixels_per_mm)?,
         seed: p.frame.seed.unwrap_or(0),
         deadline: None,
     };
     Ok((strategy, params, name))
 }
 
-/// `/v1/match` parameters for the engine.
-pub fn match_params(p: &api::MatchParams) -> Result<(engine::Latent, MatchParams), ApiError> {
+/// `/v1/match` parameters for the engine; `template_pixels_per_mm` is the models'.
+pub fn match_params(
+    p: &api::MatchParams,
+    template_pixels_per_mm: f64,
+) -> Result<(engine::Latent, MatchParams), ApiError> {
     let latent = p.latent.ok_or_else(|| ApiError::invalid_params("give latent: the template to match"))?;
     let defaults = MatchParams::default();
     let params = MatchParams {
         threshold: p.threshold.unwrap_or(defaults.threshold),
         max_detections: p.max_detections.map_or(defaults.max_detections, |m| m as usize),
-        scale: p.frame.scale.unwrap_or(1.0),
+        scale: frame_scale(&p.frame, template_pixels_per_mm)?,
     };
     Ok((latent, params))
 }

@@ -225,7 +225,7 @@ pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<Ref
     let started = Instant::now();
     let (engine, models) = engine_of(state)?;
     let d = decode::<api::RefineParams>(state, input, |p| p.frame.roi).await?;
-    let mut params = convert::refine_params(&d.params)?;
+    let mut params = convert::refine_params(&d.params, engine.models().template_pixels_per_mm)?;
     params.deadline = best_so_far_deadline(&d.params.frame, started);
     let with_templates = d.params.return_templates.unwrap_or(false);
     let (frame, offset) = (d.frame, d.offset);
@@ -281,7 +281,7 @@ pub async fn template_core(state: &Arc<AppState>, input: FrameInput) -> Result<T
     let started = Instant::now();
     let (engine, models) = engine_of(state)?;
     let d = decode::<api::TemplateParams>(state, input, |p| p.frame.roi).await?;
-    let (strategy, mut params, name) = convert::update_params(&d.params)?;
+    let (strategy, mut params, name) = convert::update_params(&d.params, engine.models().template_pixels_per_mm)?;
     params.deadline = best_so_far_deadline(&d.params.frame, started);
     let with_png = d.params.return_template.unwrap_or(false);
     let (frame, offset) = (d.frame, d.offset);
@@ -334,7 +334,7 @@ pub async fn match_core(state: &Arc<AppState>, input: FrameInput) -> Result<Matc
     let started = Instant::now();
     let (engine, models) = engine_of(state)?;
     let d = decode::<api::MatchParams>(state, input, |p| p.frame.roi).await?;
-    let (latent, params) = convert::match_params(&d.params)?;
+    let (latent, params) = convert::match_params(&d.params, engine.models().template_pixels_per_mm)?;
     let (frame, offset) = (d.frame, d.offset);
     let image = size(&frame);
     let (outcome, queued) = on_worker(state, "/v1/match", d.params.frame.deadline_ms, move || {

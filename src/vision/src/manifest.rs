@@ -45,12 +45,21 @@ pub struct Entry {
     pub input_shape: Vec<Option<usize>>,
 }
 
+/// The templates' pixels per millimetre when the manifest does not say:
+/// the scale of the paper style's 640×480 frames, where the first VAE's
+/// crops were cut.
+pub const DEFAULT_TEMPLATE_PIXELS_PER_MM: f64 = 3.4;
+
 /// The parsed manifest of a models folder.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Manifest {
     /// The folder holding the manifest and the files.
     pub dir: PathBuf,
     entries: Vec<Entry>,
+    /// Pixels per millimetre of the VAE's templates (the decoder entry's
+    /// `template_pixels_per_mm`): a frame of `p` pixels per millimetre is
+    /// matched at scale `p / template_pixels_per_mm`.
+    pub template_pixels_per_mm: f64,
 }
 
 impl Manifest {
@@ -62,7 +71,14 @@ impl Manifest {
         let json: Value = serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
         let models = json["models"].as_array().ok_or_else(|| bad("no \"models\" list".into()))?;
         let mut entries = Vec::new();
+        let mut template_pixels_per_mm = DEFAULT_TEMPLATE_PIXELS_PER_MM;
         for (i, m) in models.iter().enumerate() {
+            if let Some(ppm) = m["template_pixels_per_mm"].as_f64() {
+                if !(ppm.is_finite() && ppm > 0.0) {
+                    return Err(bad(format!("model {i}: template_pixels_per_mm {ppm} is not positive")));
+                }
+                template_pixels_per_mm = ppm;
+            }
             let text_field = |key: &str| {
                 m[key].as_str().ok_or_else(|| bad(format!("model {i} has no string field \"{key}\"")))
             };
@@ -84,7 +100,7 @@ impl Manifest {
                 input_shape,
             });
         }
-        Ok(Self { dir: dir.to_path_buf(), entries })
+        Ok(Self { dir: dir.to_path_buf(), entries, template_pixels_per_mm })
     }
 
     /// The entry for `role`, or an error naming the manifest.

@@ -144,6 +144,8 @@ pub struct Models {
     pub encoder: Encoder,
     /// Crops of the linear-search baseline.
     pub library: TemplateLibrary,
+    /// Pixels per millimetre of the templates ([`Manifest::template_pixels_per_mm`]).
+    pub template_pixels_per_mm: f64,
 }
 
 impl Models {
@@ -155,6 +157,7 @@ impl Models {
             decoder: Decoder::from_manifest(&manifest, options)?,
             encoder: Encoder::from_manifest(&manifest, options)?,
             library: TemplateLibrary::from_manifest(&manifest)?,
+            template_pixels_per_mm: manifest.template_pixels_per_mm,
         })
     }
 }

@@ -137,14 +137,22 @@ fn peak_proposals(
         .collect())
 }
 
-/// Runs `method` on one scene: its accepted boxes with their scores.
+/// One accepted box.
+struct Accepted {
+    bbox: BBox,
+    score: f32,
+    /// The seal-disk ZNCC at its grasp point (re-scoring methods).
+    seal: Option<f32>,
+}
+
+/// Runs `method` on one scene: its accepted boxes.
 fn detect(
     engine: &engine::Engine,
     scene: &EvalScene,
     method: Method,
     seed: u64,
     peak_seal: f32,
-) -> anyhow::Result<Vec<(BBox, f32)>> {
+) -> anyhow::Result<Vec<Accepted>> {
     let frame = FrameView::rgb(scene.width, scene.height, &scene.rgb)?;
     let strategy = match method {
         Method::Yolo => RefineStrategy::None,
@@ -154,7 +162,7 @@ fn detect(
     let params = RefineParams { strategy, seed, scale: scene.scale, ..RefineParams::default() };
     if method != Method::HybridWithPeaks {
         let outcome = engine.refine(&frame, &params)?;
-        return Ok(outcome.accepted().iter().map(|d| (d.bbox, d.score)).collect());
+        return Ok(outcome.accepted().iter().map(|d| Accepted { bbox: d.bbox, score: d.score, seal: d.seal_score }).collect());
     }
     let decode = vision::DecodeParams {
         confidence: params.proposal_threshold,
@@ -171,7 +179,7 @@ fn detect(
         .iter()
         .enumerate()
         .filter(|(i, d)| d.accepted && (!from_peak(*i) || d.seal_score.is_some_and(|s| s >= peak_seal)))
-        .map(|(_, d)| (d.bbox, d.score))
+        .map(|(_, d)| Accepted { bbox: d.bbox, score: d.score, seal: d.seal_score })
         .collect())
 }
 
@@ -183,19 +191,27 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
         "| condition | style | in style? | scenes | graspable nuts | YOLO alone | reconstruction | hybrid (warm) | hybrid + peaks | proposal ceiling | hybrid − YOLO | accepted on distractors (YOLO / hybrid) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut json_rows = Vec::new();
+    let mut seal_table = String::from(
+        "| condition | style | accepted graspable nuts | their seal score p10 / p50 | accepted covered or tilted nuts | their seal score p50 / p90 | score − seal, graspable p90 | score − seal, covered or tilted p50 |\n|---|---|---|---|---|---|---|---|\n",
+    );
     for style in &args.styles {
         for preset in [Preset::Coins, Preset::Washers] {
             let scenes = scenes(args, style, preset, trials)?;
             let mut figures: Vec<Figures> = METHODS.iter().map(|_| Figures::default()).collect();
             let mut ceilings = Vec::new();
             let mut graspable = 0;
+            let mut seals = SealStats::default();
             for (k, scene) in scenes.iter().enumerate() {
                 let seed = args.common.seed + k as u64;
                 graspable += scene.truth.len();
                 for (m, (method, _)) in METHODS.iter().enumerate() {
                     let started = Instant::now();
-                    let detections = detect(&engine, scene, *method, seed, args.peak_seal)?;
+                    let accepted = detect(&engine, scene, *method, seed, args.peak_seal)?;
                     let ms = started.elapsed().as_secs_f64() * 1e3;
+                    if *method == Method::Hybrid {
+                        seals.note(scene, &accepted);
+                    }
+                    let detections = accepted.iter().map(|a| (a.bbox, a.score)).collect();
                     let result = ImageResult { detections, ground_truth: scene.truth.clone() };
                     let f = &mut figures[m];
                     f.on_distractors += result
@@ -235,7 +251,10 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
                 figures[0].on_distractors,
                 figures[2].on_distractors,
             ));
+            seal_table.push_str(&seals.row(preset.name(), style));
             json_rows.push(json!({
+                "seal_scores_graspable": seals.graspable, "seal_scores_covered_or_tilted": seals.covered,
+                "score_minus_seal_graspable": seals.graspable_gap, "score_minus_seal_covered_or_tilted": seals.covered_gap,
                 "condition": preset.name(), "style": style, "in_style": in_style(style),
                 "scenes": scenes.len(), "graspable_nuts": graspable,
                 "proposal_ceiling": ceilings,
@@ -249,7 +268,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     }
     let command = command_line();
     let md = format!(
-        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained or tuned on: our held-out family and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}"
+        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained or tuned on: our held-out family and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}\n## Seal scores of the hybrid's accepted boxes\n\nThe seal score (the template's ZNCC over the suction cup's disk at the grasp point) by what the box lies on: the cell's seal check must keep the first and pass over the second, in every style.\n\n{seal_table}"
     );
     print!("{md}");
     write(&args.common.out, "generalization.md", &md)?;
@@ -257,6 +276,57 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     write(&args.common.out, "generalization.json", &serde_json::to_string_pretty(&doc)?)?;
     eprintln!("wrote generalization.md and generalization.json to {}", args.common.out.display());
     Ok(())
+}
+
+/// The seal scores of the hybrid's accepted boxes, by what they lie on.
+#[derive(Default)]
+struct SealStats {
+    graspable: Vec<f32>,
+    covered: Vec<f32>,
+    graspable_gap: Vec<f32>,
+    covered_gap: Vec<f32>,
+}
+
+impl SealStats {
+    fn note(&mut self, scene: &EvalScene, accepted: &[Accepted]) {
+        for a in accepted {
+            let Some(seal) = a.seal else { continue };
+            if scene.truth.iter().any(|t| a.bbox.iou(t) > 0.5) {
+                self.graspable.push(seal);
+                self.graspable_gap.push(a.score - seal);
+            } else if scene.others.iter().any(|(o, why)| {
+                matches!(why, NotGraspable::Covered | NotGraspable::Tilted) && a.bbox.iou(o) > 0.5
+            }) {
+                self.covered.push(seal);
+                self.covered_gap.push(a.score - seal);
+            }
+        }
+    }
+
+    fn row(&self, condition: &str, style: &str) -> String {
+        let q = |v: &[f32], p: f64| quantile(v, p).map_or("–".to_string(), |x| format!("{x:.3}"));
+        format!(
+            "| {condition} | {style} | {} | {} / {} | {} | {} / {} | {} | {} |\n",
+            self.graspable.len(),
+            q(&self.graspable, 0.1),
+            q(&self.graspable, 0.5),
+            self.covered.len(),
+            q(&self.covered, 0.5),
+            q(&self.covered, 0.9),
+            q(&self.graspable_gap, 0.9),
+            q(&self.covered_gap, 0.5),
+        )
+    }
+}
+
+/// The `p` quantile of `values` (nearest rank), `None` when empty.
+fn quantile(values: &[f32], p: f64) -> Option<f32> {
+    let mut v: Vec<f32> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f32::total_cmp);
+    Some(v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)])
 }
 
 /// The proposal ceiling of one scene: the AP of a perfect re-scoring of YOLO's proposals.

@@ -17,6 +17,11 @@ pub struct PickingArgs {
     /// Conditions (bin presets).
     #[arg(long, value_delimiter = ',', default_value = "poses,overlap,lighting")]
     pub conditions: Vec<String>,
+    /// How the bin is seen: paper (the presets' overhead camera),
+    /// randomized or held_out (a pinhole camera and a look drawn per trial;
+    /// held_out is the style no model was trained or tuned on).
+    #[arg(long, default_value = "paper", value_parser = crate::simulate::parse_style)]
+    pub style: sim::look::Style,
     /// Update strategies: cem, cem_warm, linear:N. In hybrid mode they
     /// make the full-frame template search the cell falls back on.
     #[arg(long, value_delimiter = ',', default_value = "cem,linear:150,linear:300,linear:600,linear:1500")]
@@ -96,6 +101,8 @@ struct PickTrial {
     picks_per_hour: Option<f64>,
     attempts: u64,
     updates: u64,
+    /// The frame the first attempt acted on.
+    first_attempt_frame: Option<u64>,
     /// (score of the chosen candidate, whether that frame was updated) per attempt.
     cycles: Vec<(f64, bool)>,
 }
@@ -125,6 +132,7 @@ fn trial_config(
     }
     config.sim.speedup = args.speedup;
     config.sim.bin.preset = condition.to_string();
+    config.sim.bin.style = args.style.name().to_string();
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
     config.record.dir = Some(records.join(condition).join(strategy.replace(':', "-")));
@@ -162,7 +170,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     let addr = crate::demo::start_server(args.common.models.clone()).await?;
     let url = format!("http://{addr}");
     let mut table = format!(
-        "| condition | strategy | success rate | percent cleared | picks per hour | attempts | {searches} |\n|---|---|---|---|---|---|---|\n",
+        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     let mut plotted = Vec::new();
@@ -201,6 +209,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                     picks_per_hour: r.picks_per_hour,
                     attempts: r.attempts,
                     updates: r.template_updates,
+                    first_attempt_frame: r.first_attempt_frame,
                     cycles,
                 });
             }
@@ -213,8 +222,12 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
             let (pph, pph_sd) = stat(&|t| t.picks_per_hour);
             let (att, _) = stat(&|t| Some(t.attempts as f64));
             let (upd, _) = stat(&|t| Some(t.updates as f64));
+            // A trial that never attempted a pick is the worst.
+            let first: Option<Vec<u64>> = results.iter().map(|t| t.first_attempt_frame).collect();
+            let first = first.and_then(|f| f.into_iter().max()).map_or("none".to_string(), |f| f.to_string());
+            let style = args.style.name();
             table.push_str(&format!(
-                "| {condition} | {strategy} | {sr:.1} ± {sr_sd:.1} % | {cl:.1} ± {cl_sd:.1} % | {pph:.0} ± {pph_sd:.0} | {att:.1} | {upd:.1} |\n"
+                "| {condition} | {style} | {strategy} | {sr:.1} ± {sr_sd:.1} % | {cl:.1} ± {cl_sd:.1} % | {pph:.0} ± {pph_sd:.0} | {att:.1} | {upd:.1} | {first} |\n"
             ));
             rows.push(json!({
                 "condition": condition, "strategy": strategy,
@@ -223,6 +236,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 "picks_per_hour": results.iter().map(|t| t.picks_per_hour).collect::<Vec<_>>(),
                 "attempts": results.iter().map(|t| t.attempts).collect::<Vec<_>>(),
                 "template_updates": results.iter().map(|t| t.updates).collect::<Vec<_>>(),
+                "first_attempt_frame": results.iter().map(|t| t.first_attempt_frame).collect::<Vec<_>>(),
                 "score_per_cycle_first_trial": results.first().map(|t| t.cycles.clone()),
             }));
             if let Some(first) = results.first() {
@@ -247,6 +261,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     write(&args.common.out, "picking.md", &md)?;
     let doc = json!({
         "command": command, "trials": trials, "nuts": nuts, "mode": args.mode, "refine_strategy": args.refine_strategy,
+        "style": args.style.name(),
         "paper_loop": args.paper_loop, "rows": rows, "plot": plot,
     });
     write(&args.common.out, "picking.json", &serde_json::to_string_pretty(&doc)?)?;
