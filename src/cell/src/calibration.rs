@@ -478,7 +478,8 @@ mod tests {
             .iter()
             .map(|&[u, v]| PointPair { pixel: [u, v], robot_mm: [200.0 + v / 3.4, -u / 3.4] })
             .collect();
-        let c = super::Calibration::fit(MapKind::Affine, &pairs, [640, 480], None, None, [-60.0, 60.0]).expect("fits");
+        let c = super::Calibration::fit(MapKind::Affine, &pairs, [640, 480], None, None, [-60.0, 60.0])
+            .expect("fits");
         assert!((c.pixels_per_mm() - 3.4).abs() < 1e-6, "{}", c.pixels_per_mm());
     }
 

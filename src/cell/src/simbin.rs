@@ -70,7 +70,8 @@ impl SimBinConfig {
     /// The style, `paper` when unset.
     pub fn style(&self) -> Result<Style, String> {
         let name = if self.style.is_empty() { "paper" } else { self.style.as_str() };
-        Style::from_name(name).ok_or_else(|| format!("unknown style {name:?}: use paper, randomized or held_out"))
+        Style::from_name(name)
+            .ok_or_else(|| format!("unknown style {name:?}: use paper, randomized or held_out"))
     }
 }
 
@@ -311,7 +312,10 @@ impl SimBin {
             // The paper style's bin is its frame (as it always was, in pixels).
             sim::camera::Camera::Overhead { ppm } => {
                 let (px, py) = ((x * ppm).floor(), (y * ppm).floor());
-                px >= 0.0 && py >= 0.0 && px < self.scene.config.width as f64 && py < self.scene.config.height as f64
+                px >= 0.0
+                    && py >= 0.0
+                    && px < self.scene.config.width as f64
+                    && py < self.scene.config.height as f64
             }
             sim::camera::Camera::Pinhole(_) => {
                 let (w, h) = self.scene.bin_mm;
@@ -341,7 +345,13 @@ impl SimBin {
     /// `index`'s face within the cup's seal radius of `centre_mm` (the
     /// disk, or with `square` the square around it): the overhead frame's
     /// pixel centres, or a 0.3 mm grid on a styled bin.
-    fn seal_samples(&self, rendered: &Rendered, index: usize, centre_mm: [f64; 2], square: bool) -> Vec<Option<usize>> {
+    fn seal_samples(
+        &self,
+        rendered: &Rendered,
+        index: usize,
+        centre_mm: [f64; 2],
+        square: bool,
+    ) -> Vec<Option<usize>> {
         let Some(part) = self.scene.parts.get(index) else { return Vec::new() };
         let overhead = match self.scene.camera() {
             sim::camera::Camera::Overhead { ppm } => Some(ppm),
@@ -350,7 +360,8 @@ impl SimBin {
         let step = overhead.map_or(0.3, |ppm| 1.0 / ppm);
         let occluders = Occluders::new(&self.scene.parts);
         let r = CUP_SEAL_RADIUS_MM;
-        let cells = |c: f64| ((c - r) / step).floor().max(0.0) as usize..((c + r) / step).ceil().max(0.0) as usize;
+        let cells =
+            |c: f64| ((c - r) / step).floor().max(0.0) as usize..((c + r) / step).ceil().max(0.0) as usize;
         let mut out = Vec::new();
         for py in cells(centre_mm[1]) {
             for px in cells(centre_mm[0]) {
@@ -363,7 +374,9 @@ impl SimBin {
                     continue;
                 }
                 out.push(match overhead {
-                    Some(_) => Some(rendered.part_ids[py * rendered.width + px]).filter(|id| *id != NO_PART).map(|id| id as usize),
+                    Some(_) => Some(rendered.part_ids[py * rendered.width + px])
+                        .filter(|id| *id != NO_PART)
+                        .map(|id| id as usize),
                     None => occluders.top_at(x, y).map(|(i, _)| i),
                 });
             }
@@ -491,7 +504,8 @@ mod tests {
 
     #[test]
     fn a_styled_bin_is_calibrated_through_its_camera_and_picked_by_the_pile() {
-        let config = SimBinConfig { style: "held_out".into(), slip_probability: 0.0, ..SimBinConfig::default() };
+        let config =
+            SimBinConfig { style: "held_out".into(), slip_probability: 0.0, ..SimBinConfig::default() };
         let mut bin = SimBin::new(config).expect("bin");
         assert!(bin.scene.look.is_some());
         let pairs = bin.marker_pairs(4, 24.0, 0.0, 1);
@@ -508,22 +522,40 @@ mod tests {
         assert!(calibration.residuals.max_mm < 3.0, "{:?}", calibration.residuals);
         let camera = bin.scene.camera();
         let ppm = camera.pixels_per_mm_at(320.0, 240.0, MARKER_HEIGHT_MM);
-        assert!((calibration.pixels_per_mm() / ppm - 1.0).abs() < 0.03, "{} vs {ppm}", calibration.pixels_per_mm());
+        assert!(
+            (calibration.pixels_per_mm() / ppm - 1.0).abs() < 0.03,
+            "{} vs {ppm}",
+            calibration.pixels_per_mm()
+        );
         let scene = bin.scene.clone();
         let rendered = bin.rendered().clone();
         let truth = ground_truth(&scene, &rendered);
-        let t = truth.iter().find(|t| t.graspable && t.grasp_mm[2] < 9.0).expect("a graspable nut on the table");
+        let t =
+            truth.iter().find(|t| t.graspable && t.grasp_mm[2] < 9.0).expect("a graspable nut on the table");
         let [x, y] = workspace_to_robot(scene.bin_mm, [t.grasp_mm[0], t.grasp_mm[1]]);
         bin.grasp([x as f32, y as f32, (TABLE_Z_MM + t.grasp_mm[2] - 3.0) as f32]);
         assert!(bin.take_outcome().expect("an outcome").success);
-        // A nut another part lies on is refused by the pile, not the view.
-        if let Some(c) = truth.iter().find(|c| c.class == sim::parts::PartClass::Nut && !c.top_most && c.visible_pixels > 0) {
-            let [x, y] = workspace_to_robot(scene.bin_mm, [c.grasp_mm[0], c.grasp_mm[1]]);
-            let z = (TABLE_Z_MM + c.grasp_mm[2] - 3.0) as f32;
-            let mut fresh = SimBin::new(SimBinConfig { style: "held_out".into(), slip_probability: 0.0, ..SimBinConfig::default() }).expect("bin");
-            fresh.grasp([x as f32, y as f32, z]);
-            assert!(!fresh.take_outcome().expect("an outcome").success);
-        }
+        // A nut another part lies on (over a fifth of the cup's seal, by
+        // the pile, not by the view) is not taken.
+        let overlap = SimBinConfig {
+            style: "held_out".into(),
+            preset: "overlap".into(),
+            slip_probability: 0.0,
+            ..SimBinConfig::default()
+        };
+        let mut fresh = SimBin::new(overlap).expect("bin");
+        let (scene, rendered) = (fresh.scene.clone(), fresh.rendered().clone());
+        let truth = ground_truth(&scene, &rendered);
+        let covered = truth.iter().find(|c| {
+            c.class == sim::parts::PartClass::Nut
+                && fresh.covered_fraction(&rendered, c.index, [c.grasp_mm[0], c.grasp_mm[1]])
+                    > 2.0 * MAX_COVERED_SEAL
+        });
+        let c = covered.expect("a covered nut in the held-out overlap bin of seed 1");
+        let [x, y] = workspace_to_robot(scene.bin_mm, [c.grasp_mm[0], c.grasp_mm[1]]);
+        fresh.grasp([x as f32, y as f32, (TABLE_Z_MM + c.grasp_mm[2] - 3.0) as f32]);
+        let outcome = fresh.take_outcome().expect("an outcome");
+        assert!(!outcome.success, "{outcome:?}");
         assert!(SimBin::new(SimBinConfig { style: "photoreal".into(), ..SimBinConfig::default() }).is_err());
     }
 }

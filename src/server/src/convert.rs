@@ -79,7 +79,9 @@ fn cem_params(
 pub fn frame_scale(p: &api::FrameParams, template_pixels_per_mm: f64) -> Result<f32, ApiError> {
     match (p.scale, p.pixels_per_mm) {
         (Some(scale), _) => Ok(scale),
-        (None, Some(ppm)) if ppm.is_finite() && ppm > 0.0 => Ok((f64::from(ppm) / template_pixels_per_mm) as f32),
+        (None, Some(ppm)) if ppm.is_finite() && ppm > 0.0 => {
+            Ok((f64::from(ppm) / template_pixels_per_mm) as f32)
+        }
         (None, Some(ppm)) => Err(ApiError::invalid_params(format!("pixels_per_mm {ppm} must be positive"))),
         (None, None) => Ok(1.0),
     }

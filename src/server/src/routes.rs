@@ -281,7 +281,8 @@ pub async fn template_core(state: &Arc<AppState>, input: FrameInput) -> Result<T
     let started = Instant::now();
     let (engine, models) = engine_of(state)?;
     let d = decode::<api::TemplateParams>(state, input, |p| p.frame.roi).await?;
-    let (strategy, mut params, name) = convert::update_params(&d.params, engine.models().template_pixels_per_mm)?;
+    let (strategy, mut params, name) =
+        convert::update_params(&d.params, engine.models().template_pixels_per_mm)?;
     params.deadline = best_so_far_deadline(&d.params.frame, started);
     let with_png = d.params.return_template.unwrap_or(false);
     let (frame, offset) = (d.frame, d.offset);

@@ -162,7 +162,11 @@ fn detect(
     let params = RefineParams { strategy, seed, scale: scene.scale, ..RefineParams::default() };
     if method != Method::HybridWithPeaks {
         let outcome = engine.refine(&frame, &params)?;
-        return Ok(outcome.accepted().iter().map(|d| Accepted { bbox: d.bbox, score: d.score, seal: d.seal_score }).collect());
+        return Ok(outcome
+            .accepted()
+            .iter()
+            .map(|d| Accepted { bbox: d.bbox, score: d.score, seal: d.seal_score })
+            .collect());
     }
     let decode = vision::DecodeParams {
         confidence: params.proposal_threshold,
