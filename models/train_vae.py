@@ -142,12 +142,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="first scene seed and the training seed")
     parser.add_argument("--scenes", type=int, default=70, help="paper-style training scenes per preset")
-    parser.add_argument("--randomized-scenes", type=int, default=0,
+    parser.add_argument("--randomized-scenes", type=int, default=500,
                         help="randomized-style training scenes per preset")
     parser.add_argument("--max-randomized-crops", type=int, default=4000,
                         help="at most this many randomized-style crops (a seeded draw)")
     parser.add_argument("--held-out", type=int, default=20, help="held-out scenes per preset and style")
-    parser.add_argument("--epochs", type=int, default=150)
+    parser.add_argument("--epochs", type=int, default=40)
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--smoke", action="store_true", help="tiny data and a few steps; writes under models/build/smoke")

@@ -66,10 +66,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="first scene seed and the training seed")
     parser.add_argument("--scenes", type=int, default=70, help="paper-style training scenes per preset")
-    parser.add_argument("--randomized-scenes", type=int, default=0,
+    parser.add_argument("--randomized-scenes", type=int, default=500,
                         help="randomized-style training scenes per preset")
     parser.add_argument("--held-out", type=int, default=20, help="validation scenes per preset and style")
-    parser.add_argument("--epochs", type=int, default=120)
+    parser.add_argument("--epochs", type=int, default=25)
     parser.add_argument("--degrees", type=float, default=0.0, help="ultralytics' random rotation, degrees")
     parser.add_argument("--scale", type=float, default=0.5, help="ultralytics' random scale gain")
     parser.add_argument("--imgsz", type=int, default=320, help="network input side (multiple of 32)")
@@ -126,7 +126,8 @@ def main() -> None:
         one = work / f"val_{d.name}.yaml"
         one.write_text(f"path: {work}\ntrain: {train_dir / 'images'}\nval: {d / 'images'}\nnames:\n  0: nut\n")
         metrics = model.val(data=str(one), imgsz=args.imgsz, batch=args.batch, device="cpu",
-                            plots=False, workers=0, split="val", verbose=False)
+                            plots=False, workers=0, split="val", verbose=False,
+                            project=str(work), name=f"val_{d.name}", exist_ok=True)
         map50, map50_95 = float(metrics.box.map50), float(metrics.box.map)
         held_out[d.name] = {"map50": round(map50, 4), "map50_95": round(map50_95, 4)}
         print(f"{d.name}: mAP50 {map50:.3f}, mAP50-95 {map50_95:.3f}", file=sys.stderr)

@@ -202,6 +202,11 @@ pub struct RefineParams {
     pub margin: Option<u32>,
     /// `template_scale` (default) or `box` (the paper's resized box).
     pub crop: Option<String>,
+    /// Also propose where the template of the best accepted box (or a
+    /// full-frame CEM search's) peaks and YOLO proposed nothing (false).
+    pub peaks: Option<bool>,
+    /// With `peaks`: the seal score a peak's box needs to be accepted (0.8).
+    pub peak_seal: Option<f32>,
     /// CEM samples per step (150 cold, 45 warm).
     pub samples: Option<u32>,
     /// CEM stop ratio det Σ / det Σ₀ (0.2).
@@ -245,6 +250,11 @@ pub struct RefinedDetection {
     pub latent: Option<Latent>,
     /// CEM steps taken.
     pub iterations: u32,
+    /// `yolo` for a detector box, `template_peak` for a box the full-frame
+    /// template search added (`peaks=true`). Absent from servers before it
+    /// was added.
+    #[serde(default)]
+    pub source: Option<String>,
     /// The template, PNG, base64 (when asked for).
     pub template_png: Option<String>,
 }

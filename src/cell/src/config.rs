@@ -210,7 +210,16 @@ pub struct PickSection {
     /// point, and the frame counts as below threshold, so the pile gets
     /// swept (0: off, the paper's loop). In hybrid mode it applies to the
     /// seal score the server reports at each refined box's grasp point.
+    /// With `calibrate_seal` (the default) a positive value only turns the
+    /// check on and the floor is measured on the cell.
     pub min_seal_score: f32,
+    /// Measure the seal floor from each trial's first frames: what free
+    /// nuts seal at on this camera ([`crate::seal`]); false: use
+    /// `min_seal_score` as it is.
+    pub calibrate_seal: bool,
+    /// The calibrated floor's margin: how many times more dissimilar than
+    /// a free nut a candidate may seal.
+    pub seal_margin: f32,
     /// The workspace image's pixels per millimetre, sent with each request
     /// so the server matches its templates at this camera's scale; unset:
     /// measured from the calibration (the usual case).
@@ -226,6 +235,7 @@ impl PickSection {
         self.stuck_after = 0;
         self.max_sweeps = 0;
         self.min_seal_score = 0.0;
+        self.calibrate_seal = false;
     }
 }
 
@@ -247,6 +257,8 @@ impl Default for PickSection {
             sweep_length_mm: 40.0,
             stuck_after: 3,
             min_seal_score: crate::pick::MIN_SEAL_SCORE,
+            calibrate_seal: true,
+            seal_margin: crate::seal::DEFAULT_MARGIN,
             pixels_per_mm: None,
         }
     }
@@ -359,6 +371,8 @@ impl CellConfig {
             sweep_length_mm: self.pick.sweep_length_mm,
             stuck_after: self.pick.stuck_after,
             min_seal_score: self.pick.min_seal_score,
+            calibrate_seal: self.pick.calibrate_seal,
+            seal_margin: self.pick.seal_margin,
             pixels_per_mm: self.pick.pixels_per_mm,
         }
     }
@@ -406,6 +420,9 @@ impl CellConfig {
         if self.simulated() {
             self.sim.bin.preset().map_err(|e| anyhow::anyhow!("sim.bin.preset: {e}"))?;
             self.sim.bin.style().map_err(|e| anyhow::anyhow!("sim.bin.style: {e}"))?;
+        }
+        if !(self.pick.seal_margin.is_finite() && self.pick.seal_margin >= 0.0) {
+            return bad(format!("pick.seal_margin {} must be 0 or more", self.pick.seal_margin));
         }
         if let Some(ppm) = self.pick.pixels_per_mm {
             if !(ppm.is_finite() && ppm > 0.0) {
@@ -455,12 +472,15 @@ mod tests {
             let paper = ours.clone().paper_loop();
             assert_eq!((paper.avoid_repeat_frames, paper.stuck_after, paper.max_sweeps), (0, 0, 0));
             assert_eq!(paper.min_seal_score, 0.0);
+            assert_eq!(paper.seal_mode(), crate::seal::SealFloor::Off);
+            assert!(matches!(ours.seal_mode(), crate::seal::SealFloor::Calibrated { .. }));
             // Nothing else changes.
             let restored = LoopConfig {
                 avoid_repeat_frames: ours.avoid_repeat_frames,
                 stuck_after: ours.stuck_after,
                 max_sweeps: ours.max_sweeps,
                 min_seal_score: ours.min_seal_score,
+                calibrate_seal: ours.calibrate_seal,
                 ..paper.clone()
             };
             assert_eq!(restored, ours);

@@ -24,6 +24,7 @@ pub mod dobot;
 pub mod pick;
 pub mod record;
 pub mod robot;
+pub mod seal;
 pub mod simbin;
 pub mod simcell;
 pub mod status;

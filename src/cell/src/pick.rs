@@ -32,6 +32,7 @@ use crate::client::{latent_query, Backoff, ClientError, ServerClient};
 use crate::dobot::RobotError;
 use crate::record::{LabelBox, Recorder};
 use crate::robot::Robot;
+use crate::seal::{SealCalibration, SealFloor};
 use crate::status::{CellState, StatusBoard};
 
 /// Which of the paper's loops to run.
@@ -138,8 +139,14 @@ pub struct LoopConfig {
     /// otherwise take every attempt left (0: never, the paper's loop).
     pub stuck_after: u32,
     /// Seal score a candidate needs to be picked, in either mode (0: off,
-    /// the paper's loop); see [`MIN_SEAL_SCORE`].
+    /// the paper's loop); see [`MIN_SEAL_SCORE`]. With `calibrate_seal`
+    /// it only turns the check on, and the floor is measured instead.
     pub min_seal_score: f32,
+    /// Set the seal floor from this trial's first frames
+    /// ([`crate::seal`]) rather than to `min_seal_score`.
+    pub calibrate_seal: bool,
+    /// The calibrated floor's margin ([`crate::seal::DEFAULT_MARGIN`]).
+    pub seal_margin: f32,
     /// The frame's pixels per millimetre, sent so the server matches at the
     /// right scale; `None`: measured from the calibration.
     pub pixels_per_mm: Option<f64>,
@@ -264,7 +271,23 @@ impl LoopConfig {
     /// The paper's loop as written: no retry memory, no stuck spots, no
     /// sweeps and no seal check.
     pub fn paper_loop(self) -> Self {
-        Self { avoid_repeat_frames: 0, stuck_after: 0, max_sweeps: 0, min_seal_score: 0.0, ..self }
+        Self {
+            avoid_repeat_frames: 0,
+            stuck_after: 0,
+            max_sweeps: 0,
+            min_seal_score: 0.0,
+            calibrate_seal: false,
+            ..self
+        }
+    }
+
+    /// How the seal floor is set.
+    pub fn seal_mode(&self) -> SealFloor {
+        match (self.min_seal_score > 0.0, self.calibrate_seal) {
+            (false, _) => SealFloor::Off,
+            (true, false) => SealFloor::Fixed(self.min_seal_score),
+            (true, true) => SealFloor::Calibrated { margin: self.seal_margin },
+        }
     }
 }
 
@@ -446,6 +469,8 @@ pub struct PickLoop<C, R> {
     motion_epoch: u64,
     seq: u64,
     spots: SpotMemory,
+    /// What free nuts seal at on this cell, from the trial's first frames.
+    seal_calibration: SealCalibration,
     /// Sweeps made this trial (the report's count, kept here because the
     /// seal floor and the hybrid fallback read it mid-trial).
     sweeps: u64,
@@ -496,6 +521,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             motion_epoch: 0,
             seq: 0,
             spots,
+            seal_calibration: SealCalibration::default(),
             sweeps: 0,
             rng,
         }
@@ -561,15 +587,21 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
         self.sweeps < u64::from(self.config.max_sweeps)
     }
 
-    /// The seal score a candidate needs now: `min_seal_score` while a sweep
-    /// can still change the pile, then none (a nut the check passes over,
-    /// such as one lit oddly against the wall, is tried rather than left).
-    fn seal_floor(&self) -> f32 {
-        if self.sweeps_left() {
-            self.config.min_seal_score
-        } else {
-            0.0
+    /// The seal score a candidate needs now, judging a frame whose
+    /// candidates are `candidates`: the configured or calibrated floor
+    /// while a sweep can still change the pile, then none (a nut the check
+    /// passes over, such as one lit oddly against the wall, is tried rather
+    /// than left).
+    fn seal_floor(&self, candidates: &[Candidate]) -> f32 {
+        if !self.sweeps_left() {
+            return 0.0;
         }
+        self.seal_calibration.floor(self.config.seal_mode(), &self.seal_samples(candidates))
+    }
+
+    /// The seal scores of the candidates at or above the threshold.
+    fn seal_samples(&self, candidates: &[Candidate]) -> Vec<f32> {
+        candidates.iter().filter(|c| c.score >= self.config.threshold).filter_map(|c| c.seal_score).collect()
     }
 
     fn frame_query(&self) -> Vec<(&'static str, String)> {
@@ -627,7 +659,8 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     .and_then(|d| d.latent)
                     .or(self.latent);
                 let mut server_ms = r.timings.total_ms;
-                let pickable = candidates.iter().any(|c| c.pickable(threshold, self.seal_floor()));
+                let floor = self.seal_floor(&candidates);
+                let pickable = candidates.iter().any(|c| c.pickable(threshold, floor));
                 if !pickable && self.sweeps_left() {
                     // No box to pick: YOLO proposes none (the nuts left are
                     // covered or tilted, which it was trained to pass over)
@@ -670,7 +703,8 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
                     // Keep the template while it finds something to pick;
                     // otherwise update it on this frame.
                     let candidates = peaks(&r.detections);
-                    if candidates.iter().any(|c| c.pickable(threshold, self.seal_floor())) {
+                    let floor = self.seal_floor(&candidates);
+                    if candidates.iter().any(|c| c.pickable(threshold, floor)) {
                         return Ok(Answer {
                             candidates,
                             latent: Some(z),
@@ -794,12 +828,13 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
         self.spots.forget_old(self.seq);
         let spots = &self.spots;
         let near_miss = |c: &Candidate| spots.passes_over(c.center);
+        let floor = self.seal_floor(&answer.candidates);
         let above: Vec<(usize, Candidate)> = answer
             .candidates
             .iter()
             .copied()
             .enumerate()
-            .filter(|(_, c)| c.pickable(self.config.threshold, self.seal_floor()))
+            .filter(|(_, c)| c.pickable(self.config.threshold, floor))
             .collect();
         let mut refused = 0;
         let mut pick = None;
@@ -868,6 +903,7 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
     pub async fn run(&mut self) -> Trial {
         let started = Instant::now();
         self.sweeps = 0;
+        self.seal_calibration = SealCalibration::default();
         self.update_status(|s| {
             s.state = CellState::Starting;
             s.mode = self.config.mode.name().into();
@@ -923,6 +959,12 @@ impl<C: Camera, R: Robot> PickLoop<C, R> {
             };
             if answer.latent.is_some() {
                 self.latent = answer.latent;
+            }
+            // Frames answered by a template search for sweep aims carry no
+            // pick candidates and say nothing of how free nuts seal.
+            if !(self.config.mode == Mode::Hybrid && answer.updated) {
+                let seals = self.seal_samples(&answer.candidates);
+                self.seal_calibration.observe(&seals);
             }
             let best = answer.best_score;
             self.update_status(|s| {

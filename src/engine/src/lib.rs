@@ -22,7 +22,9 @@ pub mod update;
 
 pub use error::EngineError;
 pub use matching::{MatchDetection, MatchOutcome, MatchParams, TemplateSpec};
-pub use refine::{CropMode, RefineOutcome, RefineParams, RefineStrategy, RefinedDetection};
+pub use refine::{
+    CropMode, PeakProposals, ProposalSource, RefineOutcome, RefineParams, RefineStrategy, RefinedDetection,
+};
 pub use timing::Timings;
 pub use update::{UpdateOutcome, UpdateParams, UpdateStrategy, WarmStart};
 pub use vision::{FrameView, Latent, Models};

@@ -77,7 +77,44 @@ pub struct RefineParams {
     /// Stop the CEM searches between steps once this instant passes and
     /// answer with the best so far (the current means), flagged `partial`.
     pub deadline: Option<std::time::Instant>,
+    /// Also propose where a full-frame template search peaks and no YOLO
+    /// box lies (`None`: YOLO's proposals only, the paper's method).
+    pub peak_proposals: Option<PeakProposals>,
 }
+
+/// Proposals beyond YOLO's: the template of the best accepted box (or, when
+/// none is accepted, one found by CEM over the whole frame) is matched over
+/// the frame, and every peak at or above the acceptance threshold whose
+/// centre lies in no YOLO proposal becomes a nut-sized box, refined like
+/// the others. A peak's box is accepted only if its seal score also
+/// reaches `min_seal`: a nut under another part matches as well as a free
+/// one over the whole window, and YOLO learned to pass those over.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PeakProposals {
+    /// Seal score a peak's box needs to be accepted.
+    pub min_seal: f32,
+    /// At most this many peaks are added.
+    pub max_peaks: usize,
+}
+
+impl Default for PeakProposals {
+    fn default() -> Self {
+        Self { min_seal: 0.8, max_peaks: 32 }
+    }
+}
+
+/// Where a refined box came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ProposalSource {
+    /// A YOLO box (or a caller's own proposal).
+    Detector,
+    /// A peak of the full-frame template search ([`PeakProposals`]).
+    TemplatePeak,
+}
+
+/// Side of a template peak's box as a share of the template's: the nut's
+/// across-corners width in the 64-pixel crops (about 45 px).
+const PEAK_BOX_SHARE: f32 = 0.7;
 
 impl Default for RefineParams {
     fn default() -> Self {
@@ -94,6 +131,7 @@ impl Default for RefineParams {
             warm: WarmStart::default(),
             seed: 0,
             deadline: None,
+            peak_proposals: None,
         }
     }
 }
@@ -152,6 +190,8 @@ pub struct RefinedDetection {
     pub latent: Option<Latent>,
     /// CEM steps taken for this proposal.
     pub iterations: usize,
+    /// YOLO's box, or a template peak's.
+    pub source: ProposalSource,
 }
 
 /// The answer of [`Engine::refine`].
@@ -215,9 +255,76 @@ impl Engine {
         };
         let proposals = timings.time(timing::detect, || self.models().detector.detect(frame, &decode))?;
         let mut outcome = self.refine_proposals(frame, &proposals, params)?;
+        if let (Some(peaks), true) = (params.peak_proposals, params.strategy != RefineStrategy::None) {
+            let (extra, search) = self.peak_boxes(frame, &proposals, &outcome, params, &peaks)?;
+            outcome.timings.add(&search);
+            if !extra.is_empty() {
+                let more = self.refine_proposals(frame, &extra, params)?;
+                outcome.decoder_calls += more.decoder_calls;
+                outcome.partial |= more.partial;
+                outcome.timings.add(&more.timings);
+                outcome.detections.extend(more.detections.into_iter().map(|mut d| {
+                    d.source = ProposalSource::TemplatePeak;
+                    d.accepted &= d.seal_score.is_some_and(|s| s >= peaks.min_seal);
+                    d
+                }));
+            }
+        }
         outcome.timings.detect = timings.detect;
         outcome.timings.total = start.elapsed();
         Ok(outcome)
+    }
+
+    /// The boxes of [`PeakProposals`]: peaks of the best accepted box's
+    /// template (else a full-frame CEM search's) where no proposal lies.
+    fn peak_boxes(
+        &self,
+        frame: &FrameView<'_>,
+        proposals: &[Detection],
+        refined: &RefineOutcome,
+        params: &RefineParams,
+        peaks: &PeakProposals,
+    ) -> Result<(Vec<Detection>, Timings), EngineError> {
+        let best = refined.accepted().first().and_then(|d| d.latent);
+        let (found, timings) = match best {
+            Some(latent) => {
+                let match_params = crate::MatchParams {
+                    threshold: params.accept_threshold,
+                    max_detections: peaks.max_peaks + proposals.len(),
+                    scale: params.scale,
+                };
+                let m = self.match_template(frame, &crate::TemplateSpec::Latent(latent), &match_params)?;
+                (m.detections, m.timings)
+            }
+            None => {
+                let update = crate::UpdateParams {
+                    cem: params.cem,
+                    threshold: params.accept_threshold,
+                    scale: params.scale,
+                    seed: params.seed,
+                    deadline: params.deadline,
+                    ..crate::UpdateParams::default()
+                };
+                let u = self.update_template(frame, &crate::UpdateStrategy::Cem, &update)?;
+                (u.detections, u.timings)
+            }
+        };
+        let half = PEAK_BOX_SHARE * TEMPLATE_SIDE as f32 * params.scale / 2.0;
+        let covered = |(x, y): (f32, f32)| {
+            proposals.iter().any(|p| p.bbox.x1 <= x && x <= p.bbox.x2 && p.bbox.y1 <= y && y <= p.bbox.y2)
+        };
+        let boxes = found
+            .iter()
+            .map(|p| p.center())
+            .filter(|c| !covered(*c))
+            .take(peaks.max_peaks)
+            .map(|(x, y)| Detection {
+                bbox: BBox::new(x - half, y - half, x + half, y + half),
+                score: 0.0,
+                class: 0,
+            })
+            .collect();
+        Ok((boxes, timings))
     }
 
     /// Re-scores given proposals (YOLO's, or a caller's own boxes with their confidences).
@@ -263,6 +370,7 @@ impl Engine {
                     accepted: score >= params.accept_threshold,
                     latent: latents[i],
                     iterations: iterations[i],
+                    source: ProposalSource::Detector,
                 }
             })
             .collect();

@@ -25,6 +25,14 @@ impl Timings {
         *stage(self) += start.elapsed();
         out
     }
+
+    /// Adds `other`'s stages (not its total) to these.
+    pub(crate) fn add(&mut self, other: &Timings) {
+        self.detect += other.detect;
+        self.decode += other.decode;
+        self.encode += other.encode;
+        self.matching += other.matching;
+    }
 }
 
 /// Selects [`Timings::detect`].

@@ -461,3 +461,40 @@ fn a_part_over_the_grasp_point_lowers_the_seal_score_more_than_the_match_score()
     let yolo = ENGINE.refine_proposals(&shot.view(), &proposal, &none).expect("none");
     assert_eq!(yolo.detections[0].seal_score, None, "YOLO alone scores no template");
 }
+
+#[test]
+fn template_peaks_add_boxes_only_where_yolo_proposed_none_and_only_sealed_ones_are_kept() {
+    let plain = RefineParams { strategy: RefineStrategy::CemWarm, ..RefineParams::default() };
+    let with_peaks = RefineParams { peak_proposals: Some(engine::PeakProposals::default()), ..plain };
+    let mut added = 0;
+    for seed in 0..2 {
+        let shot = shot(Preset::Overlap, seed);
+        let base = ENGINE.refine(&shot.view(), &plain).expect("refine");
+        let more = ENGINE.refine(&shot.view(), &with_peaks).expect("refine with peaks");
+        // YOLO's boxes come first and are scored as before.
+        assert!(more.detections.len() >= base.detections.len());
+        for (a, b) in base.detections.iter().zip(&more.detections) {
+            assert_eq!((a.bbox, a.source), (b.bbox, b.source));
+        }
+        for peak in &more.detections[base.detections.len()..] {
+            assert_eq!(peak.source, engine::ProposalSource::TemplatePeak);
+            let (cx, cy) = peak.bbox.center();
+            let inside = |d: &engine::RefinedDetection| {
+                d.bbox.x1 <= cx && cx <= d.bbox.x2 && d.bbox.y1 <= cy && cy <= d.bbox.y2
+            };
+            assert!(!base.detections.iter().any(inside), "seed {seed}: a peak inside a YOLO proposal");
+            if peak.accepted {
+                let floor = engine::PeakProposals::default().min_seal;
+                assert!(peak.seal_score.is_some_and(|s| s >= floor) && peak.score >= 0.5);
+            }
+            added += 1;
+        }
+        let unsealable = RefineParams {
+            peak_proposals: Some(engine::PeakProposals { min_seal: 1.01, ..Default::default() }),
+            ..plain
+        };
+        let none = ENGINE.refine(&shot.view(), &unsealable).expect("refine");
+        assert!(none.detections[base.detections.len()..].iter().all(|d| !d.accepted));
+    }
+    assert!(added > 0, "overlap piles leave nuts YOLO did not propose");
+}

@@ -74,6 +74,14 @@ fn cem_params(
     Ok(CemParams { samples, det_ratio, max_iterations, ..CemParams::default() })
 }
 
+/// A refined box's source as the API names it.
+pub fn source_name(source: engine::ProposalSource) -> &'static str {
+    match source {
+        engine::ProposalSource::Detector => "yolo",
+        engine::ProposalSource::TemplatePeak => "template_peak",
+    }
+}
+
 /// The scale a request asks for: `scale`, else its `pixels_per_mm` over
 /// the templates' (`template_pixels_per_mm`), else 1.
 pub fn frame_scale(p: &api::FrameParams, template_pixels_per_mm: f64) -> Result<f32, ApiError> {
@@ -119,6 +127,18 @@ pub fn refine_params(p: &api::RefineParams, template_pixels_per_mm: f64) -> Resu
         cem,
         warm: engine::WarmStart { samples: warm_samples, ..defaults.warm },
         seed: p.frame.seed.unwrap_or(0),
+        peak_proposals: match p.peaks {
+            Some(true) => {
+                let min_seal = p.peak_seal.unwrap_or(engine::PeakProposals::default().min_seal);
+                if !(-1.0..=1.0).contains(&min_seal) {
+                    return Err(ApiError::invalid_params(format!(
+                        "peak_seal {min_seal} must be within -1..=1"
+                    )));
+                }
+                Some(engine::PeakProposals { min_seal, ..engine::PeakProposals::default() })
+            }
+            _ => None,
+        },
         ..defaults
     })
 }

@@ -174,6 +174,7 @@ impl Latentpick for Service {
                         latent: d.latent.map(|z| z.to_vec()).unwrap_or_default(),
                         iterations: d.iterations,
                         template_png: png_bytes(d.template_png.as_ref()),
+                        source: d.source.clone().unwrap_or_default(),
                     })
                     .collect(),
                 timings: Some(timings(&r.timings)),

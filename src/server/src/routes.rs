@@ -252,6 +252,7 @@ pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<Ref
             latent: det.latent,
             iterations: det.iterations as u32,
             template_png: templates.get(i).cloned().flatten(),
+            source: Some(convert::source_name(det.source).to_string()),
         })
         .collect();
     let timings = finish(wire_timings(&outcome.timings), started, queued, d.decode_image);

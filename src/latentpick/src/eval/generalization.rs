@@ -22,9 +22,9 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use engine::{FrameView, RefineParams, RefineStrategy, UpdateParams, UpdateStrategy};
+use engine::{FrameView, PeakProposals, RefineParams, RefineStrategy};
 use kernels::ap::{ap_ceiling, average_precision, ImageResult};
-use kernels::boxes::{BBox, Detection};
+use kernels::boxes::BBox;
 use serde_json::json;
 use sim::look::Style;
 use sim::scene::{Preset, SceneConfig};
@@ -110,33 +110,6 @@ struct Figures {
     on_distractors: usize,
 }
 
-/// Proposals from the peaks of a full-frame template search, as boxes the
-/// size of a nut (0.7 of the template's footprint) around each peak, where
-/// no YOLO proposal already covers the peak.
-fn peak_proposals(
-    engine: &engine::Engine,
-    frame: &FrameView<'_>,
-    yolo: &[Detection],
-    scene: &EvalScene,
-    seed: u64,
-) -> anyhow::Result<Vec<Detection>> {
-    let params = UpdateParams { threshold: 0.5, scale: scene.scale, seed, ..UpdateParams::default() };
-    let search = engine.update_template(frame, &UpdateStrategy::Cem, &params)?;
-    let half = 0.35 * vision::TEMPLATE_SIDE as f32 * scene.scale;
-    Ok(search
-        .detections
-        .iter()
-        .filter(|p| {
-            let (cx, cy) = p.center();
-            !yolo.iter().any(|d| d.bbox.x1 <= cx && cx <= d.bbox.x2 && d.bbox.y1 <= cy && cy <= d.bbox.y2)
-        })
-        .map(|p| {
-            let (cx, cy) = p.center();
-            Detection { bbox: BBox::new(cx - half, cy - half, cx + half, cy + half), score: 0.0, class: 0 }
-        })
-        .collect())
-}
-
 /// One accepted box.
 struct Accepted {
     bbox: BBox,
@@ -159,31 +132,15 @@ fn detect(
         Method::Reconstruction => RefineStrategy::Reconstruction,
         Method::Hybrid | Method::HybridWithPeaks => RefineStrategy::CemWarm,
     };
-    let params = RefineParams { strategy, seed, scale: scene.scale, ..RefineParams::default() };
-    if method != Method::HybridWithPeaks {
-        let outcome = engine.refine(&frame, &params)?;
-        return Ok(outcome
-            .accepted()
-            .iter()
-            .map(|d| Accepted { bbox: d.bbox, score: d.score, seal: d.seal_score })
-            .collect());
-    }
-    let decode = vision::DecodeParams {
-        confidence: params.proposal_threshold,
-        iou: params.nms_iou,
-        max_detections: params.max_proposals,
-    };
-    let yolo = engine.models().detector.detect(&frame, &decode)?;
-    let peaks = peak_proposals(engine, &frame, &yolo, scene, seed)?;
-    let from_peak = |i: usize| i >= yolo.len();
-    let proposals: Vec<Detection> = yolo.iter().chain(&peaks).copied().collect();
-    let outcome = engine.refine_proposals(&frame, &proposals, &params)?;
+    let peak_proposals = (method == Method::HybridWithPeaks)
+        .then_some(PeakProposals { min_seal: peak_seal, ..PeakProposals::default() });
+    let params =
+        RefineParams { strategy, seed, scale: scene.scale, peak_proposals, ..RefineParams::default() };
+    let outcome = engine.refine(&frame, &params)?;
     Ok(outcome
-        .detections
+        .accepted()
         .iter()
-        .enumerate()
-        .filter(|(i, d)| d.accepted && (!from_peak(*i) || d.seal_score.is_some_and(|s| s >= peak_seal)))
-        .map(|(_, d)| Accepted { bbox: d.bbox, score: d.score, seal: d.seal_score })
+        .map(|d| Accepted { bbox: d.bbox, score: d.score, seal: d.seal_score })
         .collect())
 }
 

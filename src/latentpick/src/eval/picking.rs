@@ -43,8 +43,16 @@ pub struct PickingArgs {
     #[arg(long)]
     pub paper_loop: bool,
     /// Seal score a candidate needs (0: off); `--paper-loop` turns it off.
+    /// Used as it is only with `--fixed-seal`; otherwise the cell
+    /// calibrates the floor from each trial's first frames.
     #[arg(long, default_value_t = cell::pick::MIN_SEAL_SCORE)]
     pub min_seal_score: f32,
+    /// Use `--min-seal-score` as a fixed floor instead of calibrating it.
+    #[arg(long)]
+    pub fixed_seal: bool,
+    /// The calibrated seal floor's margin.
+    #[arg(long, default_value_t = cell::seal::DEFAULT_MARGIN)]
+    pub seal_margin: f32,
     /// Run no trials: redraw the score-per-cycle plot from the picking.json
     /// already in `--out`.
     #[arg(long)]
@@ -127,6 +135,8 @@ fn trial_config(
     config.pick.update_strategy = strategy.to_string();
     config.pick.seed = Some(seed);
     config.pick.min_seal_score = args.min_seal_score;
+    config.pick.calibrate_seal = !args.fixed_seal;
+    config.pick.seal_margin = args.seal_margin;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -249,9 +259,14 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     plots::score_per_cycle(&args.common.out.join(plot), &plotted)?;
     let command = command_line();
     let loop_kind = if args.paper_loop {
-        "the paper's loop (no retry memory, no seal check, no sweeps)"
+        "the paper's loop (no retry memory, no seal check, no sweeps)".to_string()
+    } else if args.fixed_seal {
+        format!(
+            "our loop (retry memory, stuck spots, a fixed seal floor of {} and pile sweeps on)",
+            args.min_seal_score
+        )
     } else {
-        "our loop (retry memory, stuck spots, seal check and pile sweeps on)"
+        format!("our loop (retry memory, stuck spots, a seal floor calibrated from each trial's first frames with margin {} and pile sweeps on)", args.seal_margin)
     };
     let md = format!(
         "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, {mode_text}, {loop_kind}; \
@@ -262,7 +277,8 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     let doc = json!({
         "command": command, "trials": trials, "nuts": nuts, "mode": args.mode, "refine_strategy": args.refine_strategy,
         "style": args.style.name(),
-        "paper_loop": args.paper_loop, "rows": rows, "plot": plot,
+        "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
+        "rows": rows, "plot": plot,
     });
     write(&args.common.out, "picking.json", &serde_json::to_string_pretty(&doc)?)?;
     Ok(())

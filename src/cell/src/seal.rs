@@ -1,0 +1,156 @@
+//! The seal check's floor, fixed or calibrated from the cell's own frames.
+//!
+//! A candidate is picked only if its template matches the frame well over
+//! the suction cup's seal disk (its seal score); below the floor another
+//! part likely lies over the grasp point, or the nut is tilted too far to
+//! seal. On the frames we trained and tuned on, free nuts seal at
+//! 0.97–0.99 and a fixed floor of 0.95 works. A camera the models never
+//! saw scores everything lower (free nuts at 0.77–0.90 on another
+//! renderer's frames), and a fixed floor then refuses every candidate.
+//!
+//! The calibrated floor measures what a free nut scores on this cell. From
+//! the first frames of a trial (a fresh bin, whose best candidates are
+//! mostly free nuts on top of the pile) it takes the reference `R`: the
+//! median of each frame's best [`REFERENCE_TOP`] seal scores, pooled over
+//! the first [`CALIBRATION_FRAMES`] frames. The floor then asks a candidate
+//! to be no more than `1 + margin` times as dissimilar as the reference:
+//! `floor = 1 − (1 + margin)·(1 − R)`. With the default margin of 2.3 a
+//! reference of 0.985 (our training styles) gives 0.95, the fixed floor
+//! that was tuned there; a reference of 0.88 gives 0.60. Until the first
+//! frame has been seen, and for a frame with no candidate, the floor is
+//! that frame's own.
+
+/// Frames of a trial that set the reference.
+pub const CALIBRATION_FRAMES: usize = 3;
+
+/// Seal scores per frame that count towards the reference (the best ones).
+pub const REFERENCE_TOP: usize = 5;
+
+/// How much more dissimilar than the reference a candidate may be, by default.
+pub const DEFAULT_MARGIN: f32 = 2.3;
+
+/// Lowest floor a calibration may set: below it a seal score says nothing.
+pub const LOWEST_FLOOR: f32 = 0.3;
+
+/// How the seal floor is set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SealFloor {
+    /// No seal check (the paper's loop).
+    Off,
+    /// A fixed floor.
+    Fixed(f32),
+    /// Calibrated from the trial's first frames with this margin.
+    Calibrated {
+        /// `floor = 1 − (1 + margin)·(1 − reference)`.
+        margin: f32,
+    },
+}
+
+/// The calibration's state over one trial.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SealCalibration {
+    /// The best seal scores of each calibration frame seen so far.
+    samples: Vec<f32>,
+    frames: usize,
+}
+
+/// The median of `values` (which must not be empty).
+fn median(values: &mut [f32]) -> f32 {
+    values.sort_by(f32::total_cmp);
+    let n = values.len();
+    if n % 2 == 1 {
+        values[n / 2]
+    } else {
+        (values[n / 2 - 1] + values[n / 2]) / 2.0
+    }
+}
+
+/// The floor a reference seal score gives with `margin`.
+pub fn floor_for(reference: f32, margin: f32) -> f32 {
+    (1.0 - (1.0 + margin) * (1.0 - reference)).clamp(LOWEST_FLOOR, 1.0)
+}
+
+/// The best [`REFERENCE_TOP`] finite seal scores of a frame.
+fn best_of(frame: &[f32]) -> Vec<f32> {
+    let mut best: Vec<f32> = frame.iter().copied().filter(|s| s.is_finite()).collect();
+    best.sort_by(|a, b| b.total_cmp(a));
+    best.truncate(REFERENCE_TOP);
+    best
+}
+
+impl SealCalibration {
+    /// Notes a frame's candidates' seal scores (during the first
+    /// [`CALIBRATION_FRAMES`] frames; later frames change nothing).
+    pub fn observe(&mut self, seal_scores: &[f32]) {
+        if self.frames >= CALIBRATION_FRAMES {
+            return;
+        }
+        let best = best_of(seal_scores);
+        if !best.is_empty() {
+            self.samples.extend(best);
+            self.frames += 1;
+        }
+    }
+
+    /// The reference seal score so far, if a frame has been seen.
+    pub fn reference(&self) -> Option<f32> {
+        (!self.samples.is_empty()).then(|| median(&mut self.samples.clone()))
+    }
+
+    /// Whether the reference is final.
+    pub fn settled(&self) -> bool {
+        self.frames >= CALIBRATION_FRAMES
+    }
+
+    /// The floor `mode` sets for a frame whose candidates seal at
+    /// `frame_scores`: fixed, off (0), or from the reference (the frame's
+    /// own best scores until a frame has been observed).
+    pub fn floor(&self, mode: SealFloor, frame_scores: &[f32]) -> f32 {
+        match mode {
+            SealFloor::Off => 0.0,
+            SealFloor::Fixed(f) => f,
+            SealFloor::Calibrated { margin } => {
+                let reference = self.reference().or_else(|| {
+                    let mut best = best_of(frame_scores);
+                    (!best.is_empty()).then(|| median(&mut best))
+                });
+                reference.map_or(0.0, |r| floor_for(r, margin))
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_floor_reproduces_the_tuned_one_in_style_and_follows_a_darker_camera() {
+        assert!((floor_for(0.985, DEFAULT_MARGIN) - 0.95).abs() < 0.002);
+        assert!((floor_for(0.88, DEFAULT_MARGIN) - 0.604).abs() < 0.002);
+        assert_eq!(floor_for(0.5, DEFAULT_MARGIN), LOWEST_FLOOR, "never below the lowest floor");
+        assert_eq!(floor_for(1.0, DEFAULT_MARGIN), 1.0);
+    }
+
+    #[test]
+    fn the_reference_comes_from_the_best_scores_of_the_first_frames_only() {
+        let mut c = SealCalibration::default();
+        let mode = SealFloor::Calibrated { margin: DEFAULT_MARGIN };
+        // Before any frame, a frame is judged by its own best scores.
+        let first = [0.90, 0.89, 0.88, 0.87, 0.86, 0.40, 0.30];
+        assert!((c.floor(mode, &first) - floor_for(0.88, DEFAULT_MARGIN)).abs() < 1e-6);
+        assert_eq!(c.floor(mode, &[]), 0.0, "nothing to judge by: no floor");
+        c.observe(&first);
+        c.observe(&[f32::NAN]);
+        assert!(!c.settled(), "a frame without a finite score does not count");
+        assert_eq!(c.reference(), Some(0.88), "the covered nuts' 0.40 and 0.30 are not among the best five");
+        c.observe(&[0.92, 0.91]);
+        c.observe(&[0.86]);
+        assert!(c.settled());
+        let settled = c.reference();
+        c.observe(&[0.2, 0.2, 0.2]);
+        assert_eq!(c.reference(), settled, "frames after the first three change nothing");
+        assert_eq!(c.floor(SealFloor::Fixed(0.95), &first), 0.95);
+        assert_eq!(c.floor(SealFloor::Off, &first), 0.0);
+    }
+}
