@@ -153,7 +153,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     );
     let mut json_rows = Vec::new();
     let mut seal_table = String::from(
-        "| condition | style | accepted graspable nuts | their seal score p10 / p50 | accepted covered or tilted nuts | their seal score p50 / p90 | score − seal, graspable p90 | score − seal, covered or tilted p50 |\n|---|---|---|---|---|---|---|---|\n",
+        "| condition | style | accepted graspable nuts | their seal score p10 / p50 | accepted covered or tilted nuts | their seal score p50 / p90 | score − seal, graspable p90 | score − seal, covered or tilted p50 | the cell's calibrated floor, per scene |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for style in &args.styles {
         for preset in [Preset::Coins, Preset::Washers] {
@@ -239,35 +239,72 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The seal scores of the hybrid's accepted boxes, by what they lie on.
+/// Margins of the calibrated seal floor ([`cell::seal`]) the table tries.
+const SEAL_MARGINS: [f32; 3] = [1.0, cell::seal::DEFAULT_MARGIN, 4.0];
+
+/// The seal scores of the hybrid's accepted boxes, by what they lie on,
+/// and what the cell's calibrated floor would keep of them.
 #[derive(Default)]
 struct SealStats {
     graspable: Vec<f32>,
     covered: Vec<f32>,
     graspable_gap: Vec<f32>,
     covered_gap: Vec<f32>,
+    /// Per margin of [`SEAL_MARGINS`]: graspable nuts at or above the
+    /// scene's floor, and covered or tilted nuts below it.
+    kept: [usize; 3],
+    refused: [usize; 3],
 }
 
 impl SealStats {
     fn note(&mut self, scene: &EvalScene, accepted: &[Accepted]) {
+        let (mut free, mut covered) = (Vec::new(), Vec::new());
         for a in accepted {
             let Some(seal) = a.seal else { continue };
             if scene.truth.iter().any(|t| a.bbox.iou(t) > 0.5) {
-                self.graspable.push(seal);
+                free.push(seal);
                 self.graspable_gap.push(a.score - seal);
             } else if scene.others.iter().any(|(o, why)| {
                 matches!(why, NotGraspable::Covered | NotGraspable::Tilted) && a.bbox.iou(o) > 0.5
             }) {
-                self.covered.push(seal);
+                covered.push(seal);
                 self.covered_gap.push(a.score - seal);
             }
         }
+        // The cell calibrates on the frame's accepted candidates, whatever they lie on.
+        let mut calibration = cell::seal::SealCalibration::default();
+        calibration.observe(&accepted.iter().filter_map(|a| a.seal).collect::<Vec<_>>());
+        for (m, margin) in SEAL_MARGINS.iter().enumerate() {
+            let floor = calibration.floor(cell::seal::SealFloor::Calibrated { margin: *margin }, &[]);
+            self.kept[m] += free.iter().filter(|s| **s >= floor).count();
+            self.refused[m] += covered.iter().filter(|s| **s < floor).count();
+        }
+        self.graspable.extend(free);
+        self.covered.extend(covered);
+    }
+
+    /// What the calibrated floor keeps and refuses, per margin.
+    fn floors(&self) -> String {
+        SEAL_MARGINS
+            .iter()
+            .enumerate()
+            .map(|(m, margin)| {
+                format!(
+                    "margin {margin}: keeps {}/{} free, refuses {}/{} covered",
+                    self.kept[m],
+                    self.graspable.len(),
+                    self.refused[m],
+                    self.covered.len()
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
     }
 
     fn row(&self, condition: &str, style: &str) -> String {
         let q = |v: &[f32], p: f64| quantile(v, p).map_or("–".to_string(), |x| format!("{x:.3}"));
         format!(
-            "| {condition} | {style} | {} | {} / {} | {} | {} / {} | {} | {} |\n",
+            "| {condition} | {style} | {} | {} / {} | {} | {} / {} | {} | {} | {} |\n",
             self.graspable.len(),
             q(&self.graspable, 0.1),
             q(&self.graspable, 0.5),
@@ -276,6 +313,7 @@ impl SealStats {
             q(&self.covered, 0.9),
             q(&self.graspable_gap, 0.9),
             q(&self.covered_gap, 0.5),
+            self.floors(),
         )
     }
 }
