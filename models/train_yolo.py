@@ -69,7 +69,7 @@ def main() -> None:
     parser.add_argument("--randomized-scenes", type=int, default=500,
                         help="randomized-style training scenes per preset")
     parser.add_argument("--held-out", type=int, default=20, help="validation scenes per preset and style")
-    parser.add_argument("--epochs", type=int, default=18)
+    parser.add_argument("--epochs", type=int, default=12)
     parser.add_argument("--degrees", type=float, default=0.0, help="ultralytics' random rotation, degrees")
     parser.add_argument("--scale", type=float, default=0.5, help="ultralytics' random scale gain")
     parser.add_argument("--imgsz", type=int, default=320, help="network input side (multiple of 32)")

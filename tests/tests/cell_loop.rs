@@ -63,9 +63,21 @@ async fn trial(
     (result, cell::simcell::SimCell { bin, camera, arm, faults, counters, calibration, judge })
 }
 
+/// The loop's settings for these tests. Frames may wait a long time for
+/// their answer: the tests run the server unoptimised, and a first template
+/// search from the prior there takes longer than the 3 s a cell allows.
 fn loop_config(mode: Mode) -> LoopConfig {
-    LoopConfig { robot_time_scale: SPEEDUP, seed: Some(7), max_attempts: 60, ..LoopConfig::new(mode) }
+    LoopConfig {
+        robot_time_scale: SPEEDUP,
+        seed: Some(7),
+        max_attempts: 60,
+        max_frame_age: TEST_FRAME_AGE,
+        ..LoopConfig::new(mode)
+    }
 }
+
+/// How old a frame may be before the tests' loops discard it.
+const TEST_FRAME_AGE: Duration = Duration::from_secs(60);
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_simulated_cell_clears_a_bin_of_25_nuts() {
@@ -287,6 +299,7 @@ async fn a_daemon_runs_trials_back_to_back_on_fresh_piles() {
     config.status.addr = None;
     config.record.dir = Some(records.path().to_path_buf());
     config.pick.max_attempts = 2;
+    config.pick.max_frame_age_ms = TEST_FRAME_AGE.as_millis() as u64;
     config.sim.speedup = SPEEDUP;
     config.sim.bin.seed = 11;
     config.run.trials = 2;
