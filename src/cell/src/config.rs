@@ -210,8 +210,8 @@ pub struct PickSection {
     /// point, and the frame counts as below threshold, so the pile gets
     /// swept (0: off, the paper's loop). In hybrid mode it applies to the
     /// seal score the server reports at each refined box's grasp point.
-    /// With `calibrate_seal` (the default) a positive value only turns the
-    /// check on and the floor is measured on the cell.
+    /// With `calibrate_seal` (the default) the floor is measured on the
+    /// cell, and this is the highest it may be.
     pub min_seal_score: f32,
     /// Measure the seal floor from each trial's first frames: what free
     /// nuts seal at on this camera ([`crate::seal`]); false: use

@@ -140,7 +140,7 @@ pub struct LoopConfig {
     pub stuck_after: u32,
     /// Seal score a candidate needs to be picked, in either mode (0: off,
     /// the paper's loop); see [`MIN_SEAL_SCORE`]. With `calibrate_seal`
-    /// it only turns the check on, and the floor is measured instead.
+    /// the floor is measured instead, and this is the highest it may be.
     pub min_seal_score: f32,
     /// Set the seal floor from this trial's first frames
     /// ([`crate::seal`]) rather than to `min_seal_score`.
@@ -286,7 +286,7 @@ impl LoopConfig {
         match (self.min_seal_score > 0.0, self.calibrate_seal) {
             (false, _) => SealFloor::Off,
             (true, false) => SealFloor::Fixed(self.min_seal_score),
-            (true, true) => SealFloor::Calibrated { margin: self.seal_margin },
+            (true, true) => SealFloor::Calibrated { margin: self.seal_margin, at_most: self.min_seal_score },
         }
     }
 }

@@ -9,22 +9,29 @@
 //! renderer's frames), and a fixed floor then refuses every candidate.
 //!
 //! The calibrated floor measures what a free nut scores on this cell. From
-//! the first frames of a trial (a fresh bin, whose best candidates are
-//! mostly free nuts on top of the pile) it takes the reference `R`: the
-//! median of each frame's best [`REFERENCE_TOP`] seal scores, pooled over
-//! the first [`CALIBRATION_FRAMES`] frames. The floor then asks a candidate
+//! the first frames of a trial (a fresh bin, whose best candidate is
+//! nearly always a free nut on top of the pile) it takes the reference `R`:
+//! the median, over the first [`CALIBRATION_FRAMES`] frames, of each
+//! frame's best seal score. (The median of each frame's best five, tried
+//! first, let covered nuts set the reference in `overlap` bins, where a
+//! frame holds one or two free nuts and several covered ones: the floor fell
+//! to its lowest and the cell picked covered nuts.) The floor then asks a candidate
 //! to be no more than `1 + margin` times as dissimilar as the reference:
 //! `floor = 1 − (1 + margin)·(1 − R)`. With the default margin of 2.3 a
 //! reference of 0.985 (our training styles) gives 0.95, the fixed floor
-//! that was tuned there; a reference of 0.88 gives 0.60. Until the first
-//! frame has been seen, and for a frame with no candidate, the floor is
-//! that frame's own.
+//! that was tuned there; a reference of 0.88 gives 0.60. The calibration
+//! only ever lowers the tuned floor (`at_most`, the cell's
+//! `pick.min_seal_score`): a camera on which free nuts seal better than
+//! 0.985 keeps 0.95, which a reference of 0.995 would otherwise raise to
+//! 0.98, refusing free nuts that seal at 0.95-0.97 (seen in paper-style
+//! picking trials). Until the first frame has been seen, and for a frame
+//! with no candidate, the reference is that frame's own.
 
 /// Frames of a trial that set the reference.
 pub const CALIBRATION_FRAMES: usize = 3;
 
 /// Seal scores per frame that count towards the reference (the best ones).
-pub const REFERENCE_TOP: usize = 5;
+pub const REFERENCE_TOP: usize = 1;
 
 /// How much more dissimilar than the reference a candidate may be, by default.
 pub const DEFAULT_MARGIN: f32 = 2.3;
@@ -39,10 +46,13 @@ pub enum SealFloor {
     Off,
     /// A fixed floor.
     Fixed(f32),
-    /// Calibrated from the trial's first frames with this margin.
+    /// Calibrated from the trial's first frames with this margin, never
+    /// above `at_most`.
     Calibrated {
         /// `floor = 1 − (1 + margin)·(1 − reference)`.
         margin: f32,
+        /// The highest floor the calibration may set (the tuned fixed floor).
+        at_most: f32,
     },
 }
 
@@ -109,12 +119,12 @@ impl SealCalibration {
         match mode {
             SealFloor::Off => 0.0,
             SealFloor::Fixed(f) => f,
-            SealFloor::Calibrated { margin } => {
+            SealFloor::Calibrated { margin, at_most } => {
                 let reference = self.reference().or_else(|| {
                     let mut best = best_of(frame_scores);
                     (!best.is_empty()).then(|| median(&mut best))
                 });
-                reference.map_or(0.0, |r| floor_for(r, margin))
+                reference.map_or(0.0, |r| floor_for(r, margin).min(at_most))
             }
         }
     }
@@ -135,22 +145,37 @@ mod tests {
     #[test]
     fn the_reference_comes_from_the_best_scores_of_the_first_frames_only() {
         let mut c = SealCalibration::default();
-        let mode = SealFloor::Calibrated { margin: DEFAULT_MARGIN };
-        // Before any frame, a frame is judged by its own best scores.
-        let first = [0.90, 0.89, 0.88, 0.87, 0.86, 0.40, 0.30];
+        let mode = SealFloor::Calibrated { margin: DEFAULT_MARGIN, at_most: 0.95 };
+        // Before any frame, a frame is judged by its own best score.
+        let first = [0.88, 0.70, 0.61, 0.40, 0.30];
         assert!((c.floor(mode, &first) - floor_for(0.88, DEFAULT_MARGIN)).abs() < 1e-6);
         assert_eq!(c.floor(mode, &[]), 0.0, "nothing to judge by: no floor");
         c.observe(&first);
         c.observe(&[f32::NAN]);
         assert!(!c.settled(), "a frame without a finite score does not count");
-        assert_eq!(c.reference(), Some(0.88), "the covered nuts' 0.40 and 0.30 are not among the best five");
+        assert_eq!(c.reference(), Some(0.88), "the covered nuts' 0.70 to 0.30 do not count");
+        // A frame whose only candidates are covered nuts does not drag the
+        // reference down: the median of the three frames' best is kept.
         c.observe(&[0.92, 0.91]);
-        c.observe(&[0.86]);
+        c.observe(&[0.65, 0.55]);
+        assert_eq!(c.reference(), Some(0.88));
         assert!(c.settled());
         let settled = c.reference();
         c.observe(&[0.2, 0.2, 0.2]);
         assert_eq!(c.reference(), settled, "frames after the first three change nothing");
         assert_eq!(c.floor(SealFloor::Fixed(0.95), &first), 0.95);
         assert_eq!(c.floor(SealFloor::Off, &first), 0.0);
+    }
+
+    #[test]
+    fn the_calibration_lowers_the_tuned_floor_but_never_raises_it() {
+        let mut c = SealCalibration::default();
+        let mode = SealFloor::Calibrated { margin: DEFAULT_MARGIN, at_most: 0.95 };
+        c.observe(&[0.999, 0.998, 0.997, 0.996, 0.995]);
+        assert!(floor_for(c.reference().expect("reference"), DEFAULT_MARGIN) > 0.98);
+        assert_eq!(c.floor(mode, &[]), 0.95, "a camera that seals free nuts at 0.997 keeps the tuned 0.95");
+        let mut dim = SealCalibration::default();
+        dim.observe(&[0.88; 5]);
+        assert!((dim.floor(mode, &[]) - floor_for(0.88, DEFAULT_MARGIN)).abs() < 1e-6);
     }
 }

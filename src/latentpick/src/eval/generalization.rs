@@ -275,7 +275,9 @@ impl SealStats {
         let mut calibration = cell::seal::SealCalibration::default();
         calibration.observe(&accepted.iter().filter_map(|a| a.seal).collect::<Vec<_>>());
         for (m, margin) in SEAL_MARGINS.iter().enumerate() {
-            let floor = calibration.floor(cell::seal::SealFloor::Calibrated { margin: *margin }, &[]);
+            let mode =
+                cell::seal::SealFloor::Calibrated { margin: *margin, at_most: cell::pick::MIN_SEAL_SCORE };
+            let floor = calibration.floor(mode, &[]);
             self.kept[m] += free.iter().filter(|s| **s >= floor).count();
             self.refused[m] += covered.iter().filter(|s| **s < floor).count();
         }
