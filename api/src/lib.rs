@@ -72,6 +72,46 @@ impl std::str::FromStr for RefineStrategyName {
     }
 }
 
+impl std::fmt::Display for UpdateStrategyName {
+    /// The name `FromStr` parses: `cem`, `cem_warm` or `linear:N`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Cem => f.write_str("cem"),
+            Self::CemWarm => f.write_str("cem_warm"),
+            Self::Linear(n) => write!(f, "linear:{n}"),
+        }
+    }
+}
+
+impl std::fmt::Display for RefineStrategyName {
+    /// The name `FromStr` parses.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Cem => "cem",
+            Self::CemWarm => "cem_warm",
+            Self::Reconstruction => "reconstruction",
+            Self::None => "none",
+        })
+    }
+}
+
+/// Serde by name (`Display` and `FromStr`), for configuration files.
+macro_rules! serde_by_name {
+    ($($t:ty),*) => {$(
+        impl Serialize for $t {
+            fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+                serializer.collect_str(self)
+            }
+        }
+        impl<'de> Deserialize<'de> for $t {
+            fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+                String::deserialize(deserializer)?.parse().map_err(serde::de::Error::custom)
+            }
+        }
+    )*};
+}
+serde_by_name!(UpdateStrategyName, RefineStrategyName);
+
 /// Accepts `[a, b, c, d]` or `"a,b,c,d"` (the query-string form).
 fn four_floats<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Option<[f32; 4]>, D::Error> {
     #[derive(Deserialize)]
@@ -115,7 +155,7 @@ pub struct ErrorDetail {
 }
 
 /// Image size, as decoded.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 pub struct ImageSize {
     /// Pixels across.
     pub width: u32,
@@ -145,7 +185,7 @@ pub struct Timings {
 }
 
 /// Versions of the models that answered: the first 12 hex digits of each file's SHA-256.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 pub struct ModelVersions {
     /// YOLOv8n.
     pub detector: String,
@@ -218,7 +258,7 @@ pub struct RefineParams {
 }
 
 /// One refined proposal.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RefinedDetection {
     /// YOLO's box, frame pixels, xyxy.
     #[serde(rename = "box")]
@@ -260,7 +300,7 @@ pub struct RefinedDetection {
 }
 
 /// `POST /v1/refine` answer.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RefineResponse {
     /// The decoded image's size.
     pub image: ImageSize,
@@ -331,7 +371,7 @@ pub struct SearchStep {
 }
 
 /// What the search did.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct SearchSummary {
     /// `cem`, `cem_warm` or `linear:N`.
     pub strategy: String,
@@ -348,7 +388,7 @@ pub struct SearchSummary {
 }
 
 /// `POST /v1/template` answer.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct TemplateResponse {
     /// The decoded image's size.
     pub image: ImageSize,
@@ -388,7 +428,7 @@ pub struct MatchParams {
 }
 
 /// `POST /v1/match` answer.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct MatchResponse {
     /// The decoded image's size.
     pub image: ImageSize,
@@ -457,6 +497,21 @@ mod tests {
             let e = bad.parse::<UpdateStrategyName>().expect_err(bad);
             assert!(e.contains("use cem, cem_warm or linear:N"), "{e}");
         }
+    }
+
+    #[test]
+    fn strategy_names_print_as_they_parse_and_read_from_configuration_text() {
+        for name in ["cem", "cem_warm", "linear:150"] {
+            let s: UpdateStrategyName = name.parse().expect(name);
+            assert_eq!(s.to_string(), name);
+            assert_eq!(serde_json::to_string(&s).expect("json"), format!("\"{name}\""));
+        }
+        for name in ["cem", "cem_warm", "reconstruction", "none"] {
+            let s: RefineStrategyName = serde_json::from_str(&format!("\"{name}\"")).expect(name);
+            assert_eq!(s.to_string(), name);
+        }
+        let e = serde_json::from_str::<UpdateStrategyName>("\"linear:0\"").expect_err("linear:0");
+        assert!(e.to_string().contains("linear:N"), "{e}");
     }
 
     #[test]

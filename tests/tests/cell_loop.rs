@@ -59,7 +59,7 @@ async fn trial(
         "trial".into(),
     );
     let result = pick.run().await;
-    let (camera, arm) = pick.into_parts();
+    let (camera, arm, _) = pick.into_parts();
     (result, cell::simcell::SimCell { bin, camera, arm, faults, counters, calibration, judge })
 }
 

@@ -114,11 +114,11 @@ impl ServerClient {
         &self,
         path: &str,
         frame: &GrayImage,
-        query: &[(&str, String)],
+        query: &[(impl AsRef<str>, String)],
     ) -> Result<T, ClientError> {
-        let mut params: Vec<(&str, String)> =
-            vec![("width", frame.width().to_string()), ("height", frame.height().to_string())];
-        params.extend(query.iter().cloned());
+        let (width, height) = (frame.width().to_string(), frame.height().to_string());
+        let mut params: Vec<(&str, &str)> = vec![("width", &width), ("height", &height)];
+        params.extend(query.iter().map(|(k, v)| (k.as_ref(), v.as_str())));
         let mut request = self
             .http
             .post(format!("{}{path}", self.base))
@@ -145,11 +145,6 @@ impl ServerClient {
     }
 }
 
-/// A latent in the query-string form.
-pub fn latent_query(z: &api::Latent) -> String {
-    z.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,11 +161,6 @@ mod tests {
         assert!(late >= Duration::from_secs(1) && late <= Duration::from_secs(2), "{late:?}");
     }
 
-    #[test]
-    fn latents_use_the_query_form() {
-        assert_eq!(latent_query(&[0.5, -1.0, 0.0, 2.25]), "0.5,-1,0,2.25");
-    }
-
     #[tokio::test]
     async fn a_closed_port_is_unreachable_and_retryable() {
         let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
@@ -179,7 +169,10 @@ mod tests {
         let client = ServerClient::new(&format!("http://127.0.0.1:{port}"), None, Duration::from_millis(500))
             .expect("client");
         let frame = GrayImage::new(8, 8);
-        let e = client.post_frame::<api::MatchResponse>("/v1/match", &frame, &[]).await.expect_err("closed");
+        let e = client
+            .post_frame::<api::MatchResponse>("/v1/match", &frame, &[] as &[(&str, String)])
+            .await
+            .expect_err("closed");
         assert!(matches!(e, ClientError::Unreachable(_)) && e.retryable(), "{e}");
         assert!(!client.ready().await);
     }

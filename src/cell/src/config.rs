@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::client::Backoff;
 use crate::dobot::{Effector, MotionParams};
-use crate::pick::{LoopConfig, Mode};
+use crate::pick::{LoopConfig, Mode, MIN_SEAL_SCORE};
 use crate::simbin::SimBinConfig;
 
 /// The whole configuration.
@@ -184,10 +184,10 @@ pub struct PickSection {
     pub halt_after: u32,
     /// Most attempts per trial.
     pub max_attempts: u32,
-    /// Template update strategy.
-    pub update_strategy: String,
-    /// Hybrid refine strategy.
-    pub refine_strategy: String,
+    /// Template update strategy: `cem` (the paper's), `cem_warm` or `linear:N`.
+    pub update_strategy: api::UpdateStrategyName,
+    /// Hybrid refine strategy: `cem_warm`, `cem`, `reconstruction` or `none`.
+    pub refine_strategy: api::RefineStrategyName,
     /// Oldest frame an answer may be acted on, ms.
     pub max_frame_age_ms: u64,
     /// Seed for the server's searches.
@@ -246,8 +246,8 @@ impl Default for PickSection {
             threshold: None,
             halt_after: 5,
             max_attempts: 100,
-            update_strategy: "cem".into(),
-            refine_strategy: "cem_warm".into(),
+            update_strategy: api::UpdateStrategyName::Cem,
+            refine_strategy: api::RefineStrategyName::CemWarm,
             max_frame_age_ms: 3000,
             seed: None,
             avoid_repeat_px: 15.0,
@@ -256,11 +256,23 @@ impl Default for PickSection {
             max_sweeps: 20,
             sweep_length_mm: 40.0,
             stuck_after: 3,
-            min_seal_score: crate::pick::MIN_SEAL_SCORE,
+            min_seal_score: MIN_SEAL_SCORE,
             calibrate_seal: true,
             seal_margin: crate::seal::DEFAULT_MARGIN,
             pixels_per_mm: None,
         }
+    }
+}
+
+impl LoopConfig {
+    /// The loop's defaults for `mode`: what a default cell configuration
+    /// gives ([`CellConfig::loop_config`], so the defaults live in one
+    /// place), with robot time unscaled. They include our four additions to
+    /// the paper's loop; [`LoopConfig::paper_loop`] removes them.
+    pub fn new(mode: Mode) -> Self {
+        let mut config = CellConfig::default();
+        config.pick.mode = mode;
+        Self { robot_time_scale: 1.0, ..config.loop_config() }
     }
 }
 
@@ -293,8 +305,35 @@ pub struct RecordSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StatusSection {
-    /// Address of `/status` and `/metrics`; off when unset.
+    /// Address of `/status` and `/metrics`, or `"off"` (as `--status-addr off`).
+    #[serde(with = "status_addr")]
     pub addr: Option<SocketAddr>,
+}
+
+/// Parses a status address: `host:port` or `off`.
+pub fn parse_status_addr(text: &str) -> Result<Option<SocketAddr>, String> {
+    if text == "off" {
+        return Ok(None);
+    }
+    text.parse().map(Some).map_err(|e| format!("status address {text:?}: {e} (use host:port, or off)"))
+}
+
+/// `[status] addr` as text: an address or `off`.
+mod status_addr {
+    use std::net::SocketAddr;
+
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(addr: &Option<SocketAddr>, serializer: S) -> Result<S::Ok, S::Error> {
+        match addr {
+            Some(a) => serializer.collect_str(a),
+            None => serializer.serialize_str("off"),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Option<SocketAddr>, D::Error> {
+        super::parse_status_addr(&String::deserialize(deserializer)?).map_err(serde::de::Error::custom)
+    }
 }
 
 impl Default for StatusSection {
@@ -347,8 +386,8 @@ impl CellConfig {
             threshold: self.pick.threshold.unwrap_or(mode.default_threshold()),
             halt_after: self.pick.halt_after.max(1),
             max_attempts: self.pick.max_attempts,
-            update_strategy: self.pick.update_strategy.clone(),
-            refine_strategy: self.pick.refine_strategy.clone(),
+            update_strategy: self.pick.update_strategy,
+            refine_strategy: self.pick.refine_strategy,
             pick_z_mm: self.robot.pick_z_mm,
             place: self.robot.place,
             crop: self.camera.crop,
@@ -387,12 +426,6 @@ impl CellConfig {
             if !(t.is_finite() && (-1.0..=1.0).contains(&t)) {
                 return bad(format!("pick.threshold {t} must lie in -1..=1"));
             }
-        }
-        if let Err(e) = self.pick.update_strategy.parse::<api::UpdateStrategyName>() {
-            return bad(format!("pick.update_strategy: {e}"));
-        }
-        if let Err(e) = self.pick.refine_strategy.parse::<api::RefineStrategyName>() {
-            return bad(format!("pick.refine_strategy: {e}"));
         }
         let seal = self.pick.min_seal_score;
         if !(seal.is_finite() && (0.0..=1.0).contains(&seal)) {
@@ -507,15 +540,41 @@ mod tests {
             c.pick.min_seal_score = bad;
             assert!(c.validate().is_err(), "min_seal_score {bad}");
         }
-        c.pick.refine_strategy = "linear:150".into();
-        let err = c.validate().expect_err("linear search is no refine strategy").to_string();
-        assert!(err.contains("pick.refine_strategy"), "{err}");
-        c.pick.refine_strategy = "reconstruction".into();
         c.pick.min_seal_score = 0.0;
         c.validate().expect("0 turns the seal check off");
-        c.pick.update_strategy = "linear:0".into();
-        let e = c.validate().expect_err("a bad update strategy").to_string();
-        assert!(e.contains("pick.update_strategy") && e.contains("linear:N"), "{e}");
+    }
+
+    #[test]
+    fn strategies_are_parsed_with_the_file_and_a_bad_one_says_what_is_accepted() {
+        let c = CellConfig::parse(
+            "[pick]\nupdate_strategy = \"linear:150\"\nrefine_strategy = \"reconstruction\"\n",
+        )
+        .expect("valid strategies");
+        assert_eq!(c.pick.update_strategy, api::UpdateStrategyName::Linear(150));
+        assert_eq!(c.pick.refine_strategy, api::RefineStrategyName::Reconstruction);
+        let e =
+            CellConfig::parse("[pick]\nrefine_strategy = \"linear:150\"\n").expect_err("no linear refine");
+        assert!(e.to_string().contains("refine_strategy") && e.to_string().contains("cem_warm"), "{e}");
+        let e = CellConfig::parse("[pick]\nupdate_strategy = \"linear:0\"\n").expect_err("linear:0");
+        assert!(e.to_string().contains("update_strategy") && e.to_string().contains("linear:N"), "{e}");
+    }
+
+    #[test]
+    fn the_status_address_may_be_off_in_the_file_as_on_the_command_line() {
+        let c = CellConfig::parse("[status]\naddr = \"off\"\n").expect("off");
+        assert_eq!(c.status.addr, None);
+        let c = CellConfig::parse("[status]\naddr = \"127.0.0.1:9191\"\n").expect("an address");
+        assert_eq!(c.status.addr, Some(SocketAddr::from(([127, 0, 0, 1], 9191))));
+        assert_eq!(CellConfig::parse("").expect("defaults").status.addr, StatusSection::default().addr);
+        let e = CellConfig::parse("[status]\naddr = \"nine\"\n").expect_err("not an address");
+        assert!(e.to_string().contains("off"), "the error names the accepted forms: {e}");
+        let text =
+            toml::to_string(&CellConfig::parse("[status]\naddr = \"off\"\n").expect("off")).expect("toml");
+        assert_eq!(
+            CellConfig::parse(&text).expect("round trip").status.addr,
+            None,
+            "off survives a round trip"
+        );
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! - [`robot`]: the arm behind one trait; the JUMP pick.
 //! - [`calibration`]: pixel → robot homography or affine map, workspace limits.
 //! - [`client`]: the HTTP client of the server, with backoff.
+//! - [`detector`]: what the loop asks of the server, as a trait; a scripted fake for tests.
 //! - [`pick`]: the pick loop (template and hybrid modes) and trial figures.
 //! - [`record`]: the data engine's records.
 //! - [`status`]: `/status` and `/metrics` of the cell.
@@ -20,6 +21,7 @@ pub mod camera;
 pub mod client;
 pub mod config;
 pub mod daemon;
+pub mod detector;
 pub mod dobot;
 pub mod pick;
 pub mod record;

@@ -147,7 +147,7 @@ fn apply_flags(config: &mut CellConfig, a: &RunArgs) -> anyhow::Result<()> {
     }
     if let Some(v) = &a.status_addr {
         config.status.addr =
-            if v == "off" { None } else { Some(v.parse().with_context(|| format!("--status-addr {v:?}"))?) };
+            cell::config::parse_status_addr(v).map_err(|e| anyhow::anyhow!("--status-addr: {e}"))?;
     }
     if let Some(v) = a.max_attempts {
         config.pick.max_attempts = v;

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use tonic::{Request, Response, Status};
 
 use crate::error::ApiError;
-use crate::routes::{self, FrameInput};
+use crate::ops::{self, FrameInput};
 use crate::state::AppState;
 
 /// Generated messages and service traits of `latentpick.v1`.
@@ -157,7 +157,7 @@ impl Latentpick for Service {
         request: Request<pb::FrameRequest>,
     ) -> Result<Response<pb::RefineResponse>, Status> {
         self.call("grpc Refine", request, |state, input| async move {
-            let r = routes::refine_core(&state, input).await?;
+            let r = ops::refine_core(&state, input).await?;
             Ok(pb::RefineResponse {
                 image: Some(size(r.image)),
                 detections: r
@@ -190,7 +190,7 @@ impl Latentpick for Service {
         request: Request<pb::FrameRequest>,
     ) -> Result<Response<pb::TemplateResponse>, Status> {
         self.call("grpc UpdateTemplate", request, |state, input| async move {
-            let t = routes::template_core(&state, input).await?;
+            let t = ops::template_core(&state, input).await?;
             Ok(pb::TemplateResponse {
                 image: Some(size(t.image)),
                 latent: t.latent.to_vec(),
@@ -228,7 +228,7 @@ impl Latentpick for Service {
         request: Request<pb::FrameRequest>,
     ) -> Result<Response<pb::MatchResponse>, Status> {
         self.call("grpc Match", request, |state, input| async move {
-            let m = routes::match_core(&state, input).await?;
+            let m = ops::match_core(&state, input).await?;
             Ok(pb::MatchResponse {
                 image: Some(size(m.image)),
                 detections: m.detections.iter().map(peak).collect(),
@@ -245,7 +245,7 @@ impl Latentpick for Service {
         request: Request<pb::FrameRequest>,
     ) -> Result<Response<pb::DetectResponse>, Status> {
         self.call("grpc Detect", request, |state, input| async move {
-            let d = routes::detect_core(&state, input).await?;
+            let d = ops::detect_core(&state, input).await?;
             Ok(pb::DetectResponse {
                 image: Some(size(d.image)),
                 detections: d
@@ -272,7 +272,7 @@ impl Latentpick for Service {
         if latent.iter().any(|v| !v.is_finite()) {
             return Err(Status::invalid_argument("invalid_params: the latent must be finite"));
         }
-        let png = routes::render_core(&self.state, latent).await.map_err(|e| status_of(&e))?;
+        let png = ops::render_core(&self.state, latent).await.map_err(|e| status_of(&e))?;
         Ok(Response::new(pb::RenderTemplateResponse { png }))
     }
 }

@@ -2,6 +2,7 @@
 //!
 //! - [`routes`]: `/v1/refine`, `/v1/template`, `/v1/match`, `/v1/detect`,
 //!   `/v1/template.png`, `/healthz`, `/readyz`, `/metrics`, `/openapi.json`.
+//! - [`ops`]: the operations both fronts share (decode, run on the workers, answer).
 //! - [`input`]: body and query decoding with limits (pure; tested on its own).
 //! - [`workers`]: the bounded CPU pool; a full queue answers 503 at once.
 //! - [`state`]: the engine once loaded and warmed, API keys, metrics.
@@ -14,6 +15,7 @@ pub mod error;
 pub mod grpc;
 pub mod input;
 pub mod metrics;
+pub mod ops;
 pub mod routes;
 pub mod state;
 pub mod workers;

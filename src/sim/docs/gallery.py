@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Makes the simulator pictures shown in the README (src/sim/docs/*.png).
+"""Makes the simulator pictures shown in src/sim/README.md (src/sim/docs/*.png).
 
 Renders two scenes (seeds 1 and 2) of each preset with `latentpick sim render`, keeps the
 centre 320x240 (true scale: a nut spans about 45 px), and tiles 32 training

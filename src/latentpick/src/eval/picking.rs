@@ -25,14 +25,14 @@ pub struct PickingArgs {
     /// Update strategies: cem, cem_warm, linear:N. In hybrid mode they
     /// make the full-frame template search the cell falls back on.
     #[arg(long, value_delimiter = ',', default_value = "cem,linear:150,linear:300,linear:600,linear:1500")]
-    pub strategies: Vec<String>,
+    pub strategies: Vec<api::UpdateStrategyName>,
     /// The cell's loop: template (paper §4.1, the paper's picking trials)
     /// or hybrid (§4.2: YOLO proposals refined by templates).
     #[arg(long, value_enum, default_value = "template")]
     pub mode: cell::pick::Mode,
     /// Hybrid mode's refine strategy: cem, cem_warm, reconstruction, none.
     #[arg(long, default_value = "cem_warm")]
-    pub refine_strategy: String,
+    pub refine_strategy: api::RefineStrategyName,
     /// Nuts per bin (10 with --quick).
     #[arg(long)]
     pub nuts: Option<usize>,
@@ -122,7 +122,7 @@ fn trial_config(
     args: &PickingArgs,
     url: &str,
     condition: &str,
-    strategy: &str,
+    strategy: api::UpdateStrategyName,
     seed: u64,
     nuts: usize,
     records: &std::path::Path,
@@ -131,8 +131,8 @@ fn trial_config(
     config.server.url = url.to_string();
     config.status.addr = None;
     config.pick.mode = args.mode;
-    config.pick.refine_strategy = args.refine_strategy.clone();
-    config.pick.update_strategy = strategy.to_string();
+    config.pick.refine_strategy = args.refine_strategy;
+    config.pick.update_strategy = strategy;
     config.pick.seed = Some(seed);
     config.pick.min_seal_score = args.min_seal_score;
     config.pick.calibrate_seal = !args.fixed_seal;
@@ -145,7 +145,7 @@ fn trial_config(
     config.sim.bin.style = args.style.name().to_string();
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
-    config.record.dir = Some(records.join(condition).join(strategy.replace(':', "-")));
+    config.record.dir = Some(records.join(condition).join(strategy.to_string().replace(':', "-")));
     config
 }
 
@@ -165,7 +165,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     // server's address and the seed differ between trials of a row.
     for condition in &args.conditions {
         for strategy in &args.strategies {
-            trial_config(args, "http://127.0.0.1", condition, strategy, args.common.seed, nuts, &records)
+            trial_config(args, "http://127.0.0.1", condition, *strategy, args.common.seed, nuts, &records)
                 .validate()
                 .with_context(|| format!("{condition} {strategy}: the cell's settings"))?;
         }
@@ -190,7 +190,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
             let mut results = Vec::new();
             for t in 0..trials {
                 let seed = args.common.seed + t as u64;
-                let config = trial_config(args, &url, condition, strategy, seed, nuts, &records);
+                let config = trial_config(args, &url, condition, *strategy, seed, nuts, &records);
                 let dir = config.record.dir.clone().context("a trial records its attempts")?;
                 let trial = cell::daemon::run(&config, Arc::default()).await?;
                 if let Some(e) = &trial.error {
@@ -250,7 +250,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 "score_per_cycle_first_trial": results.first().map(|t| t.cycles.clone()),
             }));
             if let Some(first) = results.first() {
-                panel.series.push((strategy.clone(), first.cycles.clone()));
+                panel.series.push((strategy.to_string(), first.cycles.clone()));
             }
         }
         plotted.push(panel);

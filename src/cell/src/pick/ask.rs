@@ -1,0 +1,239 @@
+//! Asking the detector about a frame: which operation each mode sends,
+//! with which parameters, how the answers become [`Candidate`]s, and the
+//! retries with backoff while the server is away.
+
+use std::time::Instant;
+
+use image::GrayImage;
+use serde::Serialize;
+
+use super::config::{pixels_per_mm_to_send, Mode, SWEEP_HINT_SCORE};
+use super::policy::Candidate;
+use super::report::CellError;
+use super::{Frame, PickLoop};
+use crate::camera::Camera;
+use crate::client::ClientError;
+use crate::detector::Detector;
+use crate::robot::Robot;
+use crate::status::CellState;
+
+/// What the server said about one frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct Answer {
+    /// Candidates, best first.
+    pub candidates: Vec<Candidate>,
+    /// The template after this frame (template mode).
+    pub latent: Option<api::Latent>,
+    /// Whether a template update was asked for.
+    pub updated: bool,
+    /// Best match score anywhere in the frame (template mode).
+    pub best_score: Option<f32>,
+    /// Server-side compute time, ms (sum over the requests).
+    pub server_ms: f64,
+}
+
+/// The answer to a frame, or word that it went stale while the server was away.
+pub(super) enum Asked {
+    Answer(Answer),
+    Stale,
+}
+
+/// Candidates from full-frame matching peaks, best first.
+fn peak_candidates(peaks: &[api::MatchPeak]) -> Vec<Candidate> {
+    let mut c: Vec<Candidate> = peaks.iter().map(Candidate::from_peak).collect();
+    c.sort_by(|a, b| b.score.total_cmp(&a.score));
+    c
+}
+
+/// A refined box as a candidate: at its template's aligned centre where the
+/// server reports one, else the box's centre; a box the server did not
+/// accept never counts as reaching `threshold`.
+fn box_candidate(d: &api::RefinedDetection, threshold: f32) -> Candidate {
+    Candidate {
+        center: d.grasp_point.unwrap_or([(d.bbox[0] + d.bbox[2]) / 2.0, (d.bbox[1] + d.bbox[3]) / 2.0]),
+        bbox: d.bbox,
+        score: if d.accepted { d.score } else { d.score.min(threshold - f32::EPSILON) },
+        seal_score: d.seal_score,
+    }
+}
+
+impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
+    /// The parameters every request carries: the seed (when set, varied by
+    /// frame) and the frame's scale.
+    fn frame_params(&self) -> api::FrameParams {
+        // Four decimals, as the cell has always sent it.
+        let ppm = pixels_per_mm_to_send(self.config.pixels_per_mm, self.calibration.pixels_per_mm())
+            .map(|p| ((p * 1e4).round() / 1e4) as f32);
+        api::FrameParams {
+            seed: self.config.seed.map(|s| s ^ self.seq),
+            pixels_per_mm: ppm,
+            ..Default::default()
+        }
+    }
+
+    /// The lowest score worth reporting: weaker peaks come back too when
+    /// sweeps are on, as they show where a pile is to sweep.
+    fn report_from(&self) -> f32 {
+        let threshold = self.config.threshold;
+        if self.config.max_sweeps > 0 {
+            threshold.min(SWEEP_HINT_SCORE)
+        } else {
+            threshold
+        }
+    }
+
+    async fn query(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
+        match self.config.mode {
+            Mode::Hybrid => self.query_hybrid(image).await,
+            Mode::Template => self.query_template(image).await,
+        }
+    }
+
+    /// Hybrid mode: `/v1/refine`; when no box can be picked and sweeps are
+    /// left, a full-frame template search whose peaks aim the sweep.
+    async fn query_hybrid(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
+        let threshold = self.config.threshold;
+        let params = api::RefineParams {
+            frame: self.frame_params(),
+            strategy: Some(self.config.refine_strategy.to_string()),
+            accept_threshold: Some(threshold),
+            ..Default::default()
+        };
+        let r = self.detector.refine(image, &params).await?;
+        let keep_rejected = self.config.max_sweeps > 0;
+        let mut candidates: Vec<Candidate> = r
+            .detections
+            .iter()
+            .filter(|d| d.accepted || keep_rejected)
+            .map(|d| box_candidate(d, threshold))
+            .collect();
+        candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
+        let best_score = candidates.first().map(|c| c.score);
+        // The best accepted box's template: the warm start of a search for
+        // sweep aims when no box can be picked.
+        let latent = r
+            .detections
+            .iter()
+            .filter(|d| d.accepted)
+            .max_by(|a, b| a.score.total_cmp(&b.score))
+            .and_then(|d| d.latent)
+            .or(self.latent);
+        let server_ms = r.timings.total_ms;
+        let floor = self.seal_floor(&candidates);
+        if candidates.iter().any(|c| c.pickable(threshold, floor)) || !self.sweeps_left() {
+            return Ok(Answer { candidates, latent, updated: false, best_score, server_ms });
+        }
+        // No box to pick: YOLO proposes none (the nuts left are covered or
+        // tilted, which it was trained to pass over) or every box fails the
+        // seal check. A full-frame template search shows where the nuts
+        // lie, so a sweep can free them; its peaks are aims only, never picks.
+        let aims = self.template_search(image, latent, SWEEP_HINT_SCORE).await?;
+        let candidates = aims
+            .detections
+            .iter()
+            .map(|p| Candidate { score: p.score.min(threshold - f32::EPSILON), ..Candidate::from_peak(p) })
+            .collect();
+        Ok(Answer {
+            candidates,
+            latent: Some(aims.latent),
+            updated: true,
+            best_score,
+            server_ms: server_ms + aims.timings.total_ms,
+        })
+    }
+
+    /// Template mode: `/v1/match` with the current template while it finds
+    /// something to pick, else `/v1/template` for a new one on this frame.
+    async fn query_template(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
+        let threshold = self.config.threshold;
+        let mut server_ms = 0.0;
+        if let Some(z) = self.latent {
+            let params = api::MatchParams {
+                frame: self.frame_params(),
+                latent: Some(z),
+                threshold: Some(self.report_from()),
+                ..Default::default()
+            };
+            let r = self.detector.match_template(image, &params).await?;
+            server_ms += r.timings.total_ms;
+            let candidates = peak_candidates(&r.detections);
+            let floor = self.seal_floor(&candidates);
+            if candidates.iter().any(|c| c.pickable(threshold, floor)) {
+                let best_score = Some(r.best_score);
+                return Ok(Answer { candidates, latent: Some(z), updated: false, best_score, server_ms });
+            }
+        }
+        let r = self.template_search(image, self.latent, self.report_from()).await?;
+        Ok(Answer {
+            candidates: peak_candidates(&r.detections),
+            latent: Some(r.latent),
+            updated: true,
+            best_score: Some(r.best_score),
+            server_ms: server_ms + r.timings.total_ms,
+        })
+    }
+
+    /// A template update on `image` (`/v1/template` with the configured
+    /// strategy, warm from `latent` for `cem_warm`), reporting its peaks
+    /// from `report_from`. (`&mut self`: the loop holds a judge that is
+    /// `Send` but not `Sync`, so its futures may not share `&self`.)
+    async fn template_search(
+        &mut self,
+        image: &GrayImage,
+        latent: Option<api::Latent>,
+        report_from: f32,
+    ) -> Result<api::TemplateResponse, ClientError> {
+        let strategy = self.config.update_strategy;
+        let params = api::TemplateParams {
+            frame: self.frame_params(),
+            strategy: Some(strategy.to_string()),
+            threshold: Some(report_from),
+            latent: latent.filter(|_| strategy == api::UpdateStrategyName::CemWarm),
+            ..Default::default()
+        };
+        let r = self.detector.template(image, &params).await?;
+        self.counters.template_updates += 1;
+        self.update_status(|s| s.template_updates += 1);
+        Ok(r)
+    }
+
+    /// Asks the server about `frame`, retrying with backoff; `Stale` once
+    /// the frame is too old to act on.
+    pub(super) async fn ask(&mut self, frame: &Frame) -> Result<Asked, CellError> {
+        let mut attempt = 0u32;
+        let waiting_since = Instant::now();
+        loop {
+            let e = match self.query(&frame.image).await {
+                Ok(answer) => {
+                    self.update_status(|s| {
+                        s.server_up = true;
+                        if s.state == CellState::WaitingForServer {
+                            s.state = CellState::Running;
+                        }
+                    });
+                    return Ok(Asked::Answer(answer));
+                }
+                Err(e) if e.retryable() => e,
+                Err(e) => return Err(CellError::Server(e)),
+            };
+            self.counters.server_retries += 1;
+            let message = e.to_string();
+            self.update_status(|s| {
+                s.server_up = false;
+                s.server_retries += 1;
+                s.state = CellState::WaitingForServer;
+                s.last_error = Some(message);
+            });
+            if waiting_since.elapsed() > self.config.server_patience {
+                return Err(CellError::Server(e));
+            }
+            let delay = self.config.backoff.delay(attempt, &mut self.rng);
+            tracing::warn!(retry_in_ms = delay.as_millis() as u64, "{e}");
+            tokio::time::sleep(delay).await;
+            attempt += 1;
+            if frame.captured_at.elapsed() > self.config.max_frame_age {
+                return Ok(Asked::Stale);
+            }
+        }
+    }
+}

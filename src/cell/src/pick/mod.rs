@@ -1,0 +1,441 @@
+//! The pick loop (paper §4.1 and §4.2).
+//!
+//! Template mode: capture → `/v1/match` with the current latent → the best
+//! detection ≥ threshold → pixel to robot → JUMP pick → place → again. When
+//! nothing reaches the threshold (or every match fails the seal check:
+//! another part over the grasp point) the cell asks `/v1/template` for a
+//! new template on the same frame; after `halt_after` frames in a row below
+//! threshold it halts, sweeping the pile in between when sweeps are on.
+//! Hybrid mode sends `/v1/refine` and picks the best accepted box that
+//! passes the seal check, at its template's grasp point. When no box can
+//! be picked (YOLO proposes none, as once the nuts left are covered or
+//! tilted, which it was trained to pass over, or every box fails the seal
+//! check) and sweeps are left, it asks `/v1/template` for a full-frame
+//! search warm from the last accepted box's latent; the peaks only aim
+//! sweeps and are never picked.
+//!
+//! An answer is acted on only if its frame is younger than `max_frame_age`
+//! and the arm has not moved since the frame was taken; a failed request is
+//! retried with backoff and jitter, on a fresh frame once the old one is
+//! stale. Every attempt is logged with t_sense, t_compute and t_robot.
+//!
+//! The module's parts: [`config`] the settings, `ask` what is sent and how
+//! answers become candidates, `policy` which candidate is picked and where
+//! a sweep goes, [`report`] the records and figures. The loop reaches the
+//! server through [`Detector`], so the policy can be tested against a
+//! [`crate::detector::ScriptedDetector`] without a server or models.
+
+mod ask;
+pub mod config;
+mod policy;
+pub mod report;
+
+use std::time::Instant;
+
+use image::GrayImage;
+use rand::SeedableRng;
+
+pub use ask::Answer;
+pub use config::{
+    pixels_per_mm_to_send, LoopConfig, Mode, MIN_SEAL_SCORE, SCALE_SNAP, SWEEP_AIMS, SWEEP_HINT_SCORE,
+    TEMPLATE_PIXELS_PER_MM,
+};
+pub use policy::{Candidate, SpotMemory};
+pub use report::{AttemptRecord, CellError, Outcome, Trial, TrialReport};
+
+use crate::calibration::Calibration;
+use crate::camera::{crop, Camera, CameraError};
+use crate::client::ServerClient;
+use crate::detector::Detector;
+use crate::dobot::RobotError;
+use crate::record::Recorder;
+use crate::robot::Robot;
+use crate::seal::SealCalibration;
+use crate::status::{CellState, StatusBoard};
+use ask::Asked;
+
+/// Tells the loop how a pick went. In the simulator the bin knows; on a
+/// real cell without a sensor the outcome stays unverified for review.
+pub trait PickJudge: Send {
+    /// The outcome of the pick just made: `Some(success)`, or `None` when unknown.
+    fn outcome(&mut self) -> Option<(bool, String)>;
+    /// `(moved to the container, initially in the bin)`, when known.
+    fn cleared(&self) -> Option<(usize, usize)>;
+}
+
+/// A judge that knows nothing: outcomes await a person's review.
+#[derive(Debug, Default)]
+pub struct Unverified;
+
+impl PickJudge for Unverified {
+    fn outcome(&mut self) -> Option<(bool, String)> {
+        None
+    }
+    fn cleared(&self) -> Option<(usize, usize)> {
+        None
+    }
+}
+
+/// Counts kept by the loop for the trial's report (the status board that
+/// also counts them is shared by every trial of a daemon).
+#[derive(Debug, Clone, Copy, Default)]
+struct Counters {
+    template_updates: u64,
+    server_retries: u64,
+}
+
+/// The pick loop over a camera, an arm and a detector (the server, by default).
+pub struct PickLoop<C, R, D = ServerClient> {
+    /// Settings.
+    pub config: LoopConfig,
+    camera: C,
+    robot: R,
+    detector: D,
+    calibration: Calibration,
+    judge: Box<dyn PickJudge>,
+    recorder: Option<Recorder>,
+    status: StatusBoard,
+    trial: String,
+    latent: Option<api::Latent>,
+    motion_epoch: u64,
+    seq: u64,
+    spots: SpotMemory,
+    /// What free nuts seal at on this cell, from the trial's first frames.
+    seal_calibration: SealCalibration,
+    /// Sweeps made this trial (the report's count, kept here because the
+    /// seal floor and the hybrid fallback read it mid-trial).
+    sweeps: u64,
+    counters: Counters,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+/// A captured workspace frame.
+struct Frame {
+    seq: u64,
+    image: GrayImage,
+    captured_at: Instant,
+    motion_epoch: u64,
+    t_sense: f64,
+}
+
+impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
+    /// A loop; `recorder` keeps the data-engine records when given.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        config: LoopConfig,
+        camera: C,
+        robot: R,
+        detector: D,
+        calibration: Calibration,
+        judge: Box<dyn PickJudge>,
+        recorder: Option<Recorder>,
+        status: StatusBoard,
+        trial: String,
+    ) -> Self {
+        let rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed.unwrap_or(0) ^ 0xb4c0ff);
+        let spots = SpotMemory::new(&config);
+        Self {
+            config,
+            camera,
+            robot,
+            detector,
+            calibration,
+            judge,
+            recorder,
+            status,
+            trial,
+            latent: None,
+            motion_epoch: 0,
+            seq: 0,
+            spots,
+            seal_calibration: SealCalibration::default(),
+            sweeps: 0,
+            counters: Counters::default(),
+            rng,
+        }
+    }
+
+    /// Gives back the camera, the arm and the detector.
+    pub fn into_parts(self) -> (C, R, D) {
+        (self.camera, self.robot, self.detector)
+    }
+
+    fn update_status(&self, f: impl FnOnce(&mut crate::status::CellStatus)) {
+        if let Ok(mut s) = self.status.lock() {
+            f(&mut s);
+        }
+    }
+
+    async fn capture(&mut self) -> Result<Frame, CellError> {
+        let mut failures = 0;
+        loop {
+            let started = Instant::now();
+            let result = self.camera.capture().and_then(|f| match self.config.crop {
+                Some(rect) => crop(&f, rect),
+                None => Ok(f),
+            });
+            match result {
+                Ok(image) => {
+                    let got = [image.width(), image.height()];
+                    if got != self.calibration.image_size {
+                        return Err(CellError::FrameSize { got, want: self.calibration.image_size });
+                    }
+                    self.seq += 1;
+                    let seq = self.seq;
+                    self.update_status(|s| s.frames = seq);
+                    return Ok(Frame {
+                        seq,
+                        image,
+                        captured_at: Instant::now(),
+                        motion_epoch: self.motion_epoch,
+                        t_sense: started.elapsed().as_secs_f64(),
+                    });
+                }
+                Err(e) => {
+                    failures += 1;
+                    let message = e.to_string();
+                    self.update_status(|s| {
+                        s.camera_errors += 1;
+                        s.last_error = Some(message);
+                    });
+                    let give_up =
+                        failures > self.config.camera_retries || matches!(e, CameraError::Exhausted(_));
+                    if give_up {
+                        return Err(CellError::Camera { attempts: failures, last: e });
+                    }
+                    tracing::warn!("camera: {e}; retrying");
+                    tokio::time::sleep(self.config.camera_retry_delay).await;
+                }
+            }
+        }
+    }
+
+    /// Prepares the arm and runs one trial until the halt rule, the attempt
+    /// limit or an error; the report covers what was done either way.
+    pub async fn run(&mut self) -> Trial {
+        let started = Instant::now();
+        self.sweeps = 0;
+        self.counters = Counters::default();
+        self.seal_calibration = SealCalibration::default();
+        self.update_status(|s| {
+            s.state = CellState::Starting;
+            s.mode = self.config.mode.name().into();
+            s.trial = self.trial.clone();
+        });
+        let prepared = self.robot.prepare().await.map_err(CellError::Robot);
+        self.update_status(|s| s.state = CellState::Running);
+        let mut report = TrialReport::new(self.trial.clone(), self.config.mode.name());
+        let result = match prepared {
+            Ok(()) => self.pick_until_done(&mut report).await,
+            Err(e) => Err(e),
+        };
+        self.finish(report, result, started)
+    }
+
+    /// Frame after frame until the attempt limit, the halt rule or an error.
+    async fn pick_until_done(&mut self, report: &mut TrialReport) -> Result<String, CellError> {
+        let mut below = 0u32;
+        loop {
+            if report.attempts >= u64::from(self.config.max_attempts) {
+                return Ok(format!("attempt limit {}", self.config.max_attempts));
+            }
+            if let Some(halted) = self.frame_step(report, &mut below).await? {
+                return Ok(halted);
+            }
+        }
+    }
+
+    /// One frame: capture, ask, choose, then pick, or count it below
+    /// threshold (and halt or sweep). `Some(reason)` when the halt rule ends
+    /// the trial.
+    async fn frame_step(
+        &mut self,
+        report: &mut TrialReport,
+        below: &mut u32,
+    ) -> Result<Option<String>, CellError> {
+        let frame = self.capture().await?;
+        report.t_sense_s += frame.t_sense;
+        let compute_started = Instant::now();
+        let answer = match self.ask(&frame).await? {
+            Asked::Answer(a) => a,
+            Asked::Stale => {
+                report.t_compute_s += compute_started.elapsed().as_secs_f64();
+                self.discard_stale(report);
+                return Ok(None);
+            }
+        };
+        self.take_in(&answer);
+        let chosen = self.choose(&answer, report);
+        let t_compute = compute_started.elapsed().as_secs_f64();
+        report.t_compute_s += t_compute;
+        let Some((index, target)) = chosen else {
+            *below += 1;
+            return self.nothing_to_pick(&frame, &answer, report, below).await;
+        };
+        *below = 0;
+        // Never act on a stale frame.
+        let age = frame.captured_at.elapsed();
+        if age > self.config.max_frame_age || frame.motion_epoch != self.motion_epoch {
+            self.discard_stale(report);
+            return Ok(None);
+        }
+        self.attempt(&frame, &answer, (index, target), t_compute, report).await?;
+        Ok(None)
+    }
+
+    fn discard_stale(&mut self, report: &mut TrialReport) {
+        report.stale_discarded += 1;
+        self.update_status(|s| s.stale_discarded += 1);
+    }
+
+    /// Keeps what an answer says beyond its candidates: the template, the
+    /// seal scores of free nuts, the status.
+    fn take_in(&mut self, answer: &Answer) {
+        if answer.latent.is_some() {
+            self.latent = answer.latent;
+        }
+        // Frames answered by a template search for sweep aims carry no
+        // pick candidates and say nothing of how free nuts seal.
+        if !(self.config.mode == Mode::Hybrid && answer.updated) {
+            let seals = self.seal_samples(&answer.candidates);
+            self.seal_calibration.observe(&seals);
+        }
+        let best = answer.best_score;
+        self.update_status(|s| {
+            s.latent = self.latent;
+            s.last_best_score = best;
+        });
+    }
+
+    /// A frame with nothing to pick: recorded, then the halt rule, then a
+    /// sweep when one is due.
+    async fn nothing_to_pick(
+        &mut self,
+        frame: &Frame,
+        answer: &Answer,
+        report: &mut TrialReport,
+        below: &mut u32,
+    ) -> Result<Option<String>, CellError> {
+        let n = *below;
+        self.update_status(|s| s.consecutive_below = n);
+        self.record_frame(frame, answer, None, "none_above_threshold")?;
+        if n >= self.config.halt_after {
+            return Ok(Some(format!("{n} frames in a row below threshold")));
+        }
+        let due = self.config.sweep_after > 0 && n.is_multiple_of(self.config.sweep_after);
+        if !(due && self.sweeps_left()) {
+            return Ok(None);
+        }
+        let Some((from, to)) = self.sweep_stroke(answer, self.sweeps) else { return Ok(None) };
+        self.motion_epoch += 1;
+        let robot_started = Instant::now();
+        let swept = self.robot.sweep(from, to).await;
+        report.t_robot_s += robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
+        self.sweeps += 1;
+        self.spots.pile_changed();
+        // A new pile: the halt rule counts its frames afresh.
+        *below = 0;
+        if let Err(e) = swept {
+            return Err(self.stopped_after(e).await);
+        }
+        tracing::info!(?from, ?to, "swept the pile");
+        Ok(None)
+    }
+
+    /// Stops the arm where it is after `e` (a second failure is only logged).
+    async fn stopped_after(&mut self, e: RobotError) -> CellError {
+        if let Err(stop) = self.robot.stop().await {
+            tracing::error!("could not stop the arm: {stop}");
+        }
+        CellError::Robot(e)
+    }
+
+    /// Picks candidate `index` at `target`, judges and records it.
+    async fn attempt(
+        &mut self,
+        frame: &Frame,
+        answer: &Answer,
+        (index, target): (usize, [f64; 3]),
+        t_compute: f64,
+        report: &mut TrialReport,
+    ) -> Result<(), CellError> {
+        let frame_age = frame.captured_at.elapsed().as_secs_f64();
+        let candidate = answer.candidates[index];
+        self.motion_epoch += 1;
+        let robot_started = Instant::now();
+        let moved = self.robot.pick_and_place(target, self.config.place).await;
+        let t_robot = robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
+        let (outcome, detail) = match &moved {
+            Err(e) => (Outcome::RobotError, e.to_string()),
+            Ok(()) => match self.judge.outcome() {
+                Some((true, d)) => (Outcome::Success, d),
+                Some((false, d)) => (Outcome::Failure, d),
+                None => (Outcome::Unverified, "no grasp sensor: awaiting review".into()),
+            },
+        };
+        self.spots.attempted(candidate.center, frame.seq, outcome);
+        report.count_attempt(frame.seq, outcome, t_robot);
+        let record = AttemptRecord {
+            trial: self.trial.clone(),
+            attempt: report.attempts,
+            frame_seq: frame.seq,
+            t_sense: frame.t_sense,
+            t_compute,
+            t_robot,
+            frame_age,
+            outcome,
+            detail,
+            scores: answer.candidates.iter().map(|c| c.score).collect(),
+            pixel: candidate.center,
+            target_mm: target,
+            latent: self.latent,
+            updated: answer.updated,
+        };
+        let (attempts, successes) = (report.attempts, report.successes);
+        self.update_status(|s| {
+            s.attempts = attempts;
+            s.successes = successes;
+            s.consecutive_below = 0;
+        });
+        self.record_frame(frame, answer, Some(index), outcome.name())?;
+        if let Some(r) = self.recorder.as_mut() {
+            r.attempt(&record)?;
+        }
+        match moved {
+            Ok(()) => Ok(()),
+            Err(e) => Err(self.stopped_after(e).await),
+        }
+    }
+
+    /// The trial's figures, the status and the records once it has ended.
+    fn finish(
+        &mut self,
+        mut report: TrialReport,
+        result: Result<String, CellError>,
+        started: Instant,
+    ) -> Trial {
+        report.frames = self.seq;
+        report.sweeps = self.sweeps;
+        report.template_updates = self.counters.template_updates;
+        report.server_retries = self.counters.server_retries;
+        report.complete_figures(self.judge.cleared(), started.elapsed().as_secs_f64());
+        let failed = result.is_err();
+        report.stopped = match &result {
+            Ok(reason) => reason.clone(),
+            Err(e) => e.to_string(),
+        };
+        self.update_status(|s| {
+            s.state = if failed { CellState::Failed } else { CellState::Halted };
+            if failed {
+                s.last_error = Some(report.stopped.clone());
+            }
+        });
+        let mut error = result.err();
+        if let Some(r) = self.recorder.as_mut() {
+            if let Err(e) = r.finish(&report) {
+                error.get_or_insert(CellError::Record(e));
+            }
+        }
+        Trial { report, error }
+    }
+}

@@ -1,0 +1,280 @@
+//! The loop's picking policy: which candidate to pick ([`PickLoop`]'s
+//! `choose`), which spots to pass over ([`SpotMemory`]), what seal a
+//! candidate needs, and where to sweep when nothing can be picked.
+
+use serde::Serialize;
+
+use super::config::{LoopConfig, SWEEP_AIMS};
+use super::report::{Outcome, TrialReport};
+use super::{Answer, PickLoop};
+use crate::camera::Camera;
+use crate::detector::Detector;
+use crate::robot::Robot;
+
+/// Where attempts failed: the loop passes over a spot for
+/// `avoid_repeat_frames` frames after any failed attempt there (retry
+/// memory), and until the pile changes (a sweep) once `stuck_after`
+/// attempts there have failed (a stuck spot).
+#[derive(Debug, Clone)]
+pub struct SpotMemory {
+    radius: f32,
+    window: u64,
+    stuck_after: u32,
+    /// Recent failed attempts: (pixel, frame).
+    missed: Vec<([f32; 2], u64)>,
+    /// Failed attempts per spot since the last sweep.
+    failures: Vec<([f32; 2], u32)>,
+}
+
+impl SpotMemory {
+    /// Empty memory with `config`'s radius, window and stuck count.
+    pub fn new(config: &LoopConfig) -> Self {
+        Self {
+            radius: config.avoid_repeat_px,
+            window: config.avoid_repeat_frames,
+            stuck_after: config.stuck_after,
+            missed: Vec::new(),
+            failures: Vec::new(),
+        }
+    }
+
+    fn near(&self, a: [f32; 2], b: [f32; 2]) -> bool {
+        (a[0] - b[0]).hypot(a[1] - b[1]) <= self.radius
+    }
+
+    /// Notes an attempt at `at` on frame `seq` and its outcome. Only a
+    /// judged failure counts towards a stuck spot; a success there forgets
+    /// the spot.
+    pub fn attempted(&mut self, at: [f32; 2], seq: u64, outcome: Outcome) {
+        if outcome != Outcome::Success && self.window > 0 {
+            self.missed.push((at, seq));
+        }
+        if self.stuck_after == 0 {
+            return;
+        }
+        let spot = self.failures.iter().position(|(m, _)| self.near(*m, at));
+        match (spot, outcome) {
+            (Some(i), Outcome::Failure) => self.failures[i].1 += 1,
+            (None, Outcome::Failure) => self.failures.push((at, 1)),
+            (Some(i), Outcome::Success) => {
+                self.failures.swap_remove(i);
+            }
+            _ => {}
+        }
+    }
+
+    /// Drops failed attempts older than the window, as of frame `now`.
+    pub fn forget_old(&mut self, now: u64) {
+        let window = self.window;
+        self.missed.retain(|(_, seq)| now.saturating_sub(*seq) <= window);
+    }
+
+    /// Whether a candidate at `center` is passed over.
+    pub fn passes_over(&self, center: [f32; 2]) -> bool {
+        self.missed.iter().any(|(m, _)| self.near(*m, center))
+            || (self.stuck_after > 0
+                && self.failures.iter().any(|(m, n)| *n >= self.stuck_after && self.near(*m, center)))
+    }
+
+    /// The pile has changed (a sweep): stuck spots get another chance.
+    pub fn pile_changed(&mut self) {
+        self.failures.clear();
+    }
+}
+
+/// One candidate grasp from the server's answer.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Candidate {
+    /// Grasp pixel in the workspace image.
+    pub center: [f32; 2],
+    /// Box `[x1, y1, x2, y2]`.
+    pub bbox: [f32; 4],
+    /// Match (template) or combined (hybrid) score.
+    pub score: f32,
+    /// The match's score over the cup's seal disk (from servers that
+    /// report it).
+    pub seal_score: Option<f32>,
+}
+
+impl Candidate {
+    /// A full-frame matching peak as a candidate, at its own score.
+    pub(super) fn from_peak(p: &api::MatchPeak) -> Self {
+        Self { center: p.center, bbox: p.bbox, score: p.score, seal_score: p.seal_score }
+    }
+
+    /// Whether the loop may pick it: its score reaches `threshold` and its
+    /// seal score (when the server reports one) reaches `min_seal_score`
+    /// (0 or less: no seal check).
+    pub fn pickable(&self, threshold: f32, min_seal_score: f32) -> bool {
+        let sealed = min_seal_score <= 0.0 || self.seal_score.is_none_or(|s| s >= min_seal_score);
+        self.score >= threshold && sealed
+    }
+}
+
+impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
+    /// Whether this trial may still sweep the pile (`max_sweeps` not reached).
+    pub(super) fn sweeps_left(&self) -> bool {
+        self.sweeps < u64::from(self.config.max_sweeps)
+    }
+
+    /// The seal score a candidate needs now, judging a frame whose
+    /// candidates are `candidates`: the configured or calibrated floor
+    /// while a sweep can still change the pile, then none (a nut the check
+    /// passes over, such as one lit oddly against the wall, is tried rather
+    /// than left).
+    pub(super) fn seal_floor(&self, candidates: &[Candidate]) -> f32 {
+        if !self.sweeps_left() {
+            return 0.0;
+        }
+        self.seal_calibration.floor(self.config.seal_mode(), &self.seal_samples(candidates))
+    }
+
+    /// The seal scores of the candidates at or above the threshold.
+    pub(super) fn seal_samples(&self, candidates: &[Candidate]) -> Vec<f32> {
+        candidates.iter().filter(|c| c.score >= self.config.threshold).filter_map(|c| c.seal_score).collect()
+    }
+
+    /// The best candidate above threshold whose target the calibration
+    /// accepts, passing over spots where one of the last attempts did not
+    /// succeed: a covered or stuck part keeps its high score, and trying
+    /// the next one first often frees it. Candidates whose seal score is
+    /// below `min_seal_score` (another part over the grasp point) are passed
+    /// over too. A frame whose only candidates are such spots counts as
+    /// below threshold.
+    pub(super) fn choose(&mut self, answer: &Answer, report: &mut TrialReport) -> Option<(usize, [f64; 3])> {
+        self.spots.forget_old(self.seq);
+        let spots = &self.spots;
+        let near_miss = |c: &Candidate| spots.passes_over(c.center);
+        let floor = self.seal_floor(&answer.candidates);
+        let above: Vec<(usize, Candidate)> = answer
+            .candidates
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|(_, c)| c.pickable(self.config.threshold, floor))
+            .collect();
+        let mut refused = 0;
+        let mut pick = None;
+        for (i, c) in above.iter().filter(|(_, c)| !near_miss(c)) {
+            match self
+                .calibration
+                .target([f64::from(c.center[0]), f64::from(c.center[1])], self.config.pick_z_mm)
+            {
+                Ok(t) => {
+                    pick = Some((*i, t));
+                    break;
+                }
+                Err(e) => {
+                    refused += 1;
+                    tracing::info!("target refused: {e}");
+                }
+            }
+        }
+        report.refused_targets += refused;
+        self.update_status(|s| s.refused_targets += refused);
+        pick
+    }
+
+    /// A sweep stroke through one of the [`SWEEP_AIMS`] strongest weak
+    /// matches, taken in turn (a part against the wall may not move, and
+    /// the next one gets its turn): `sweep_length_mm` long, turned 67° more
+    /// each time, shortened until both ends lie in the calibrated
+    /// workspace, or else from the match towards the middle of the
+    /// workspace. `None` when there is nothing to aim at.
+    pub(super) fn sweep_stroke(&self, answer: &Answer, done: u64) -> Option<([f64; 3], [f64; 3])> {
+        let aims = answer.candidates.len().min(SWEEP_AIMS);
+        let aim = answer.candidates.get(done as usize % aims.max(1))?;
+        let [cx, cy] = self.calibration.pixel_to_robot([f64::from(aim.center[0]), f64::from(aim.center[1])]);
+        let angle = (done as f64 * 67.0).to_radians();
+        let z = self.config.pick_z_mm;
+        let mut half = self.config.sweep_length_mm / 2.0;
+        while half >= 5.0 {
+            let from = [cx - half * angle.cos(), cy - half * angle.sin(), z];
+            let to = [cx + half * angle.cos(), cy + half * angle.sin(), z];
+            if self.calibration.check(from[0], from[1], z).is_ok()
+                && self.calibration.check(to[0], to[1], z).is_ok()
+            {
+                return Some((from, to));
+            }
+            half *= 0.7;
+        }
+        // Near the wall: push from the aim point towards the middle of the workspace.
+        let ws = &self.calibration.workspace_mm;
+        let n = ws.len().max(1) as f64;
+        let (mx, my) = ws.iter().fold((0.0, 0.0), |(a, b), p| (a + p[0] / n, b + p[1] / n));
+        let (dx, dy) = (mx - cx, my - cy);
+        let d = dx.hypot(dy);
+        if d < 1e-6 {
+            return None;
+        }
+        let length = self.config.sweep_length_mm.min(d);
+        let to = [cx + dx / d * length, cy + dy / d * length, z];
+        let from = [cx, cy, z];
+        (self.calibration.check(from[0], from[1], z).is_ok()
+            && self.calibration.check(to[0], to[1], z).is_ok())
+        .then_some((from, to))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pick::config::Mode;
+
+    #[test]
+    fn a_candidate_needs_its_score_and_its_seal() {
+        let c = |score, seal_score| Candidate { center: [0.0; 2], bbox: [0.0; 4], score, seal_score };
+        assert!(c(0.9, Some(0.97)).pickable(0.68, 0.95));
+        assert!(!c(0.9, Some(0.80)).pickable(0.68, 0.95), "another part over the grasp point");
+        assert!(!c(0.6, Some(0.99)).pickable(0.68, 0.95), "below threshold");
+        assert!(c(0.9, None).pickable(0.68, 0.95), "a server that reports no seal score");
+        assert!(c(0.9, Some(-0.2)).pickable(0.68, 0.0), "0 turns the check off");
+    }
+
+    fn memory(window: u64, stuck_after: u32) -> SpotMemory {
+        SpotMemory::new(&LoopConfig {
+            avoid_repeat_px: 15.0,
+            avoid_repeat_frames: window,
+            stuck_after,
+            ..LoopConfig::new(Mode::Template)
+        })
+    }
+
+    #[test]
+    fn a_failed_spot_is_passed_over_for_the_window_only() {
+        let mut m = memory(3, 0);
+        m.attempted([100.0, 100.0], 1, Outcome::Failure);
+        m.forget_old(4);
+        assert!(m.passes_over([110.0, 105.0]), "within 15 px and 3 frames");
+        assert!(!m.passes_over([120.0, 100.0]), "20 px away");
+        m.forget_old(5);
+        assert!(!m.passes_over([100.0, 100.0]), "the window has passed");
+    }
+
+    #[test]
+    fn a_spot_that_keeps_failing_waits_for_the_pile_to_change() {
+        let mut m = memory(0, 3);
+        for seq in 1..=2 {
+            m.attempted([200.0, 50.0], seq, Outcome::Failure);
+            assert!(!m.passes_over([200.0, 50.0]), "not stuck after {seq}");
+        }
+        m.attempted([204.0, 52.0], 3, Outcome::Failure);
+        m.forget_old(100);
+        assert!(m.passes_over([201.0, 49.0]), "stuck after 3 failures, however old");
+        m.pile_changed();
+        assert!(!m.passes_over([201.0, 49.0]), "a sweep gives it another chance");
+    }
+
+    #[test]
+    fn only_judged_failures_count_and_a_success_forgets_the_spot() {
+        let mut m = memory(0, 2);
+        m.attempted([10.0, 10.0], 1, Outcome::Unverified);
+        m.attempted([10.0, 10.0], 2, Outcome::RobotError);
+        assert!(!m.passes_over([10.0, 10.0]));
+        m.attempted([10.0, 10.0], 3, Outcome::Failure);
+        m.attempted([10.0, 10.0], 4, Outcome::Success);
+        m.attempted([10.0, 10.0], 5, Outcome::Failure);
+        assert!(!m.passes_over([10.0, 10.0]), "the count restarted after the success");
+        assert!(!memory(0, 0).passes_over([10.0, 10.0]));
+    }
+}

@@ -1,0 +1,242 @@
+//! What a trial leaves behind: each attempt's record, the trial's
+//! figures, the errors that stop a trial, and the frame records of the
+//! data engine.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::{Answer, Frame, PickLoop};
+use crate::camera::{Camera, CameraError};
+use crate::client::ClientError;
+use crate::detector::Detector;
+use crate::dobot::RobotError;
+use crate::record::LabelBox;
+use crate::robot::Robot;
+
+/// Why a trial stopped early.
+#[derive(Debug, Error)]
+pub enum CellError {
+    /// The camera kept failing.
+    #[error("camera failed {attempts} times in a row, last: {last}")]
+    Camera {
+        /// Failures in a row.
+        attempts: u32,
+        /// The last error.
+        last: CameraError,
+    },
+    /// The arm failed; it was stopped.
+    #[error("arm: {0} (motion stopped)")]
+    Robot(RobotError),
+    /// The server rejected a request (a configuration error) or stayed away too long.
+    #[error("server: {0}")]
+    Server(ClientError),
+    /// The frame is not the size the calibration was made for.
+    #[error("the workspace image is {got:?} but the calibration was made for {want:?}: check camera.crop or recalibrate")]
+    FrameSize {
+        /// Width and height of the (cropped) frame.
+        got: [u32; 2],
+        /// The calibration's image size.
+        want: [u32; 2],
+    },
+    /// Records could not be written.
+    #[error("recording: {0}")]
+    Record(#[from] std::io::Error),
+}
+
+/// How a pick attempt went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// The part reached the container.
+    Success,
+    /// The judge saw the pick fail.
+    Failure,
+    /// No grasp sensor: a person reviews it.
+    Unverified,
+    /// The arm failed mid-pick (it was stopped).
+    RobotError,
+}
+
+impl Outcome {
+    /// The name records use: `success`, `failure`, `unverified`, `robot_error`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Success => "success",
+            Outcome::Failure => "failure",
+            Outcome::Unverified => "unverified",
+            Outcome::RobotError => "robot_error",
+        }
+    }
+}
+
+/// One pick attempt, as `attempts.jsonl` records it.
+#[derive(Debug, Clone, Serialize)]
+pub struct AttemptRecord {
+    /// Trial id.
+    pub trial: String,
+    /// Attempt number, from 1.
+    pub attempt: u64,
+    /// The frame it acted on.
+    pub frame_seq: u64,
+    /// Seconds capturing (and cropping) the frame.
+    pub t_sense: f64,
+    /// Seconds from the frame to the chosen target (server and retries).
+    pub t_compute: f64,
+    /// Seconds of arm motion (scaled by `robot_time_scale`).
+    pub t_robot: f64,
+    /// Age of the frame when the arm was sent, seconds.
+    pub frame_age: f64,
+    /// How it went.
+    pub outcome: Outcome,
+    /// The judge's words.
+    pub detail: String,
+    /// The chosen candidate's score and those of the others.
+    pub scores: Vec<f32>,
+    /// Grasp pixel.
+    pub pixel: [f32; 2],
+    /// Robot target x, y, z (mm).
+    pub target_mm: [f64; 3],
+    /// The template in use (template mode).
+    pub latent: Option<api::Latent>,
+    /// Whether this frame needed a template update.
+    pub updated: bool,
+}
+
+/// A trial's figures.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TrialReport {
+    /// Trial id.
+    pub trial: String,
+    /// `template` or `hybrid`.
+    pub mode: String,
+    /// Why it ended.
+    pub stopped: String,
+    /// Pick attempts.
+    pub attempts: u64,
+    /// Successful picks.
+    pub successes: u64,
+    /// Attempts with no known outcome.
+    pub unverified: u64,
+    /// successes / attempts (verified ones).
+    pub success_rate: Option<f64>,
+    /// Objects moved to the container / objects initially in the bin, percent.
+    pub percent_cleared: Option<f64>,
+    /// Successful picks per hour of sensing + computation + robot motion.
+    pub picks_per_hour: Option<f64>,
+    /// Frames captured.
+    pub frames: u64,
+    /// Template updates asked for.
+    pub template_updates: u64,
+    /// Answers discarded as stale.
+    pub stale_discarded: u64,
+    /// Requests retried.
+    pub server_retries: u64,
+    /// Targets refused by the calibration.
+    pub refused_targets: u64,
+    /// Sweeps made to spread a pile.
+    pub sweeps: u64,
+    /// The frame the first pick attempt acted on (1 = the first frame).
+    #[serde(default)]
+    pub first_attempt_frame: Option<u64>,
+    /// Total sensing seconds.
+    pub t_sense_s: f64,
+    /// Total computation seconds.
+    pub t_compute_s: f64,
+    /// Total robot seconds (scaled).
+    pub t_robot_s: f64,
+    /// Wall-clock seconds of the trial as run.
+    pub wall_s: f64,
+}
+
+impl TrialReport {
+    /// An empty report of trial `trial` in `mode`.
+    pub fn new(trial: String, mode: &str) -> Self {
+        Self {
+            trial,
+            mode: mode.into(),
+            stopped: String::new(),
+            attempts: 0,
+            successes: 0,
+            unverified: 0,
+            success_rate: None,
+            percent_cleared: None,
+            picks_per_hour: None,
+            frames: 0,
+            template_updates: 0,
+            stale_discarded: 0,
+            server_retries: 0,
+            refused_targets: 0,
+            sweeps: 0,
+            first_attempt_frame: None,
+            t_sense_s: 0.0,
+            t_compute_s: 0.0,
+            t_robot_s: 0.0,
+            wall_s: 0.0,
+        }
+    }
+
+    /// Counts an attempt on frame `seq` that went `outcome` and took `t_robot` seconds.
+    pub fn count_attempt(&mut self, seq: u64, outcome: Outcome, t_robot: f64) {
+        self.t_robot_s += t_robot;
+        self.attempts += 1;
+        self.first_attempt_frame.get_or_insert(seq);
+        match outcome {
+            Outcome::Success => self.successes += 1,
+            Outcome::Unverified => self.unverified += 1,
+            Outcome::Failure | Outcome::RobotError => {}
+        }
+    }
+
+    /// The rates, from the counts: success over verified attempts, percent
+    /// cleared from the judge's `cleared` (moved, initially in the bin),
+    /// picks per hour of sensing, computation and robot time.
+    pub fn complete_figures(&mut self, cleared: Option<(usize, usize)>, wall_s: f64) {
+        let verified = self.attempts - self.unverified;
+        self.success_rate = (verified > 0).then(|| self.successes as f64 / verified as f64);
+        self.percent_cleared =
+            cleared.filter(|(_, n)| *n > 0).map(|(moved, n)| 100.0 * moved as f64 / n as f64);
+        let cycle_hours = (self.t_sense_s + self.t_compute_s + self.t_robot_s) / 3600.0;
+        self.picks_per_hour = (cycle_hours > 0.0).then(|| self.successes as f64 / cycle_hours);
+        self.wall_s = wall_s;
+    }
+}
+
+/// A finished trial: its figures, and the error that stopped it, if any.
+#[derive(Debug)]
+pub struct Trial {
+    /// What was done.
+    pub report: TrialReport,
+    /// Why it stopped early, if it did.
+    pub error: Option<CellError>,
+}
+
+impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
+    pub(super) fn record_frame(
+        &mut self,
+        frame: &Frame,
+        answer: &Answer,
+        chosen: Option<usize>,
+        outcome: &str,
+    ) -> Result<(), CellError> {
+        let Some(recorder) = self.recorder.as_mut() else { return Ok(()) };
+        let accepted: Vec<LabelBox> = answer
+            .candidates
+            .iter()
+            .filter(|c| c.score >= self.config.threshold)
+            .map(|c| LabelBox { bbox: c.bbox, score: c.score })
+            .collect();
+        let line = serde_json::json!({
+            "trial": self.trial,
+            "seq": frame.seq,
+            "image": format!("images/{:06}.png", frame.seq),
+            "mode": self.config.mode.name(),
+            "threshold": self.config.threshold,
+            "answer": answer,
+            "chosen": chosen,
+            "outcome": outcome,
+            "reviewed": false,
+        });
+        recorder.frame(frame.seq, &frame.image, &accepted, &line)?;
+        Ok(())
+    }
+}

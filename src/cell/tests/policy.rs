@@ -1,0 +1,284 @@
+//! The pick loop's policy, tested without a server or models: a
+//! [`ScriptedDetector`] answers each request from a list, a fake arm keeps
+//! the targets it was sent, and a scripted judge says how each pick went.
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use cell::calibration::{Calibration, MapKind, PointPair};
+use cell::camera::{Camera, CameraError};
+use cell::client::{Backoff, ClientError};
+use cell::detector::{Asked, Scripted, ScriptedDetector};
+use cell::dobot::RobotError;
+use cell::pick::{LoopConfig, Mode, PickJudge, PickLoop, Trial};
+use cell::robot::Robot;
+use cell::status::StatusBoard;
+use image::GrayImage;
+
+/// A camera that always sees the same blank 640×480 workspace.
+struct Blank;
+
+impl Camera for Blank {
+    fn capture(&mut self) -> Result<GrayImage, CameraError> {
+        Ok(GrayImage::new(640, 480))
+    }
+    fn describe(&self) -> String {
+        "blank".into()
+    }
+}
+
+/// What the fake arm was asked to do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Motion {
+    Pick([f64; 3]),
+    Sweep([f64; 3], [f64; 3]),
+}
+
+/// An arm that does what it is told at once and keeps a log of it.
+#[derive(Clone, Default)]
+struct LoggingArm(Arc<Mutex<Vec<Motion>>>);
+
+impl LoggingArm {
+    fn log(&self) -> Vec<Motion> {
+        self.0.lock().expect("log").clone()
+    }
+    fn picks(&self) -> Vec<[f64; 3]> {
+        self.log().into_iter().filter_map(|m| if let Motion::Pick(t) = m { Some(t) } else { None }).collect()
+    }
+}
+
+impl Robot for LoggingArm {
+    async fn prepare(&mut self) -> Result<(), RobotError> {
+        Ok(())
+    }
+    async fn pick_and_place(&mut self, pick: [f64; 3], _place: [f64; 4]) -> Result<(), RobotError> {
+        self.0.lock().expect("log").push(Motion::Pick(pick));
+        Ok(())
+    }
+    async fn sweep(&mut self, from: [f64; 3], to: [f64; 3]) -> Result<(), RobotError> {
+        self.0.lock().expect("log").push(Motion::Sweep(from, to));
+        Ok(())
+    }
+    async fn stop(&mut self) -> Result<(), RobotError> {
+        Ok(())
+    }
+    async fn clear_alarms(&mut self) -> Result<Vec<u16>, RobotError> {
+        Ok(Vec::new())
+    }
+}
+
+/// A judge that reads outcomes off a list (success once it runs out).
+struct Outcomes(Vec<bool>);
+
+impl PickJudge for Outcomes {
+    fn outcome(&mut self) -> Option<(bool, String)> {
+        let ok = if self.0.is_empty() { true } else { self.0.remove(0) };
+        Some((ok, if ok { "in the container" } else { "dropped" }.into()))
+    }
+    fn cleared(&self) -> Option<(usize, usize)> {
+        None
+    }
+}
+
+/// Pixel (u, v) → robot (150 + v/4, −80 + u/4) mm over the whole 640×480 image.
+fn calibration() -> Calibration {
+    let pair = |u: f64, v: f64| PointPair { pixel: [u, v], robot_mm: [150.0 + v / 4.0, -80.0 + u / 4.0] };
+    let pairs = [pair(0.0, 0.0), pair(640.0, 0.0), pair(640.0, 480.0), pair(0.0, 480.0), pair(320.0, 240.0)];
+    Calibration::fit(MapKind::Affine, &pairs, [640, 480], None, None, [-100.0, 100.0]).expect("calibration")
+}
+
+fn robot_xy(pixel: [f32; 2]) -> [f64; 2] {
+    calibration().pixel_to_robot([f64::from(pixel[0]), f64::from(pixel[1])])
+}
+
+fn peak(center: [f32; 2], score: f32, seal: f32) -> api::MatchPeak {
+    let [x, y] = center;
+    api::MatchPeak { bbox: [x - 32.0, y - 32.0, x + 32.0, y + 32.0], center, score, seal_score: Some(seal) }
+}
+
+fn template(peaks: &[api::MatchPeak]) -> Scripted {
+    let best_score = peaks.iter().map(|p| p.score).fold(0.0, f32::max);
+    Scripted::Template(Ok(api::TemplateResponse {
+        latent: [0.1, 0.2, 0.3, 0.4],
+        best_score,
+        detections: peaks.to_vec(),
+        ..Default::default()
+    }))
+}
+
+fn matched(peaks: &[api::MatchPeak]) -> Scripted {
+    let best_score = peaks.iter().map(|p| p.score).fold(0.0, f32::max);
+    Scripted::Match(Ok(api::MatchResponse { best_score, detections: peaks.to_vec(), ..Default::default() }))
+}
+
+/// Template-mode settings with our additions off unless a test turns them on.
+fn template_loop() -> LoopConfig {
+    LoopConfig {
+        max_attempts: 20,
+        max_frame_age: Duration::from_secs(60),
+        backoff: Backoff { initial: Duration::from_millis(1), max: Duration::from_millis(2) },
+        ..LoopConfig::new(Mode::Template).paper_loop()
+    }
+}
+
+struct Run {
+    trial: Trial,
+    arm: LoggingArm,
+    detector: ScriptedDetector,
+}
+
+async fn run(config: LoopConfig, script: Vec<Scripted>, outcomes: Vec<bool>, board: StatusBoard) -> Run {
+    let arm = LoggingArm::default();
+    let mut pick = PickLoop::new(
+        config,
+        Blank,
+        arm.clone(),
+        ScriptedDetector::new(script),
+        calibration(),
+        Box::new(Outcomes(outcomes)),
+        None,
+        board,
+        "t".into(),
+    );
+    let trial = pick.run().await;
+    let (_, _, detector) = pick.into_parts();
+    Run { trial, arm, detector }
+}
+
+#[tokio::test]
+async fn the_loop_halts_after_five_frames_in_a_row_below_threshold() {
+    let weak = [peak([100.0, 100.0], 0.5, 0.99)];
+    // Frame 1 searches for a template; each later one matches it, finds
+    // nothing to pick, and updates it on the same frame.
+    let mut script = vec![template(&weak)];
+    for _ in 1..5 {
+        script.extend([matched(&weak), template(&weak)]);
+    }
+    let r = run(template_loop(), script, vec![], Default::default()).await;
+    assert!(r.trial.error.is_none(), "{:?}", r.trial.error);
+    assert_eq!(r.trial.report.stopped, "5 frames in a row below threshold");
+    assert_eq!((r.trial.report.frames, r.trial.report.attempts), (5, 0));
+    assert_eq!(r.detector.left(), 0, "every scripted answer was asked for");
+    assert!(r.arm.log().is_empty(), "nothing picked, nothing swept (the paper's loop)");
+    // A match carries the template the last search found.
+    let Asked::Match(m) = &r.detector.asked[1] else { panic!("{:?}", r.detector.asked[1]) };
+    assert_eq!(m.latent, Some([0.1, 0.2, 0.3, 0.4]));
+}
+
+#[tokio::test]
+async fn a_failed_spot_is_passed_over_for_the_next_candidate() {
+    let (a, b) = ([100.0, 100.0], [400.0, 300.0]);
+    let both = [peak(a, 0.9, 0.99), peak(b, 0.8, 0.99)];
+    let config = LoopConfig { avoid_repeat_frames: 3, max_attempts: 2, ..template_loop() };
+    let script = vec![template(&both), matched(&both)];
+    let r = run(config, script, vec![false, true], Default::default()).await;
+    let picks = r.arm.picks();
+    assert_eq!(picks.len(), 2);
+    assert_eq!([picks[0][0], picks[0][1]], robot_xy(a), "the best first");
+    assert_eq!([picks[1][0], picks[1][1]], robot_xy(b), "then the next, passing over the failed spot");
+    assert_eq!((r.trial.report.successes, r.trial.report.stopped.as_str()), (1, "attempt limit 2"));
+}
+
+#[tokio::test]
+async fn a_spot_that_keeps_failing_waits_for_a_sweep_and_then_gets_another_chance() {
+    let a = [320.0, 240.0];
+    let only = [peak(a, 0.9, 0.99)];
+    let config =
+        LoopConfig { stuck_after: 2, sweep_after: 1, max_sweeps: 1, max_attempts: 3, ..template_loop() };
+    // Two failed picks at the spot; on the third frame it is stuck, so the
+    // frame counts as below threshold and is swept; the fourth frame picks
+    // it again.
+    let script = vec![template(&only), matched(&only), matched(&only), matched(&only)];
+    let r = run(config, script, vec![false, false, true], Default::default()).await;
+    let log = r.arm.log();
+    assert!(
+        matches!(log.as_slice(), [Motion::Pick(_), Motion::Pick(_), Motion::Sweep(..), Motion::Pick(_)]),
+        "{log:?}"
+    );
+    assert_eq!((r.trial.report.sweeps, r.trial.report.attempts, r.trial.report.successes), (1, 3, 1));
+    assert_eq!(r.detector.left(), 0);
+}
+
+#[tokio::test]
+async fn a_candidate_whose_seal_fails_is_passed_over_and_the_floor_falls_once_sweeps_run_out() {
+    let (covered, free) = ([100.0, 100.0], [400.0, 300.0]);
+    let both = [peak(covered, 0.95, 0.80), peak(free, 0.85, 0.97)];
+    let config = LoopConfig {
+        min_seal_score: 0.95,
+        calibrate_seal: false,
+        max_sweeps: 1,
+        sweep_after: 100,
+        max_attempts: 1,
+        ..template_loop()
+    };
+    let r = run(config.clone(), vec![template(&both)], vec![], Default::default()).await;
+    let pick = r.arm.picks()[0];
+    assert_eq!([pick[0], pick[1]], robot_xy(free), "the covered nut's seal is below 0.95");
+    // With no sweep left the check is off, and the best score wins.
+    let r =
+        run(LoopConfig { max_sweeps: 0, ..config }, vec![template(&both)], vec![], Default::default()).await;
+    let pick = r.arm.picks()[0];
+    assert_eq!([pick[0], pick[1]], robot_xy(covered));
+}
+
+#[tokio::test]
+async fn sweeps_aim_at_weak_matches_and_the_halt_rule_counts_afresh_after_each() {
+    let weak = [peak([320.0, 240.0], 0.5, 0.99)];
+    let config = LoopConfig { sweep_after: 2, max_sweeps: 1, halt_after: 3, ..template_loop() };
+    // 2 frames below → sweep → 3 more below → halt: 5 frames.
+    let mut script = vec![template(&weak)];
+    for _ in 1..5 {
+        script.extend([matched(&weak), template(&weak)]);
+    }
+    let r = run(config, script, vec![], Default::default()).await;
+    assert_eq!(r.trial.report.stopped, "3 frames in a row below threshold");
+    assert_eq!((r.trial.report.frames, r.trial.report.sweeps), (5, 1));
+    let log = r.arm.log();
+    let [Motion::Sweep(from, to)] = log.as_slice() else { panic!("{log:?}") };
+    let mid = [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0];
+    let aim = robot_xy([320.0, 240.0]);
+    assert!(
+        (mid[0] - aim[0]).abs() < 1e-6 && (mid[1] - aim[1]).abs() < 1e-6,
+        "through the weak match: {mid:?}"
+    );
+    let Asked::Match(m) = &r.detector.asked[1] else { panic!() };
+    assert_eq!(m.threshold, Some(0.3), "weak peaks are asked for to aim sweeps");
+}
+
+#[tokio::test]
+async fn hybrid_picks_an_accepted_box_at_its_grasp_point() {
+    let grasp = [210.0, 130.0];
+    let accepted = api::RefinedDetection {
+        bbox: [170.0, 90.0, 250.0, 170.0],
+        grasp_point: Some(grasp),
+        seal_score: Some(0.99),
+        score: 0.8,
+        accepted: true,
+        latent: Some([1.0, 0.0, 0.0, 0.0]),
+        ..Default::default()
+    };
+    let refined =
+        Scripted::Refine(Ok(api::RefineResponse { detections: vec![accepted], ..Default::default() }));
+    let config = LoopConfig { mode: Mode::Hybrid, threshold: 0.5, max_attempts: 1, ..template_loop() };
+    let r = run(config, vec![refined], vec![], Default::default()).await;
+    let pick = r.arm.picks()[0];
+    assert_eq!([pick[0], pick[1]], robot_xy(grasp), "the template's grasp point, not the box centre");
+    let Asked::Refine(p) = &r.detector.asked[0] else { panic!() };
+    assert_eq!((p.strategy.as_deref(), p.accept_threshold), (Some("cem_warm"), Some(0.5)));
+}
+
+#[tokio::test]
+async fn each_trial_reports_its_own_updates_and_retries_though_the_board_is_shared() {
+    let board = StatusBoard::default();
+    let good = [peak([320.0, 240.0], 0.9, 0.99)];
+    let down = || Scripted::Template(Err(ClientError::Unreachable("connection refused".into())));
+    let config = LoopConfig { max_attempts: 1, ..template_loop() };
+    for trial in 1..=2 {
+        let r = run(config.clone(), vec![down(), template(&good)], vec![], Arc::clone(&board)).await;
+        assert!(r.trial.error.is_none(), "{:?}", r.trial.error);
+        let report = &r.trial.report;
+        assert_eq!((report.template_updates, report.server_retries), (1, 1), "trial {trial}: its own counts");
+    }
+    let status = board.lock().expect("board").clone();
+    assert_eq!((status.template_updates, status.server_retries), (2, 2), "the board counts for the daemon");
+}
