@@ -126,28 +126,34 @@ impl ScriptedDetector {
         self.script.len()
     }
 
-    /// The next answer, if it is of the kind `take` accepts; else a
+    /// The next answer, if it is a `what` (`take` unwraps it); else a
     /// rejection naming what was asked and what comes next.
     fn next<T>(
         &mut self,
         what: &str,
-        take: impl FnOnce(Scripted) -> Result<Result<T, ClientError>, Scripted>,
+        take: impl FnOnce(Scripted) -> Option<Result<T, ClientError>>,
     ) -> Result<T, ClientError> {
-        let next = match self.script.pop_front() {
-            None => "the end of the script".to_string(),
-            Some(answer) => match take(answer) {
-                Ok(result) => return result,
-                Err(other) => {
-                    let name = format!("{other:?}").split('(').next().unwrap_or_default().to_string();
-                    self.script.push_front(other);
-                    name
-                }
-            },
-        };
+        let next = self.script.front().map_or("the end of the script", Scripted::kind);
+        if next == what {
+            if let Some(result) = self.script.pop_front().and_then(take) {
+                return result;
+            }
+        }
         Err(ClientError::Rejected {
             status: 400,
             message: format!("scripted detector: {what} asked, next is {next}"),
         })
+    }
+}
+
+impl Scripted {
+    /// `refine`, `template` or `match`.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Scripted::Refine(_) => "refine",
+            Scripted::Template(_) => "template",
+            Scripted::Match(_) => "match",
+        }
     }
 }
 
@@ -158,7 +164,7 @@ impl Detector for ScriptedDetector {
         params: &api::RefineParams,
     ) -> Result<api::RefineResponse, ClientError> {
         self.asked.push(Asked::Refine(params.clone()));
-        self.next("refine", |s| if let Scripted::Refine(r) = s { Ok(r) } else { Err(s) })
+        self.next("refine", |s| if let Scripted::Refine(r) = s { Some(r) } else { None })
     }
 
     async fn template(
@@ -167,7 +173,7 @@ impl Detector for ScriptedDetector {
         params: &api::TemplateParams,
     ) -> Result<api::TemplateResponse, ClientError> {
         self.asked.push(Asked::Template(params.clone()));
-        self.next("template", |s| if let Scripted::Template(r) = s { Ok(r) } else { Err(s) })
+        self.next("template", |s| if let Scripted::Template(r) = s { Some(r) } else { None })
     }
 
     async fn match_template(
@@ -176,7 +182,7 @@ impl Detector for ScriptedDetector {
         params: &api::MatchParams,
     ) -> Result<api::MatchResponse, ClientError> {
         self.asked.push(Asked::Match(params.clone()));
-        self.next("match", |s| if let Scripted::Match(r) = s { Ok(r) } else { Err(s) })
+        self.next("match", |s| if let Scripted::Match(r) = s { Some(r) } else { None })
     }
 }
 
@@ -208,7 +214,7 @@ mod tests {
         let mut d = ScriptedDetector::new([Scripted::Match(Err(ClientError::Unreachable("down".into())))]);
         let e = d.refine(&frame, &api::RefineParams::default()).await.expect_err("not scripted");
         assert!(
-            matches!(&e, ClientError::Rejected { status: 400, message } if message.contains("next is Match")),
+            matches!(&e, ClientError::Rejected { status: 400, message } if message.contains("next is match")),
             "{e}"
         );
         assert_eq!(d.left(), 1, "a refused request takes nothing from the script");
