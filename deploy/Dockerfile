@@ -34,9 +34,9 @@ COPY tests tests
 ENV CARGO_PROFILE_RELEASE_DEBUG=false CARGO_PROFILE_RELEASE_STRIP=debuginfo
 RUN --mount=type=cache,target=/usr/local/cargo/registry \
     --mount=type=cache,target=/src/target \
-    cargo build --release --locked -p latentpick -p cell \
+    cargo build --release --locked -p server -p cell \
  && mkdir -p /out \
- && cp target/release/latentpick target/release/latentpick-cell /out/
+ && cp target/release/latentpick-server target/release/latentpick-cell /out/
 
 # --- the cell daemon: camera, arm, pick loop; no models, no ONNX Runtime
 FROM ${DEBIAN_IMAGE} AS cell
@@ -64,7 +64,8 @@ RUN groupadd --system --gid 10001 latentpick \
 COPY --from=onnxruntime /out/libonnxruntime.so.1.32.0 /opt/latentpick/lib/libonnxruntime.so.1.32.0
 COPY models/manifest.json models/detector.onnx models/encoder.onnx models/decoder.onnx models/templates.npy \
      /opt/latentpick/models/
-COPY --from=build /out/latentpick /opt/latentpick/bin/latentpick
+# latentpick-server: the engine and the two fronts; no simulator, eval or plots.
+COPY --from=build /out/latentpick-server /opt/latentpick/bin/latentpick-server
 ENV LATENTPICK_MODELS=/opt/latentpick/models \
     LATENTPICK_HTTP_ADDR=0.0.0.0:8080 \
     LATENTPICK_GRPC_ADDR=0.0.0.0:50051 \
@@ -72,6 +73,6 @@ ENV LATENTPICK_MODELS=/opt/latentpick/models \
 USER latentpick
 EXPOSE 8080 50051
 HEALTHCHECK --interval=10s --timeout=3s --start-period=30s --retries=3 \
-  CMD ["/opt/latentpick/bin/latentpick", "healthcheck"]
-ENTRYPOINT ["/opt/latentpick/bin/latentpick"]
+  CMD ["/opt/latentpick/bin/latentpick-server", "healthcheck"]
+ENTRYPOINT ["/opt/latentpick/bin/latentpick-server"]
 CMD ["serve"]

@@ -107,7 +107,7 @@ buildah run --isolation chroot \
   --env LATENTPICK_API_KEYS_FILE=/run/secrets/api-keys \
   --env LATENTPICK_HTTP_ADDR=127.0.0.1:$PORT --env LATENTPICK_GRPC_ADDR=127.0.0.1:$GRPC_PORT \
   --env LATENTPICK_WORKERS=2 \
-  "$ctr" -- /opt/latentpick/bin/latentpick serve >/tmp/latentpick-image-server.log 2>&1 &
+  "$ctr" -- /opt/latentpick/bin/latentpick-server serve >/tmp/latentpick-image-server.log 2>&1 &
 server_pid=$!
 ready=""
 for _ in $(seq 1 120); do
@@ -117,7 +117,7 @@ for _ in $(seq 1 120); do
 done
 [ -n "$ready" ] || { tail -20 /tmp/latentpick-image-server.log; echo "/readyz never answered 200" >&2; exit 1; }
 echo "/healthz: $(curl -fsS "http://127.0.0.1:$PORT/healthz")   /readyz: $(curl -fsS "http://127.0.0.1:$PORT/readyz")"
-buildah run --isolation chroot "$ctr" -- /opt/latentpick/bin/latentpick healthcheck --addr "127.0.0.1:$PORT"
+buildah run --isolation chroot "$ctr" -- /opt/latentpick/bin/latentpick-server healthcheck --addr "127.0.0.1:$PORT"
 
 frame=models/reference/detector_frame_0.png
 code=$(curl -s -o /dev/null -w '%{http_code}' -X POST -H 'Content-Type: image/png' --data-binary @"$frame" \

@@ -4,9 +4,11 @@
 Writes seeded 8-bit frames and templates as PNG, runs
 `latentpick match --map-out` on each with every method, and compares the
 score maps with cv2.matchTemplate and with an exact float64 oracle (numpy
-FFT and integral images). Fails when ours differs from either by > 1e-4.
-OpenCV's own float32 arithmetic strays up to about 1e-4 from the exact value
-on small templates, so the report shows both distances.
+FFT and integral images). Fails when ours differs from the exact value by
+> 1e-4, or from OpenCV by more than 1e-4 plus OpenCV's own distance from the
+exact value on that case: OpenCV's float32 arithmetic strays up to about
+1e-4 from the exact value on small templates (how far depends on the SIMD
+path its build takes on the CPU at hand), so the report shows both.
 
 Usage: crosscheck.py path/to/latentpick [--seed N]
 """
@@ -92,7 +94,8 @@ def main():
             cv2.imwrite(str(tmp / "template.png"), template)
             expected = cv2.matchTemplate(frame, template, cv2.TM_CCOEFF_NORMED)
             exact = exact_zncc(frame, template)
-            worst_opencv = max(worst_opencv, float(np.max(np.abs(expected - exact))))
+            opencv_error = float(np.max(np.abs(expected - exact)))
+            worst_opencv = max(worst_opencv, opencv_error)
             for method in ("auto", "fft", "direct"):
                 out = tmp / "map.npy"
                 subprocess.run(
@@ -108,11 +111,12 @@ def main():
                 diff = float(np.max(np.abs(got.astype(np.float64) - expected)))
                 diff_exact = float(np.max(np.abs(got.astype(np.float64) - exact)))
                 worst, worst_exact = max(worst, diff), max(worst_exact, diff_exact)
-                ok = diff <= TOLERANCE and diff_exact <= TOLERANCE
+                ok = diff <= TOLERANCE + opencv_error and diff_exact <= TOLERANCE
                 passed += ok
                 failed += not ok
                 print(f"{'ok  ' if ok else 'FAIL'} {name} [{method}]: "
-                      f"max |ours - opencv| = {diff:.2e}, max |ours - exact| = {diff_exact:.2e}")
+                      f"max |ours - opencv| = {diff:.2e}, max |ours - exact| = {diff_exact:.2e}, "
+                      f"max |opencv - exact| = {opencv_error:.2e}")
     print(f"worst: |ours - opencv| {worst:.2e}, |ours - exact| {worst_exact:.2e}, "
           f"|opencv - exact| {worst_opencv:.2e} (tolerance {TOLERANCE:.0e})")
     print(f"opencv: {passed} passed, {failed} failed")

@@ -43,13 +43,12 @@ impl TestServer {
         let listener = tokio::net::TcpListener::bind(addr).await?;
         let addr = listener.local_addr()?;
         let (stop, mut stopped) = tokio::sync::watch::channel(false);
-        let router = server::router(state);
         let task = tokio::spawn(async move {
             let shutdown = async move {
                 let _ = stopped.wait_for(|s| *s).await;
             };
-            if let Err(e) = axum::serve(listener, router).with_graceful_shutdown(shutdown).await {
-                eprintln!("test server: {e}");
+            if let Err(e) = server::run(listener, None, state, shutdown).await {
+                eprintln!("test server: {e:#}");
             }
         });
         Ok(TestServer { addr, stop, task })

@@ -67,13 +67,11 @@ async fn trial(
 /// their answer: the tests run the server unoptimised, and a first template
 /// search from the prior there takes longer than the 3 s a cell allows.
 fn loop_config(mode: Mode) -> LoopConfig {
-    LoopConfig {
-        robot_time_scale: SPEEDUP,
-        seed: Some(7),
-        max_attempts: 60,
-        max_frame_age: TEST_FRAME_AGE,
-        ..LoopConfig::new(mode)
-    }
+    let mut config = LoopConfig { robot_time_scale: SPEEDUP, ..LoopConfig::new(mode) };
+    config.pick.seed = Some(7);
+    config.pick.max_attempts = 60;
+    config.pick.max_frame_age_ms = TEST_FRAME_AGE.as_millis() as u64;
+    config
 }
 
 /// How old a frame may be before the tests' loops discard it.
@@ -121,14 +119,14 @@ async fn the_loop_pauses_while_the_server_is_away_and_resumes_without_stale_pick
     let records = tempfile::tempdir().expect("tempdir");
     let board = StatusBoard::default();
     let max_age = Duration::from_millis(800);
-    let config = LoopConfig {
-        max_frame_age: max_age,
+    let mut config = LoopConfig {
         backoff: cell::client::Backoff {
             initial: Duration::from_millis(50),
             max: Duration::from_millis(300),
         },
         ..loop_config(Mode::Template)
     };
+    config.pick.max_frame_age_ms = max_age.as_millis() as u64;
     let url = first.url();
     let run = {
         let (board, path) = (Arc::clone(&board), records.path().to_path_buf());
@@ -170,7 +168,8 @@ async fn the_loop_pauses_while_the_server_is_away_and_resumes_without_stale_pick
 async fn hybrid_mode_picks_accepted_yolo_boxes() {
     let server = TestServer::start("127.0.0.1:0".parse().expect("addr")).await.expect("server");
     let records = tempfile::tempdir().expect("tempdir");
-    let config = LoopConfig { max_attempts: 8, ..loop_config(Mode::Hybrid) };
+    let mut config = loop_config(Mode::Hybrid);
+    config.pick.max_attempts = 8;
     let (t, sim) = trial(&server.url(), 2, config, records.path(), StatusBoard::default()).await;
     let r = &t.report;
     assert!(t.error.is_none(), "{:?} {r:?}", t.error);

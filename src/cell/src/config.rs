@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::client::Backoff;
 use crate::dobot::{Effector, MotionParams};
-use crate::pick::{LoopConfig, Mode, MIN_SEAL_SCORE};
+use crate::pick::{LoopConfig, Mode, PickSettings};
 use crate::simbin::SimBinConfig;
 
 /// The whole configuration.
@@ -26,7 +26,7 @@ pub struct CellConfig {
     /// The calibration file.
     pub calibration: CalibrationSection,
     /// The loop.
-    pub pick: PickSection,
+    pub pick: PickSettings,
     /// The data engine's records.
     pub record: RecordSection,
     /// The cell's status endpoint.
@@ -172,98 +172,6 @@ pub struct CalibrationSection {
     pub file: Option<PathBuf>,
 }
 
-/// `[pick]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PickSection {
-    /// `template` (§4.1) or `hybrid` (§4.2).
-    pub mode: Mode,
-    /// Score needed to pick; the paper's 0.68 (template) or 0.5 (hybrid) when unset.
-    pub threshold: Option<f32>,
-    /// Frames in a row below threshold before halting.
-    pub halt_after: u32,
-    /// Most attempts per trial.
-    pub max_attempts: u32,
-    /// Template update strategy: `cem` (the paper's), `cem_warm` or `linear:N`.
-    pub update_strategy: api::UpdateStrategyName,
-    /// Hybrid refine strategy: `cem_warm`, `cem`, `reconstruction` or `none`.
-    pub refine_strategy: api::RefineStrategyName,
-    /// Oldest frame an answer may be acted on, ms.
-    pub max_frame_age_ms: u64,
-    /// Seed for the server's searches.
-    pub seed: Option<u64>,
-    /// Pass over spots where an attempt failed recently, pixels.
-    pub avoid_repeat_px: f32,
-    /// Frames a failed spot is passed over (0: never, the paper's loop).
-    pub avoid_repeat_frames: u64,
-    /// Frames in a row below threshold before a sweep spreads the pile.
-    pub sweep_after: u32,
-    /// Most sweeps per trial (0: never sweep, the paper's loop).
-    pub max_sweeps: u32,
-    /// Sweep stroke length, mm.
-    pub sweep_length_mm: f64,
-    /// Failed attempts at one spot before it is passed over until the next
-    /// sweep (0: never, the paper's loop).
-    pub stuck_after: u32,
-    /// Seal score (the match's ZNCC over the cup's seal disk) a candidate
-    /// needs to be picked; below it another part likely lies over the grasp
-    /// point, and the frame counts as below threshold, so the pile gets
-    /// swept (0: off, the paper's loop). In hybrid mode it applies to the
-    /// seal score the server reports at each refined box's grasp point.
-    /// With `calibrate_seal` (the default) the floor is measured on the
-    /// cell, and this is the highest it may be.
-    pub min_seal_score: f32,
-    /// Measure the seal floor from each trial's first frames: what free
-    /// nuts seal at on this camera ([`crate::seal`]); false: use
-    /// `min_seal_score` as it is.
-    pub calibrate_seal: bool,
-    /// The calibrated floor's margin: how many times more dissimilar than
-    /// a free nut a candidate may seal.
-    pub seal_margin: f32,
-    /// The workspace image's pixels per millimetre, sent with each request
-    /// so the server matches its templates at this camera's scale; unset:
-    /// measured from the calibration (the usual case).
-    pub pixels_per_mm: Option<f64>,
-}
-
-impl PickSection {
-    /// Turns off what our loop adds to the paper's, as
-    /// [`LoopConfig::paper_loop`] does: retry memory, stuck spots, sweeps
-    /// and the seal check.
-    pub fn paper_loop(&mut self) {
-        self.avoid_repeat_frames = 0;
-        self.stuck_after = 0;
-        self.max_sweeps = 0;
-        self.min_seal_score = 0.0;
-        self.calibrate_seal = false;
-    }
-}
-
-impl Default for PickSection {
-    fn default() -> Self {
-        Self {
-            mode: Mode::Template,
-            threshold: None,
-            halt_after: 5,
-            max_attempts: 100,
-            update_strategy: api::UpdateStrategyName::Cem,
-            refine_strategy: api::RefineStrategyName::CemWarm,
-            max_frame_age_ms: 3000,
-            seed: None,
-            avoid_repeat_px: 15.0,
-            avoid_repeat_frames: 3,
-            sweep_after: 2,
-            max_sweeps: 20,
-            sweep_length_mm: 40.0,
-            stuck_after: 3,
-            min_seal_score: MIN_SEAL_SCORE,
-            calibrate_seal: true,
-            seal_margin: crate::seal::DEFAULT_MARGIN,
-            pixels_per_mm: None,
-        }
-    }
-}
-
 impl LoopConfig {
     /// The loop's defaults for `mode`: what a default cell configuration
     /// gives ([`CellConfig::loop_config`], so the defaults live in one
@@ -379,19 +287,12 @@ impl CellConfig {
 
     /// The loop settings this configuration gives.
     pub fn loop_config(&self) -> LoopConfig {
-        let mode = self.pick.mode;
         let simulated = self.simulated();
         LoopConfig {
-            mode,
-            threshold: self.pick.threshold.unwrap_or(mode.default_threshold()),
-            halt_after: self.pick.halt_after.max(1),
-            max_attempts: self.pick.max_attempts,
-            update_strategy: self.pick.update_strategy,
-            refine_strategy: self.pick.refine_strategy,
+            pick: self.pick.clone(),
             pick_z_mm: self.robot.pick_z_mm,
             place: self.robot.place,
             crop: self.camera.crop,
-            max_frame_age: Duration::from_millis(self.pick.max_frame_age_ms),
             backoff: Backoff {
                 initial: Duration::from_millis(self.server.backoff_initial_ms.max(1)),
                 max: Duration::from_millis(
@@ -402,17 +303,6 @@ impl CellConfig {
             camera_retries: 5,
             camera_retry_delay: Duration::from_millis(200),
             robot_time_scale: if simulated { self.sim.speedup.max(1e-3) } else { 1.0 },
-            seed: self.pick.seed,
-            avoid_repeat_px: self.pick.avoid_repeat_px,
-            avoid_repeat_frames: self.pick.avoid_repeat_frames,
-            sweep_after: self.pick.sweep_after,
-            max_sweeps: self.pick.max_sweeps,
-            sweep_length_mm: self.pick.sweep_length_mm,
-            stuck_after: self.pick.stuck_after,
-            min_seal_score: self.pick.min_seal_score,
-            calibrate_seal: self.pick.calibrate_seal,
-            seal_margin: self.pick.seal_margin,
-            pixels_per_mm: self.pick.pixels_per_mm,
         }
     }
 
@@ -481,10 +371,10 @@ mod tests {
     #[test]
     fn defaults_are_the_papers_and_unknown_keys_are_refused() {
         let c = CellConfig::parse("").expect("empty is all defaults");
-        assert_eq!(c.loop_config().threshold, 0.68);
-        assert_eq!(c.loop_config().halt_after, 5);
+        assert_eq!(c.loop_config().threshold(), 0.68);
+        assert_eq!(c.loop_config().halt_after(), 5);
         let h = CellConfig::parse("[pick]\nmode = \"hybrid\"\n").expect("hybrid");
-        assert_eq!(h.loop_config().threshold, 0.5);
+        assert_eq!(h.loop_config().threshold(), 0.5);
         let e = CellConfig::parse("[pick]\nmodee = \"hybrid\"\n").expect_err("typo");
         assert!(e.to_string().contains("modee"), "{e}");
         assert!(CellConfig::parse("[pick]\nmode = \"both\"\n").is_err());
@@ -499,21 +389,26 @@ mod tests {
             c.pick.mode = mode;
             let ours = LoopConfig::new(mode);
             assert_eq!(ours, LoopConfig { robot_time_scale: 1.0, ..c.loop_config() });
-            assert_eq!(ours.threshold, mode.default_threshold());
-            assert!(ours.max_sweeps > 0 && ours.stuck_after > 0 && ours.avoid_repeat_frames > 0);
-            assert!(ours.min_seal_score > 0.0);
+            assert_eq!(ours.threshold(), mode.default_threshold());
+            let p = &ours.pick;
+            assert!(p.max_sweeps > 0 && p.stuck_after > 0 && p.avoid_repeat_frames > 0);
+            assert!(p.min_seal_score > 0.0);
             let paper = ours.clone().paper_loop();
-            assert_eq!((paper.avoid_repeat_frames, paper.stuck_after, paper.max_sweeps), (0, 0, 0));
-            assert_eq!(paper.min_seal_score, 0.0);
+            let q = &paper.pick;
+            assert_eq!((q.avoid_repeat_frames, q.stuck_after, q.max_sweeps), (0, 0, 0));
+            assert_eq!(q.min_seal_score, 0.0);
             assert_eq!(paper.seal_mode(), crate::seal::SealFloor::Off);
             assert!(matches!(ours.seal_mode(), crate::seal::SealFloor::Calibrated { .. }));
             // Nothing else changes.
             let restored = LoopConfig {
-                avoid_repeat_frames: ours.avoid_repeat_frames,
-                stuck_after: ours.stuck_after,
-                max_sweeps: ours.max_sweeps,
-                min_seal_score: ours.min_seal_score,
-                calibrate_seal: ours.calibrate_seal,
+                pick: PickSettings {
+                    avoid_repeat_frames: p.avoid_repeat_frames,
+                    stuck_after: p.stuck_after,
+                    max_sweeps: p.max_sweeps,
+                    min_seal_score: p.min_seal_score,
+                    calibrate_seal: p.calibrate_seal,
+                    ..paper.pick.clone()
+                },
                 ..paper.clone()
             };
             assert_eq!(restored, ours);

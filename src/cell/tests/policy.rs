@@ -10,7 +10,7 @@ use cell::camera::{Camera, CameraError};
 use cell::client::{Backoff, ClientError};
 use cell::detector::{Asked, Scripted, ScriptedDetector};
 use cell::dobot::RobotError;
-use cell::pick::{LoopConfig, Mode, PickJudge, PickLoop, Trial};
+use cell::pick::{LoopConfig, Mode, PickJudge, PickLoop, PickSettings, Trial};
 use cell::robot::Robot;
 use cell::status::StatusBoard;
 use image::GrayImage;
@@ -113,12 +113,20 @@ fn matched(peaks: &[api::MatchPeak]) -> Scripted {
 
 /// Template-mode settings with our additions off unless a test turns them on.
 fn template_loop() -> LoopConfig {
-    LoopConfig {
-        max_attempts: 20,
-        max_frame_age: Duration::from_secs(60),
+    let mut config = LoopConfig {
         backoff: Backoff { initial: Duration::from_millis(1), max: Duration::from_millis(2) },
         ..LoopConfig::new(Mode::Template).paper_loop()
-    }
+    };
+    config.pick.max_attempts = 20;
+    config.pick.max_frame_age_ms = 60_000;
+    config
+}
+
+/// [`template_loop`] with the policy changed by `change`.
+fn policy(change: impl FnOnce(&mut PickSettings)) -> LoopConfig {
+    let mut config = template_loop();
+    change(&mut config.pick);
+    config
 }
 
 struct Run {
@@ -169,7 +177,7 @@ async fn the_loop_halts_after_five_frames_in_a_row_below_threshold() {
 async fn a_failed_spot_is_passed_over_for_the_next_candidate() {
     let (a, b) = ([100.0, 100.0], [400.0, 300.0]);
     let both = [peak(a, 0.9, 0.99), peak(b, 0.8, 0.99)];
-    let config = LoopConfig { avoid_repeat_frames: 3, max_attempts: 2, ..template_loop() };
+    let config = policy(|p| (p.avoid_repeat_frames, p.max_attempts) = (3, 2));
     let script = vec![template(&both), matched(&both)];
     let r = run(config, script, vec![false, true], Default::default()).await;
     let picks = r.arm.picks();
@@ -183,8 +191,7 @@ async fn a_failed_spot_is_passed_over_for_the_next_candidate() {
 async fn a_spot_that_keeps_failing_waits_for_a_sweep_and_then_gets_another_chance() {
     let a = [320.0, 240.0];
     let only = [peak(a, 0.9, 0.99)];
-    let config =
-        LoopConfig { stuck_after: 2, sweep_after: 1, max_sweeps: 1, max_attempts: 3, ..template_loop() };
+    let config = policy(|p| (p.stuck_after, p.sweep_after, p.max_sweeps, p.max_attempts) = (2, 1, 1, 3));
     // Two failed picks at the spot; on the third frame it is stuck, so the
     // frame counts as below threshold and is swept; the fourth frame picks
     // it again.
@@ -203,20 +210,21 @@ async fn a_spot_that_keeps_failing_waits_for_a_sweep_and_then_gets_another_chanc
 async fn a_candidate_whose_seal_fails_is_passed_over_and_the_floor_falls_once_sweeps_run_out() {
     let (covered, free) = ([100.0, 100.0], [400.0, 300.0]);
     let both = [peak(covered, 0.95, 0.80), peak(free, 0.85, 0.97)];
-    let config = LoopConfig {
-        min_seal_score: 0.95,
-        calibrate_seal: false,
-        max_sweeps: 1,
-        sweep_after: 100,
-        max_attempts: 1,
-        ..template_loop()
-    };
+    let config = policy(|p| {
+        (p.min_seal_score, p.calibrate_seal) = (0.95, false);
+        (p.max_sweeps, p.sweep_after, p.max_attempts) = (1, 100, 1);
+    });
     let r = run(config.clone(), vec![template(&both)], vec![], Default::default()).await;
     let pick = r.arm.picks()[0];
     assert_eq!([pick[0], pick[1]], robot_xy(free), "the covered nut's seal is below 0.95");
     // With no sweep left the check is off, and the best score wins.
-    let r =
-        run(LoopConfig { max_sweeps: 0, ..config }, vec![template(&both)], vec![], Default::default()).await;
+    let r = run(
+        LoopConfig { pick: PickSettings { max_sweeps: 0, ..config.pick }, ..config },
+        vec![template(&both)],
+        vec![],
+        Default::default(),
+    )
+    .await;
     let pick = r.arm.picks()[0];
     assert_eq!([pick[0], pick[1]], robot_xy(covered));
 }
@@ -224,7 +232,7 @@ async fn a_candidate_whose_seal_fails_is_passed_over_and_the_floor_falls_once_sw
 #[tokio::test]
 async fn sweeps_aim_at_weak_matches_and_the_halt_rule_counts_afresh_after_each() {
     let weak = [peak([320.0, 240.0], 0.5, 0.99)];
-    let config = LoopConfig { sweep_after: 2, max_sweeps: 1, halt_after: 3, ..template_loop() };
+    let config = policy(|p| (p.sweep_after, p.max_sweeps, p.halt_after) = (2, 1, 3));
     // 2 frames below → sweep → 3 more below → halt: 5 frames.
     let mut script = vec![template(&weak)];
     for _ in 1..5 {
@@ -259,7 +267,7 @@ async fn hybrid_picks_an_accepted_box_at_its_grasp_point() {
     };
     let refined =
         Scripted::Refine(Ok(api::RefineResponse { detections: vec![accepted], ..Default::default() }));
-    let config = LoopConfig { mode: Mode::Hybrid, threshold: 0.5, max_attempts: 1, ..template_loop() };
+    let config = policy(|p| (p.mode, p.threshold, p.max_attempts) = (Mode::Hybrid, Some(0.5), 1));
     let r = run(config, vec![refined], vec![], Default::default()).await;
     let pick = r.arm.picks()[0];
     assert_eq!([pick[0], pick[1]], robot_xy(grasp), "the template's grasp point, not the box centre");
@@ -272,7 +280,7 @@ async fn each_trial_reports_its_own_updates_and_retries_though_the_board_is_shar
     let board = StatusBoard::default();
     let good = [peak([320.0, 240.0], 0.9, 0.99)];
     let down = || Scripted::Template(Err(ClientError::Unreachable("connection refused".into())));
-    let config = LoopConfig { max_attempts: 1, ..template_loop() };
+    let config = policy(|p| p.max_attempts = 1);
     for trial in 1..=2 {
         let r = run(config.clone(), vec![down(), template(&good)], vec![], Arc::clone(&board)).await;
         assert!(r.trial.error.is_none(), "{:?}", r.trial.error);

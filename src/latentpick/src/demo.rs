@@ -130,7 +130,6 @@ pub async fn start_server(models: Option<PathBuf>) -> anyhow::Result<std::net::S
     }
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
     let addr = listener.local_addr()?;
-    let router = server::router(state);
-    tokio::spawn(async move { axum::serve(listener, router).await });
+    tokio::spawn(server::run(listener, None, state, std::future::pending()));
     Ok(addr)
 }

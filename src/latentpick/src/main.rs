@@ -5,12 +5,13 @@
 //! simulated frame), `match` (ZNCC of a template over an image,
 //! with its score map as `.npy`), `sim render` / `sim export` (simulated
 //! bin scenes, their ground truth, and training data), `serve` (the
-//! HTTP server), `healthcheck` (the container image's probe) and `eval`
-//! (the paper's experiments: detection AP and template-update cost so far).
+//! HTTP and gRPC server, as `latentpick-server serve`), `healthcheck` and
+//! `eval` (the paper's experiments on the simulator). The server image runs
+//! `latentpick-server`, which links none of the simulator, eval or plotting
+//! code this binary carries.
 
 mod demo;
 mod eval;
-mod healthcheck;
 mod imageio;
 mod matching;
 mod npy;
@@ -44,7 +45,7 @@ enum Command {
     #[command(subcommand)]
     Eval(eval::EvalCommand),
     /// Exit 0 if a running server's /healthz answers 200 (the image's HEALTHCHECK).
-    Healthcheck(healthcheck::HealthcheckArgs),
+    Healthcheck(server::healthcheck::HealthcheckArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -62,6 +63,6 @@ fn main() -> anyhow::Result<()> {
             runtime.block_on(server::serve(args))
         }
         Command::Eval(command) => eval::run(&command),
-        Command::Healthcheck(args) => healthcheck::run(&args),
+        Command::Healthcheck(args) => server::healthcheck::run(&args),
     }
 }

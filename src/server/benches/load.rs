@@ -115,7 +115,7 @@ fn main() -> anyhow::Result<()> {
     runtime.block_on(async {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let addr = listener.local_addr()?;
-        tokio::spawn(async move { axum::serve(listener, server::router(state)).await });
+        tokio::spawn(server::run(listener, None, state, std::future::pending()));
         let path = format!("/v1/refine?strategy={strategy}");
         let frames = Arc::new(frames);
         for clients in [1usize, 4, 16] {

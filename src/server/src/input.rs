@@ -307,15 +307,20 @@ pub async fn decode_request_with<P: DeserializeOwned + Serialize + Default>(
         ApiError::new(StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type", "no Content-Type header")
     })?;
     let media = media_type(content_type);
-    let frame = if media == "multipart/form-data" {
+    let (media, bytes) = if media == "multipart/form-data" {
         let (image, part_params) = read_multipart(content_type, body).await?;
         params.extend(part_params);
-        let (image_media, bytes) =
-            image.ok_or_else(|| ApiError::bad_request("invalid_multipart", "no image part"))?;
-        decode_image(&image_media, &bytes, &params, limits)?
+        image.ok_or_else(|| ApiError::bad_request("invalid_multipart", "no image part"))?
     } else {
-        decode_image(&media, &body, &params, limits)?
+        (media, body)
     };
+    // PNG and JPEG decoding is CPU work: off the async threads.
+    let limits = *limits;
+    let (frame, params) = tokio::task::spawn_blocking(move || {
+        decode_image(&media, &bytes, &params, &limits).map(|f| (f, params))
+    })
+    .await
+    .map_err(|_| ApiError::internal("the image decoder failed"))??;
     Ok((frame, typed_params(params)?))
 }
 

@@ -6,6 +6,7 @@
 //! - [`input`]: body and query decoding with limits (pure; tested on its own).
 //! - [`workers`]: the bounded CPU pool; a full queue answers 503 at once.
 //! - [`state`]: the engine once loaded and warmed, API keys, metrics.
+//! - [`healthcheck`]: the container image's probe (plain HTTP/1.1 over std).
 //! - [`grpc`]: the same operations over gRPC (tonic), from `api/latentpick.proto`.
 //!
 //! The server keeps no per-cell state: a template travels as its latent.
@@ -13,6 +14,7 @@
 pub mod convert;
 pub mod error;
 pub mod grpc;
+pub mod healthcheck;
 pub mod input;
 pub mod metrics;
 pub mod ops;
@@ -189,6 +191,47 @@ pub fn init_logging_with_default(format: &str, default_level: &str) {
     let _ = if format == "json" { builder.json().try_init() } else { builder.try_init() };
 }
 
+/// Serves HTTP on `http`, and gRPC on `grpc` when given, over `state`
+/// until `shutdown` resolves; then both finish the requests in flight and
+/// the worker pool closes. Every server in the workspace (`serve`, the demo,
+/// the tests, the load bench) starts here.
+pub async fn run(
+    http: tokio::net::TcpListener,
+    grpc: Option<tokio::net::TcpListener>,
+    state: Arc<AppState>,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    tokio::spawn(async move {
+        shutdown.await;
+        let _ = stop_tx.send(true);
+    });
+    let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
+        let _ = rx.wait_for(|stop| *stop).await;
+    };
+    let http_server =
+        axum::serve(http, router(Arc::clone(&state))).with_graceful_shutdown(stopped(stop_rx.clone()));
+    let grpc_server = async {
+        match grpc {
+            Some(listener) => {
+                tonic::transport::Server::builder()
+                    .add_service(grpc::Service::server(Arc::clone(&state)))
+                    .serve_with_incoming_shutdown(
+                        tokio_stream::wrappers::TcpListenerStream::new(listener),
+                        stopped(stop_rx),
+                    )
+                    .await
+            }
+            None => Ok(()),
+        }
+    };
+    let (http_done, grpc_done) = tokio::join!(http_server, grpc_server);
+    state.pool.close();
+    http_done.context("HTTP server")?;
+    grpc_done.context("gRPC server")?;
+    Ok(())
+}
+
 /// `latentpick serve`: binds HTTP and gRPC, loads the models in the
 /// background (readiness turns on when they are warm), serves until
 /// SIGINT/SIGTERM, then finishes the requests in flight.
@@ -226,21 +269,11 @@ pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
         shutdown_signal().await;
         let _ = stop_tx.send(true);
     });
-    let stopped = |mut rx: tokio::sync::watch::Receiver<bool>| async move {
-        let _ = rx.wait_for(|stop| *stop).await;
+    let mut stop_rx = stop_rx;
+    let shutdown = async move {
+        let _ = stop_rx.wait_for(|stop| *stop).await;
     };
-    let http =
-        axum::serve(listener, router(Arc::clone(&state))).with_graceful_shutdown(stopped(stop_rx.clone()));
-    let grpc = tonic::transport::Server::builder()
-        .add_service(grpc::Service::server(Arc::clone(&state)))
-        .serve_with_incoming_shutdown(
-            tokio_stream::wrappers::TcpListenerStream::new(grpc_listener),
-            stopped(stop_rx),
-        );
-    let (http, grpc) = tokio::join!(http, grpc);
-    state.pool.close();
-    http.context("HTTP server")?;
-    grpc.context("gRPC server")?;
+    run(listener, Some(grpc_listener), state, shutdown).await?;
     if let Some(e) = load_error.lock().ok().and_then(|mut slot| slot.take()) {
         return Err(e.context("the models could not be loaded"));
     }

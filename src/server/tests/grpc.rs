@@ -34,14 +34,11 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
     );
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
     let addr = listener.local_addr().expect("addr");
+    let http = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let serving = tokio::spawn(
-        tonic::transport::Server::builder()
-            .add_service(server::grpc::Service::server(Arc::clone(&state)))
-            .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), async {
-                let _ = stopped.await;
-            }),
-    );
+    let serving = tokio::spawn(server::run(http, Some(listener), Arc::clone(&state), async {
+        let _ = stopped.await;
+    }));
     let mut client = LatentpickClient::connect(format!("http://{addr}")).await.expect("connect");
     let frame = |params: &str| FrameRequest {
         image: PNG.clone(),

@@ -411,13 +411,9 @@ async fn a_real_socket_serves_and_graceful_shutdown_finishes_the_request_in_flig
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.expect("bind");
     let addr = listener.local_addr().expect("addr");
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(async move {
-        axum::serve(listener, server::router(state))
-            .with_graceful_shutdown(async move {
-                let _ = stopped.await;
-            })
-            .await
-    });
+    let server = tokio::spawn(server::run(listener, None, state, async move {
+        let _ = stopped.await;
+    }));
     let (status, text) = over_socket(addr, "/v1/detect", &png()).await;
     assert_eq!(status, 200, "{text}");
     assert!(text.contains("\"detections\""));

@@ -62,10 +62,10 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// frame) and the frame's scale.
     fn frame_params(&self) -> api::FrameParams {
         // Four decimals, as the cell has always sent it.
-        let ppm = pixels_per_mm_to_send(self.config.pixels_per_mm, self.calibration.pixels_per_mm())
+        let ppm = pixels_per_mm_to_send(self.config.pick.pixels_per_mm, self.calibration.pixels_per_mm())
             .map(|p| ((p * 1e4).round() / 1e4) as f32);
         api::FrameParams {
-            seed: self.config.seed.map(|s| s ^ self.seq),
+            seed: self.config.pick.seed.map(|s| s ^ self.seq),
             pixels_per_mm: ppm,
             ..Default::default()
         }
@@ -74,8 +74,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// The lowest score worth reporting: weaker peaks come back too when
     /// sweeps are on, as they show where a pile is to sweep.
     fn report_from(&self) -> f32 {
-        let threshold = self.config.threshold;
-        if self.config.max_sweeps > 0 {
+        let threshold = self.config.threshold();
+        if self.config.pick.max_sweeps > 0 {
             threshold.min(SWEEP_HINT_SCORE)
         } else {
             threshold
@@ -83,7 +83,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     }
 
     async fn query(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
-        match self.config.mode {
+        match self.config.pick.mode {
             Mode::Hybrid => self.query_hybrid(image).await,
             Mode::Template => self.query_template(image).await,
         }
@@ -92,15 +92,15 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// Hybrid mode: `/v1/refine`; when no box can be picked and sweeps are
     /// left, a full-frame template search whose peaks aim the sweep.
     async fn query_hybrid(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
-        let threshold = self.config.threshold;
+        let threshold = self.config.threshold();
         let params = api::RefineParams {
             frame: self.frame_params(),
-            strategy: Some(self.config.refine_strategy.to_string()),
+            strategy: Some(self.config.pick.refine_strategy.to_string()),
             accept_threshold: Some(threshold),
             ..Default::default()
         };
         let r = self.detector.refine(image, &params).await?;
-        let keep_rejected = self.config.max_sweeps > 0;
+        let keep_rejected = self.config.pick.max_sweeps > 0;
         let mut candidates: Vec<Candidate> = r
             .detections
             .iter()
@@ -145,7 +145,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// Template mode: `/v1/match` with the current template while it finds
     /// something to pick, else `/v1/template` for a new one on this frame.
     async fn query_template(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
-        let threshold = self.config.threshold;
+        let threshold = self.config.threshold();
         let mut server_ms = 0.0;
         if let Some(z) = self.latent {
             let params = api::MatchParams {
@@ -183,7 +183,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         latent: Option<api::Latent>,
         report_from: f32,
     ) -> Result<api::TemplateResponse, ClientError> {
-        let strategy = self.config.update_strategy;
+        let strategy = self.config.pick.update_strategy;
         let params = api::TemplateParams {
             frame: self.frame_params(),
             strategy: Some(strategy.to_string()),
@@ -231,7 +231,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             tracing::warn!(retry_in_ms = delay.as_millis() as u64, "{e}");
             tokio::time::sleep(delay).await;
             attempt += 1;
-            if frame.captured_at.elapsed() > self.config.max_frame_age {
+            if frame.captured_at.elapsed() > self.config.max_frame_age() {
                 return Ok(Asked::Stale);
             }
         }

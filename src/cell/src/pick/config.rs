@@ -1,7 +1,7 @@
-//! The loop's settings ([`LoopConfig`]), its two modes, and the constants
-//! its policy is tuned with. [`crate::config::CellConfig::loop_config`]
-//! builds a `LoopConfig` from a cell's TOML file, so the defaults live in
-//! one place, the configuration.
+//! The loop's settings: its policy ([`PickSettings`], the `[pick]` section
+//! of the cell's configuration, defaults included), the rest of what it
+//! needs ([`LoopConfig`], which [`crate::config::CellConfig::loop_config`]
+//! builds), its two modes, and the constants its policy is tuned with.
 
 use std::time::Duration;
 
@@ -38,41 +38,28 @@ impl Mode {
     }
 }
 
-/// Settings of the loop.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LoopConfig {
-    /// Template or hybrid.
+/// The pick loop's policy: the `[pick]` section of the cell's
+/// configuration, read as it is by the loop ([`LoopConfig::pick`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PickSettings {
+    /// `template` (§4.1) or `hybrid` (§4.2).
     pub mode: Mode,
-    /// Score a detection needs to be picked.
-    pub threshold: f32,
-    /// Frames in a row below threshold before halting (the paper's 5).
+    /// Score a detection needs to be picked; the paper's 0.68 (template) or
+    /// 0.5 (hybrid) when unset ([`LoopConfig::threshold`]).
+    pub threshold: Option<f32>,
+    /// Frames in a row below threshold before halting (the paper's 5; at least 1).
     pub halt_after: u32,
     /// Most pick attempts per trial.
     pub max_attempts: u32,
-    /// Template-update strategy when the score drops (`cem`, `cem_warm`, `linear:N`).
+    /// Template update strategy when the score drops: `cem` (the paper's),
+    /// `cem_warm` or `linear:N`.
     pub update_strategy: api::UpdateStrategyName,
-    /// Hybrid-mode refine strategy (`cem_warm`, `cem`, `reconstruction`, `none`).
+    /// Hybrid refine strategy: `cem_warm`, `cem`, `reconstruction` or `none`.
     pub refine_strategy: api::RefineStrategyName,
-    /// Pick height, robot z mm (a fixed table-plane Z; no depth).
-    pub pick_z_mm: f64,
-    /// Where parts go: x, y, z, r.
-    pub place: [f64; 4],
-    /// Workspace crop of the camera frame `[x, y, width, height]`.
-    pub crop: Option<[u32; 4]>,
-    /// Oldest a frame may be when its answer is acted on.
-    pub max_frame_age: Duration,
-    /// Retry delays after a server failure.
-    pub backoff: Backoff,
-    /// Longest the loop waits for the server before failing the trial.
-    pub server_patience: Duration,
-    /// Camera errors in a row before stopping.
-    pub camera_retries: u32,
-    /// Pause between camera retries.
-    pub camera_retry_delay: Duration,
-    /// Robot time is multiplied by this for picks per hour (a simulated arm
-    /// running N times faster than real reports with N).
-    pub robot_time_scale: f64,
-    /// Seed of the server's CEM (reproducible trials), if any.
+    /// Oldest a frame may be when its answer is acted on, ms.
+    pub max_frame_age_ms: u64,
+    /// Seed of the server's searches (reproducible trials), if any.
     pub seed: Option<u64>,
     /// Pass over candidates this close (pixels) to a spot where an attempt
     /// failed within the last `avoid_repeat_frames` frames.
@@ -91,18 +78,86 @@ pub struct LoopConfig {
     /// changes: a part that keeps its high score but cannot be grasped would
     /// otherwise take every attempt left (0: never, the paper's loop).
     pub stuck_after: u32,
-    /// Seal score a candidate needs to be picked, in either mode (0: off,
-    /// the paper's loop); see [`MIN_SEAL_SCORE`]. With `calibrate_seal`
-    /// the floor is measured instead, and this is the highest it may be.
+    /// Seal score (the match's ZNCC over the cup's seal disk) a candidate
+    /// needs to be picked, in either mode; below it another part likely
+    /// lies over the grasp point, and the frame counts as below threshold,
+    /// so the pile gets swept (0: off, the paper's loop); see
+    /// [`MIN_SEAL_SCORE`]. With `calibrate_seal` the floor is measured on
+    /// the cell, and this is the highest it may be.
     pub min_seal_score: f32,
-    /// Set the seal floor from this trial's first frames
-    /// ([`crate::seal`]) rather than to `min_seal_score`.
+    /// Set the seal floor from each trial's first frames, what free nuts
+    /// seal at on this camera ([`crate::seal`]), rather than to
+    /// `min_seal_score` as it is.
     pub calibrate_seal: bool,
-    /// The calibrated floor's margin ([`crate::seal::DEFAULT_MARGIN`]).
+    /// The calibrated floor's margin: how many times more dissimilar than
+    /// a free nut a candidate may seal ([`crate::seal::DEFAULT_MARGIN`]).
     pub seal_margin: f32,
-    /// The frame's pixels per millimetre, sent so the server matches at the
-    /// right scale; `None`: measured from the calibration.
+    /// The workspace image's pixels per millimetre, sent with each request
+    /// so the server matches its templates at this camera's scale; unset:
+    /// measured from the calibration (the usual case).
     pub pixels_per_mm: Option<f64>,
+}
+
+impl Default for PickSettings {
+    fn default() -> Self {
+        Self {
+            mode: Mode::Template,
+            threshold: None,
+            halt_after: 5,
+            max_attempts: 100,
+            update_strategy: api::UpdateStrategyName::Cem,
+            refine_strategy: api::RefineStrategyName::CemWarm,
+            max_frame_age_ms: 3000,
+            seed: None,
+            avoid_repeat_px: 15.0,
+            avoid_repeat_frames: 3,
+            sweep_after: 2,
+            max_sweeps: 20,
+            sweep_length_mm: 40.0,
+            stuck_after: 3,
+            min_seal_score: MIN_SEAL_SCORE,
+            calibrate_seal: true,
+            seal_margin: crate::seal::DEFAULT_MARGIN,
+            pixels_per_mm: None,
+        }
+    }
+}
+
+impl PickSettings {
+    /// Turns off what our loop adds to the paper's: retry memory, stuck
+    /// spots, sweeps and the seal check.
+    pub fn paper_loop(&mut self) {
+        self.avoid_repeat_frames = 0;
+        self.stuck_after = 0;
+        self.max_sweeps = 0;
+        self.min_seal_score = 0.0;
+        self.calibrate_seal = false;
+    }
+}
+
+/// Settings of the loop: the policy, and what the rest of the cell's
+/// configuration says about the arm, the camera and the server.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopConfig {
+    /// The picking policy (`[pick]`).
+    pub pick: PickSettings,
+    /// Pick height, robot z mm (a fixed table-plane Z; no depth).
+    pub pick_z_mm: f64,
+    /// Where parts go: x, y, z, r.
+    pub place: [f64; 4],
+    /// Workspace crop of the camera frame `[x, y, width, height]`.
+    pub crop: Option<[u32; 4]>,
+    /// Retry delays after a server failure.
+    pub backoff: Backoff,
+    /// Longest the loop waits for the server before failing the trial.
+    pub server_patience: Duration,
+    /// Camera errors in a row before stopping.
+    pub camera_retries: u32,
+    /// Pause between camera retries.
+    pub camera_retry_delay: Duration,
+    /// Robot time is multiplied by this for picks per hour (a simulated arm
+    /// running N times faster than real reports with N).
+    pub robot_time_scale: f64,
 }
 
 /// The default seal score a candidate needs. Chosen by running 3 trials ×
@@ -142,23 +197,33 @@ pub const SWEEP_HINT_SCORE: f32 = 0.3;
 impl LoopConfig {
     /// The paper's loop as written: no retry memory, no stuck spots, no
     /// sweeps and no seal check.
-    pub fn paper_loop(self) -> Self {
-        Self {
-            avoid_repeat_frames: 0,
-            stuck_after: 0,
-            max_sweeps: 0,
-            min_seal_score: 0.0,
-            calibrate_seal: false,
-            ..self
-        }
+    pub fn paper_loop(mut self) -> Self {
+        self.pick.paper_loop();
+        self
+    }
+
+    /// The score a candidate needs: the configured one, else the mode's.
+    pub fn threshold(&self) -> f32 {
+        self.pick.threshold.unwrap_or(self.pick.mode.default_threshold())
+    }
+
+    /// Frames in a row below threshold before halting (at least 1).
+    pub fn halt_after(&self) -> u32 {
+        self.pick.halt_after.max(1)
+    }
+
+    /// Oldest a frame may be when its answer is acted on.
+    pub fn max_frame_age(&self) -> Duration {
+        Duration::from_millis(self.pick.max_frame_age_ms)
     }
 
     /// How the seal floor is set.
     pub fn seal_mode(&self) -> SealFloor {
-        match (self.min_seal_score > 0.0, self.calibrate_seal) {
+        let p = &self.pick;
+        match (p.min_seal_score > 0.0, p.calibrate_seal) {
             (false, _) => SealFloor::Off,
-            (true, false) => SealFloor::Fixed(self.min_seal_score),
-            (true, true) => SealFloor::Calibrated { margin: self.seal_margin, at_most: self.min_seal_score },
+            (true, false) => SealFloor::Fixed(p.min_seal_score),
+            (true, true) => SealFloor::Calibrated { margin: p.seal_margin, at_most: p.min_seal_score },
         }
     }
 }

@@ -37,8 +37,8 @@ use rand::SeedableRng;
 
 pub use ask::Answer;
 pub use config::{
-    pixels_per_mm_to_send, LoopConfig, Mode, MIN_SEAL_SCORE, SCALE_SNAP, SWEEP_AIMS, SWEEP_HINT_SCORE,
-    TEMPLATE_PIXELS_PER_MM,
+    pixels_per_mm_to_send, LoopConfig, Mode, PickSettings, MIN_SEAL_SCORE, SCALE_SNAP, SWEEP_AIMS,
+    SWEEP_HINT_SCORE, TEMPLATE_PIXELS_PER_MM,
 };
 pub use policy::{Candidate, SpotMemory};
 pub use report::{AttemptRecord, CellError, Outcome, Trial, TrialReport};
@@ -132,8 +132,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         status: StatusBoard,
         trial: String,
     ) -> Self {
-        let rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.seed.unwrap_or(0) ^ 0xb4c0ff);
-        let spots = SpotMemory::new(&config);
+        let rng = rand_chacha::ChaCha8Rng::seed_from_u64(config.pick.seed.unwrap_or(0) ^ 0xb4c0ff);
+        let spots = SpotMemory::new(&config.pick);
         Self {
             config,
             camera,
@@ -219,12 +219,12 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         self.seal_calibration = SealCalibration::default();
         self.update_status(|s| {
             s.state = CellState::Starting;
-            s.mode = self.config.mode.name().into();
+            s.mode = self.config.pick.mode.name().into();
             s.trial = self.trial.clone();
         });
         let prepared = self.robot.prepare().await.map_err(CellError::Robot);
         self.update_status(|s| s.state = CellState::Running);
-        let mut report = TrialReport::new(self.trial.clone(), self.config.mode.name());
+        let mut report = TrialReport::new(self.trial.clone(), self.config.pick.mode.name());
         let result = match prepared {
             Ok(()) => self.pick_until_done(&mut report).await,
             Err(e) => Err(e),
@@ -236,8 +236,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     async fn pick_until_done(&mut self, report: &mut TrialReport) -> Result<String, CellError> {
         let mut below = 0u32;
         loop {
-            if report.attempts >= u64::from(self.config.max_attempts) {
-                return Ok(format!("attempt limit {}", self.config.max_attempts));
+            if report.attempts >= u64::from(self.config.pick.max_attempts) {
+                return Ok(format!("attempt limit {}", self.config.pick.max_attempts));
             }
             if let Some(halted) = self.frame_step(report, &mut below).await? {
                 return Ok(halted);
@@ -275,7 +275,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         *below = 0;
         // Never act on a stale frame.
         let age = frame.captured_at.elapsed();
-        if age > self.config.max_frame_age || frame.motion_epoch != self.motion_epoch {
+        if age > self.config.max_frame_age() || frame.motion_epoch != self.motion_epoch {
             self.discard_stale(report);
             return Ok(None);
         }
@@ -296,7 +296,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         }
         // Frames answered by a template search for sweep aims carry no
         // pick candidates and say nothing of how free nuts seal.
-        if !(self.config.mode == Mode::Hybrid && answer.updated) {
+        if !(self.config.pick.mode == Mode::Hybrid && answer.updated) {
             let seals = self.seal_samples(&answer.candidates);
             self.seal_calibration.observe(&seals);
         }
@@ -319,10 +319,10 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let n = *below;
         self.update_status(|s| s.consecutive_below = n);
         self.record_frame(frame, answer, None, "none_above_threshold")?;
-        if n >= self.config.halt_after {
+        if n >= self.config.halt_after() {
             return Ok(Some(format!("{n} frames in a row below threshold")));
         }
-        let due = self.config.sweep_after > 0 && n.is_multiple_of(self.config.sweep_after);
+        let due = self.config.pick.sweep_after > 0 && n.is_multiple_of(self.config.pick.sweep_after);
         if !(due && self.sweeps_left()) {
             return Ok(None);
         }

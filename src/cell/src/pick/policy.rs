@@ -4,7 +4,7 @@
 
 use serde::Serialize;
 
-use super::config::{LoopConfig, SWEEP_AIMS};
+use super::config::{PickSettings, SWEEP_AIMS};
 use super::report::{Outcome, TrialReport};
 use super::{Answer, PickLoop};
 use crate::camera::Camera;
@@ -27,12 +27,12 @@ pub struct SpotMemory {
 }
 
 impl SpotMemory {
-    /// Empty memory with `config`'s radius, window and stuck count.
-    pub fn new(config: &LoopConfig) -> Self {
+    /// Empty memory with the policy's radius, window and stuck count.
+    pub fn new(pick: &PickSettings) -> Self {
         Self {
-            radius: config.avoid_repeat_px,
-            window: config.avoid_repeat_frames,
-            stuck_after: config.stuck_after,
+            radius: pick.avoid_repeat_px,
+            window: pick.avoid_repeat_frames,
+            stuck_after: pick.stuck_after,
             missed: Vec::new(),
             failures: Vec::new(),
         }
@@ -114,7 +114,7 @@ impl Candidate {
 impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// Whether this trial may still sweep the pile (`max_sweeps` not reached).
     pub(super) fn sweeps_left(&self) -> bool {
-        self.sweeps < u64::from(self.config.max_sweeps)
+        self.sweeps < u64::from(self.config.pick.max_sweeps)
     }
 
     /// The seal score a candidate needs now, judging a frame whose
@@ -131,7 +131,11 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
 
     /// The seal scores of the candidates at or above the threshold.
     pub(super) fn seal_samples(&self, candidates: &[Candidate]) -> Vec<f32> {
-        candidates.iter().filter(|c| c.score >= self.config.threshold).filter_map(|c| c.seal_score).collect()
+        candidates
+            .iter()
+            .filter(|c| c.score >= self.config.threshold())
+            .filter_map(|c| c.seal_score)
+            .collect()
     }
 
     /// The best candidate above threshold whose target the calibration
@@ -151,7 +155,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .iter()
             .copied()
             .enumerate()
-            .filter(|(_, c)| c.pickable(self.config.threshold, floor))
+            .filter(|(_, c)| c.pickable(self.config.threshold(), floor))
             .collect();
         let mut refused = 0;
         let mut pick = None;
@@ -187,7 +191,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let [cx, cy] = self.calibration.pixel_to_robot([f64::from(aim.center[0]), f64::from(aim.center[1])]);
         let angle = (done as f64 * 67.0).to_radians();
         let z = self.config.pick_z_mm;
-        let mut half = self.config.sweep_length_mm / 2.0;
+        let mut half = self.config.pick.sweep_length_mm / 2.0;
         while half >= 5.0 {
             let from = [cx - half * angle.cos(), cy - half * angle.sin(), z];
             let to = [cx + half * angle.cos(), cy + half * angle.sin(), z];
@@ -207,7 +211,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         if d < 1e-6 {
             return None;
         }
-        let length = self.config.sweep_length_mm.min(d);
+        let length = self.config.pick.sweep_length_mm.min(d);
         let to = [cx + dx / d * length, cy + dy / d * length, z];
         let from = [cx, cy, z];
         (self.calibration.check(from[0], from[1], z).is_ok()
@@ -219,7 +223,6 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pick::config::Mode;
 
     #[test]
     fn a_candidate_needs_its_score_and_its_seal() {
@@ -232,11 +235,11 @@ mod tests {
     }
 
     fn memory(window: u64, stuck_after: u32) -> SpotMemory {
-        SpotMemory::new(&LoopConfig {
+        SpotMemory::new(&PickSettings {
             avoid_repeat_px: 15.0,
             avoid_repeat_frames: window,
             stuck_after,
-            ..LoopConfig::new(Mode::Template)
+            ..PickSettings::default()
         })
     }
 

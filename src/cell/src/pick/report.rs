@@ -222,15 +222,15 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let accepted: Vec<LabelBox> = answer
             .candidates
             .iter()
-            .filter(|c| c.score >= self.config.threshold)
+            .filter(|c| c.score >= self.config.threshold())
             .map(|c| LabelBox { bbox: c.bbox, score: c.score })
             .collect();
         let line = serde_json::json!({
             "trial": self.trial,
             "seq": frame.seq,
             "image": format!("images/{:06}.png", frame.seq),
-            "mode": self.config.mode.name(),
-            "threshold": self.config.threshold,
+            "mode": self.config.pick.mode.name(),
+            "threshold": self.config.threshold(),
             "answer": answer,
             "chosen": chosen,
             "outcome": outcome,

@@ -1,4 +1,4 @@
-//! `latentpick healthcheck`: asks a running server's `/healthz` (or any
+//! `latentpick-server healthcheck` (and `latentpick healthcheck`): asks a running server's `/healthz` (or any
 //! path) over plain HTTP/1.1 and exits 0 only on `200 OK`. The container
 //! image's `HEALTHCHECK` runs it, so the image needs no curl.
 
@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Args;
 
-/// `latentpick healthcheck` flags.
+/// `healthcheck` flags.
 #[derive(Debug, Clone, Args)]
 pub struct HealthcheckArgs {
     /// Server address; an unspecified host (0.0.0.0, [::]) means this machine.
