@@ -4,11 +4,8 @@
 
 use std::time::Instant;
 
-use image::GrayImage;
-use serde::Serialize;
-
 use super::config::{pixels_per_mm_to_send, Mode, SWEEP_HINT_SCORE};
-use super::policy::Candidate;
+use super::policy::{Answer, Candidate};
 use super::report::CellError;
 use super::{Frame, PickLoop};
 use crate::camera::Camera;
@@ -16,21 +13,7 @@ use crate::client::ClientError;
 use crate::detector::Detector;
 use crate::robot::Robot;
 use crate::status::CellState;
-
-/// What the server said about one frame.
-#[derive(Debug, Clone, Serialize)]
-pub struct Answer {
-    /// Candidates, best first.
-    pub candidates: Vec<Candidate>,
-    /// The template after this frame (template mode).
-    pub latent: Option<api::Latent>,
-    /// Whether a template update was asked for.
-    pub updated: bool,
-    /// Best match score anywhere in the frame (template mode).
-    pub best_score: Option<f32>,
-    /// Server-side compute time, ms (sum over the requests).
-    pub server_ms: f64,
-}
+use image::GrayImage;
 
 /// The answer to a frame, or word that it went stale while the server was away.
 pub(super) enum Asked {
@@ -123,22 +106,35 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         if candidates.iter().any(|c| c.pickable(threshold, floor)) || !self.sweeps_left() {
             return Ok(Answer { candidates, latent, updated: false, best_score, server_ms });
         }
-        // No box to pick: YOLO proposes none (the nuts left are covered or
-        // tilted, which it was trained to pass over) or every box fails the
-        // seal check. A full-frame template search shows where the nuts
-        // lie, so a sweep can free them; its peaks are aims only, never picks.
+        let mut answer = self.sweep_aims(image, latent).await?;
+        answer.best_score = best_score;
+        answer.server_ms += server_ms;
+        Ok(answer)
+    }
+
+    /// Hybrid mode with no box to pick: YOLO proposes none (the nuts left
+    /// are covered or tilted, which it was trained to pass over) or every
+    /// box fails the seal check. A full-frame template search, warm from
+    /// `latent`, shows where the nuts lie, so a sweep can free them; its
+    /// peaks are aims only, never picks.
+    async fn sweep_aims(
+        &mut self,
+        image: &GrayImage,
+        latent: Option<api::Latent>,
+    ) -> Result<Answer, ClientError> {
+        let below = self.config.threshold() - f32::EPSILON;
         let aims = self.template_search(image, latent, SWEEP_HINT_SCORE).await?;
         let candidates = aims
             .detections
             .iter()
-            .map(|p| Candidate { score: p.score.min(threshold - f32::EPSILON), ..Candidate::from_peak(p) })
+            .map(|p| Candidate { score: p.score.min(below), ..Candidate::from_peak(p) })
             .collect();
         Ok(Answer {
             candidates,
             latent: Some(aims.latent),
             updated: true,
-            best_score,
-            server_ms: server_ms + aims.timings.total_ms,
+            best_score: None,
+            server_ms: aims.timings.total_ms,
         })
     }
 

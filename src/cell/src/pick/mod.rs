@@ -35,12 +35,11 @@ use std::time::Instant;
 use image::GrayImage;
 use rand::SeedableRng;
 
-pub use ask::Answer;
 pub use config::{
     pixels_per_mm_to_send, LoopConfig, Mode, PickSettings, MIN_SEAL_SCORE, SCALE_SNAP, SWEEP_AIMS,
     SWEEP_HINT_SCORE, TEMPLATE_PIXELS_PER_MM,
 };
-pub use policy::{Candidate, SpotMemory};
+pub use policy::{Answer, Candidate, SpotMemory};
 pub use report::{AttemptRecord, CellError, Outcome, Trial, TrialReport};
 
 use crate::calibration::Calibration;
@@ -48,7 +47,7 @@ use crate::camera::{crop, Camera, CameraError};
 use crate::client::ServerClient;
 use crate::detector::Detector;
 use crate::dobot::RobotError;
-use crate::record::Recorder;
+use crate::record::{LabelBox, Recorder};
 use crate::robot::Robot;
 use crate::seal::SealCalibration;
 use crate::status::{CellState, StatusBoard};
@@ -166,6 +165,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         }
     }
 
+    /// The next workspace frame, retrying a failing camera up to
+    /// `camera_retries` times.
     async fn capture(&mut self) -> Result<Frame, CellError> {
         let mut failures = 0;
         loop {
@@ -174,40 +175,41 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                 Some(rect) => crop(&f, rect),
                 None => Ok(f),
             });
-            match result {
-                Ok(image) => {
-                    let got = [image.width(), image.height()];
-                    if got != self.calibration.image_size {
-                        return Err(CellError::FrameSize { got, want: self.calibration.image_size });
-                    }
-                    self.seq += 1;
-                    let seq = self.seq;
-                    self.update_status(|s| s.frames = seq);
-                    return Ok(Frame {
-                        seq,
-                        image,
-                        captured_at: Instant::now(),
-                        motion_epoch: self.motion_epoch,
-                        t_sense: started.elapsed().as_secs_f64(),
-                    });
-                }
-                Err(e) => {
-                    failures += 1;
-                    let message = e.to_string();
-                    self.update_status(|s| {
-                        s.camera_errors += 1;
-                        s.last_error = Some(message);
-                    });
-                    let give_up =
-                        failures > self.config.camera_retries || matches!(e, CameraError::Exhausted(_));
-                    if give_up {
-                        return Err(CellError::Camera { attempts: failures, last: e });
-                    }
-                    tracing::warn!("camera: {e}; retrying");
-                    tokio::time::sleep(self.config.camera_retry_delay).await;
-                }
+            let e = match result {
+                Ok(image) => return self.frame(image, started),
+                Err(e) => e,
+            };
+            failures += 1;
+            let message = e.to_string();
+            self.update_status(|s| {
+                s.camera_errors += 1;
+                s.last_error = Some(message);
+            });
+            if failures > self.config.camera_retries || matches!(e, CameraError::Exhausted(_)) {
+                return Err(CellError::Camera { attempts: failures, last: e });
             }
+            tracing::warn!("camera: {e}; retrying");
+            tokio::time::sleep(self.config.camera_retry_delay).await;
         }
+    }
+
+    /// A captured image as the trial's next frame, if it is the size the
+    /// calibration was made for.
+    fn frame(&mut self, image: GrayImage, started: Instant) -> Result<Frame, CellError> {
+        let got = [image.width(), image.height()];
+        if got != self.calibration.image_size {
+            return Err(CellError::FrameSize { got, want: self.calibration.image_size });
+        }
+        self.seq += 1;
+        let seq = self.seq;
+        self.update_status(|s| s.frames = seq);
+        Ok(Frame {
+            seq,
+            image,
+            captured_at: Instant::now(),
+            motion_epoch: self.motion_epoch,
+            t_sense: started.elapsed().as_secs_f64(),
+        })
     }
 
     /// Prepares the arm and runs one trial until the halt rule, the attempt
@@ -365,14 +367,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let robot_started = Instant::now();
         let moved = self.robot.pick_and_place(target, self.config.place).await;
         let t_robot = robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
-        let (outcome, detail) = match &moved {
-            Err(e) => (Outcome::RobotError, e.to_string()),
-            Ok(()) => match self.judge.outcome() {
-                Some((true, d)) => (Outcome::Success, d),
-                Some((false, d)) => (Outcome::Failure, d),
-                None => (Outcome::Unverified, "no grasp sensor: awaiting review".into()),
-            },
-        };
+        let (outcome, detail) = self.judge_pick(&moved);
         self.spots.attempted(candidate.center, frame.seq, outcome);
         report.count_attempt(frame.seq, outcome, t_robot);
         let record = AttemptRecord {
@@ -391,20 +386,45 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             latent: self.latent,
             updated: answer.updated,
         };
+        self.record_attempt(frame, answer, index, &record, report)?;
+        match moved {
+            Ok(()) => Ok(()),
+            Err(e) => Err(self.stopped_after(e).await),
+        }
+    }
+
+    /// How the pick went: a robot error, else what the judge says.
+    fn judge_pick(&mut self, moved: &Result<(), RobotError>) -> (Outcome, String) {
+        match moved {
+            Err(e) => (Outcome::RobotError, e.to_string()),
+            Ok(()) => match self.judge.outcome() {
+                Some((true, d)) => (Outcome::Success, d),
+                Some((false, d)) => (Outcome::Failure, d),
+                None => (Outcome::Unverified, "no grasp sensor: awaiting review".into()),
+            },
+        }
+    }
+
+    /// The attempt on the status board and in the records.
+    fn record_attempt(
+        &mut self,
+        frame: &Frame,
+        answer: &Answer,
+        index: usize,
+        record: &AttemptRecord,
+        report: &TrialReport,
+    ) -> Result<(), CellError> {
         let (attempts, successes) = (report.attempts, report.successes);
         self.update_status(|s| {
             s.attempts = attempts;
             s.successes = successes;
             s.consecutive_below = 0;
         });
-        self.record_frame(frame, answer, Some(index), outcome.name())?;
+        self.record_frame(frame, answer, Some(index), record.outcome.name())?;
         if let Some(r) = self.recorder.as_mut() {
-            r.attempt(&record)?;
+            r.attempt(record)?;
         }
-        match moved {
-            Ok(()) => Ok(()),
-            Err(e) => Err(self.stopped_after(e).await),
-        }
+        Ok(())
     }
 
     /// The trial's figures, the status and the records once it has ended.
@@ -437,5 +457,34 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             }
         }
         Trial { report, error }
+    }
+
+    fn record_frame(
+        &mut self,
+        frame: &Frame,
+        answer: &Answer,
+        chosen: Option<usize>,
+        outcome: &str,
+    ) -> Result<(), CellError> {
+        let Some(recorder) = self.recorder.as_mut() else { return Ok(()) };
+        let accepted: Vec<LabelBox> = answer
+            .candidates
+            .iter()
+            .filter(|c| c.score >= self.config.threshold())
+            .map(|c| LabelBox { bbox: c.bbox, score: c.score })
+            .collect();
+        let line = serde_json::json!({
+            "trial": self.trial,
+            "seq": frame.seq,
+            "image": format!("images/{:06}.png", frame.seq),
+            "mode": self.config.pick.mode.name(),
+            "threshold": self.config.threshold(),
+            "answer": answer,
+            "chosen": chosen,
+            "outcome": outcome,
+            "reviewed": false,
+        });
+        recorder.frame(frame.seq, &frame.image, &accepted, &line)?;
+        Ok(())
     }
 }

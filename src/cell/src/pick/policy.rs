@@ -1,12 +1,13 @@
-//! The loop's picking policy: which candidate to pick ([`PickLoop`]'s
-//! `choose`), which spots to pass over ([`SpotMemory`]), what seal a
-//! candidate needs, and where to sweep when nothing can be picked.
+//! The loop's picking policy over the server's [`Answer`]: which
+//! [`Candidate`] to pick ([`PickLoop`]'s `choose`), which spots to pass
+//! over ([`SpotMemory`]), what seal a candidate needs, and where to sweep
+//! when nothing can be picked.
 
 use serde::Serialize;
 
 use super::config::{PickSettings, SWEEP_AIMS};
 use super::report::{Outcome, TrialReport};
-use super::{Answer, PickLoop};
+use super::PickLoop;
 use crate::camera::Camera;
 use crate::detector::Detector;
 use crate::robot::Robot;
@@ -109,6 +110,21 @@ impl Candidate {
         let sealed = min_seal_score <= 0.0 || self.seal_score.is_none_or(|s| s >= min_seal_score);
         self.score >= threshold && sealed
     }
+}
+
+/// What the server said about one frame.
+#[derive(Debug, Clone, Serialize)]
+pub struct Answer {
+    /// Candidates, best first.
+    pub candidates: Vec<Candidate>,
+    /// The template after this frame (template mode).
+    pub latent: Option<api::Latent>,
+    /// Whether a template update was asked for.
+    pub updated: bool,
+    /// Best match score anywhere in the frame (template mode).
+    pub best_score: Option<f32>,
+    /// Server-side compute time, ms (sum over the requests).
+    pub server_ms: f64,
 }
 
 impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {

@@ -1,17 +1,12 @@
 //! What a trial leaves behind: each attempt's record, the trial's
-//! figures, the errors that stop a trial, and the frame records of the
-//! data engine.
+//! figures, and the errors that stop a trial.
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::{Answer, Frame, PickLoop};
-use crate::camera::{Camera, CameraError};
+use crate::camera::CameraError;
 use crate::client::ClientError;
-use crate::detector::Detector;
 use crate::dobot::RobotError;
-use crate::record::LabelBox;
-use crate::robot::Robot;
 
 /// Why a trial stopped early.
 #[derive(Debug, Error)]
@@ -208,35 +203,4 @@ pub struct Trial {
     pub report: TrialReport,
     /// Why it stopped early, if it did.
     pub error: Option<CellError>,
-}
-
-impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
-    pub(super) fn record_frame(
-        &mut self,
-        frame: &Frame,
-        answer: &Answer,
-        chosen: Option<usize>,
-        outcome: &str,
-    ) -> Result<(), CellError> {
-        let Some(recorder) = self.recorder.as_mut() else { return Ok(()) };
-        let accepted: Vec<LabelBox> = answer
-            .candidates
-            .iter()
-            .filter(|c| c.score >= self.config.threshold())
-            .map(|c| LabelBox { bbox: c.bbox, score: c.score })
-            .collect();
-        let line = serde_json::json!({
-            "trial": self.trial,
-            "seq": frame.seq,
-            "image": format!("images/{:06}.png", frame.seq),
-            "mode": self.config.pick.mode.name(),
-            "threshold": self.config.threshold(),
-            "answer": answer,
-            "chosen": chosen,
-            "outcome": outcome,
-            "reviewed": false,
-        });
-        recorder.frame(frame.seq, &frame.image, &accepted, &line)?;
-        Ok(())
-    }
 }
