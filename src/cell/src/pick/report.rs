@@ -98,7 +98,7 @@ pub struct AttemptRecord {
 }
 
 /// A trial's figures.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct TrialReport {
     /// Trial id.
     pub trial: String,
@@ -146,28 +146,7 @@ pub struct TrialReport {
 impl TrialReport {
     /// An empty report of trial `trial` in `mode`.
     pub fn new(trial: String, mode: &str) -> Self {
-        Self {
-            trial,
-            mode: mode.into(),
-            stopped: String::new(),
-            attempts: 0,
-            successes: 0,
-            unverified: 0,
-            success_rate: None,
-            percent_cleared: None,
-            picks_per_hour: None,
-            frames: 0,
-            template_updates: 0,
-            stale_discarded: 0,
-            server_retries: 0,
-            refused_targets: 0,
-            sweeps: 0,
-            first_attempt_frame: None,
-            t_sense_s: 0.0,
-            t_compute_s: 0.0,
-            t_robot_s: 0.0,
-            wall_s: 0.0,
-        }
+        Self { trial, mode: mode.into(), ..Self::default() }
     }
 
     /// Counts an attempt on frame `seq` that went `outcome` and took `t_robot` seconds.
