@@ -74,6 +74,12 @@ def main() -> None:
     parser.add_argument("--scale", type=float, default=0.5, help="ultralytics' random scale gain")
     parser.add_argument("--imgsz", type=int, default=320, help="network input side (multiple of 32)")
     parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--init", type=Path, metavar="ONNX",
+                        help="start from this exported detector's weights (models/warm_start.py) instead of random ones")
+    parser.add_argument("--lr0", type=float, default=None,
+                        help="initial learning rate (ultralytics' own choice when unset)")
+    parser.add_argument("--warmup-epochs", type=float, default=3.0, help="ultralytics' learning-rate warm-up")
+    parser.add_argument("--close-mosaic", type=int, default=10, help="epochs at the end trained without mosaic")
     parser.add_argument("--smoke", action="store_true", help="tiny data and one epoch; writes under models/build/smoke")
     parser.add_argument("--trial", metavar="NAME",
                         help="a trial run: writes under models/build/NAME and leaves the shipped model and manifest alone")
@@ -112,11 +118,24 @@ def main() -> None:
     n_boxes = sum(len(p.read_text().split("\n")) - 1 for d in train_dirs for p in (d / "labels").glob("*.txt"))
     print(f"training on {n_train} frames with {n_boxes} labelled graspable nuts", file=sys.stderr)
 
-    model = YOLO("yolov8n.yaml")
+    init_note = {}
+    if args.init:
+        from warm_start import checkpoint_from_onnx
+
+        frames = sorted((train_dirs[-1] / "images").glob("*.png"))[:32]
+        init_sha = sha256(args.init)
+        model = YOLO(str(checkpoint_from_onnx(args.init, args.imgsz, frames, work / "init.pt")))
+        init_note = {"init": {"from": str(args.init), "sha256": init_sha}}
+    else:
+        model = YOLO("yolov8n.yaml")
+    tuning = {"lr0": args.lr0, "optimizer": "AdamW"} if args.lr0 is not None else {}
     started = time.time()
-    model.train(
+    model.train(**tuning,
+        warmup_epochs=args.warmup_epochs, close_mosaic=args.close_mosaic,
         data=str(data_yaml), epochs=args.epochs, imgsz=args.imgsz, batch=args.batch,
-        device="cpu", workers=0, pretrained=False, amp=False, plots=False,
+        # pretrained=True keeps the warm start's weights (nothing is downloaded:
+        # the model came from a local file or from yolov8n.yaml).
+        device="cpu", workers=0, pretrained=bool(args.init), amp=False, plots=False,
         seed=args.seed, deterministic=True, project=str(work), name="run", exist_ok=True,
         cache="ram", verbose=False, patience=0, degrees=args.degrees, scale=args.scale,
     )
@@ -144,14 +163,17 @@ def main() -> None:
     update_manifest("detector", {
         "path": "detector.onnx",
         "sha256": sha256(target),
-        "architecture": "YOLOv8n from yolov8n.yaml, no pretrained weights",
+        "architecture": "YOLOv8n from yolov8n.yaml, no pretrained weights"
+                        + (f", fine-tuned from our earlier detector ({args.init.name})" if args.init else ""),
+        **init_note,
         "classes": ["nut"],
         "inputs": [{"name": "images", "shape": [1, 3, args.imgsz, args.imgsz], "type": "float32",
                     "layout": "RGB, 0..1, letterboxed with gray 114"}],
         "outputs": [{"name": "output0", "shape": [1, 5, anchors(args.imgsz)], "type": "float32",
                      "layout": "rows cx, cy, w, h (input pixels), then one score per class"}],
         "command": "models/train_yolo.py " + " ".join(
-            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k not in ("smoke", "reference_only", "trial", "records", "include_unreviewed")),
+            f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
+            if v is not None and k not in ("smoke", "reference_only", "trial", "records", "include_unreviewed")),
         "data": data_manifest(args.seed, args.scenes, args.randomized_scenes, args.held_out, n_train, n_boxes),
         "held_out": held_out,
         "train_seconds": round(train_seconds),

@@ -102,6 +102,9 @@ fn motion(src: &[f32], w: usize, h: usize, length: f64, angle: f64) -> Vec<f32> 
     out
 }
 
+/// The radius of the camera's unsharp mask ([`Effects::sharpen`]), pixels.
+const SHARPEN_SIGMA_PX: f64 = 1.2;
+
 /// Develops linear RGB (`w × h`) into the 8-bit RGB the camera delivers;
 /// `seed` draws the noise.
 pub fn develop(linear: &[f32], w: usize, h: usize, fx: &Effects, seed: u64) -> Vec<u8> {
@@ -112,7 +115,7 @@ pub fn develop(linear: &[f32], w: usize, h: usize, fx: &Effects, seed: u64) -> V
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0bad_5eed);
     let (cx, cy) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
     let corner2 = cx * cx + cy * cy;
-    let mut rgb = Vec::with_capacity(img.len());
+    let mut tone = Vec::with_capacity(img.len());
     for (i, v) in img.iter().enumerate() {
         let p = i / 3;
         let (dx, dy) = ((p % w) as f64 - cx, (p / w) as f64 - cy);
@@ -121,9 +124,21 @@ pub fn develop(linear: &[f32], w: usize, h: usize, fx: &Effects, seed: u64) -> V
         let sd = (fx.shot_noise * signal + fx.read_noise * fx.read_noise).sqrt();
         let z: f64 = StandardNormal.sample(&mut rng);
         let noisy = (signal + sd * z).max(0.0);
-        let tone = 0.5 + (noisy.powf(1.0 / fx.gamma) - 0.5) * fx.contrast;
-        rgb.push((tone * 255.0).round().clamp(0.0, 255.0) as u8);
+        tone.push((0.5 + (noisy.powf(1.0 / fx.gamma) - 0.5) * fx.contrast) as f32);
     }
+    if fx.monochrome {
+        for px in tone.chunks_exact_mut(3) {
+            let y = 0.299 * px[0] + 0.587 * px[1] + 0.114 * px[2];
+            px.fill(y);
+        }
+    }
+    if fx.sharpen > 0.0 {
+        let soft = gaussian(&tone, w, h, SHARPEN_SIGMA_PX);
+        for (t, s) in tone.iter_mut().zip(&soft) {
+            *t += fx.sharpen as f32 * (*t - s);
+        }
+    }
+    let rgb = tone.iter().map(|t| (t * 255.0).round().clamp(0.0, 255.0) as u8).collect();
     match fx.jpeg_quality {
         Some(q) => jpeg_round_trip(rgb, w, h, q),
         None => rgb,
@@ -163,6 +178,8 @@ mod tests {
             shot_noise: 0.0,
             read_noise: 0.0,
             chromatic_px: 0.0,
+            monochrome: false,
+            sharpen: 0.0,
             jpeg_quality: None,
         }
     }
@@ -205,5 +222,13 @@ mod tests {
         let fringed = develop(&linear, w, h, &Effects { chromatic_px: 2.0, ..flat() }, 1);
         let at = (2 * w + 16) * 3;
         assert!(fringed[at] != fringed[at + 2] || fringed[at + 3] != fringed[at + 5], "red and blue part");
+        let tinted = Effects { white_balance: [1.2, 1.0, 0.8], ..flat() };
+        let grey = develop(&linear, w, h, &Effects { monochrome: true, ..tinted }, 1);
+        assert!(grey.chunks_exact(3).all(|p| p[0] == p[1] && p[1] == p[2]), "one channel");
+        assert_ne!(develop(&linear, w, h, &tinted, 1)[0], develop(&linear, w, h, &tinted, 1)[2]);
+        let sharp = develop(&linear, w, h, &Effects { sharpen: 1.0, ..flat() }, 1);
+        let (beside, on) = ((5 * w + 14) * 3, (5 * w + 16) * 3);
+        assert!(sharp[beside] < base[beside], "a dark halo beside the bar");
+        assert_eq!(sharp[on], 255, "the bar itself stays bright");
     }
 }

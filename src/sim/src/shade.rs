@@ -403,6 +403,48 @@ fn floor_material(f: &Floor, x: f64, y: f64) -> Material {
             };
             plain(albedo, up)
         }
+        FloorFamily::TreadPlate => {
+            // Raised lozenges on a square lattice, alternately turned ±45°.
+            let h = |x: f64, y: f64| {
+                let (u, v) = (x * c + y * s, -x * s + y * c);
+                let (i, j) = ((u / sc).floor(), (v / sc).floor());
+                let (du, dv) = (u - (i + 0.5) * sc, v - (j + 0.5) * sc);
+                let turn = if (i + j).rem_euclid(2.0) < 1.0 { 1.0 } else { -1.0 };
+                let (a, b) = (
+                    (du + turn * dv) / std::f64::consts::SQRT_2,
+                    (dv - turn * du) / std::f64::consts::SQRT_2,
+                );
+                let r = (a / (0.36 * sc)).powi(2) + (b / (0.07 * sc)).powi(2);
+                0.08 * sc * (1.0 - r).max(0.0).sqrt()
+            };
+            let (n, _) = bumped(&h, f.bump);
+            let brushed = gradient_noise(u / 30.0, v / 0.1, seed) * 0.4;
+            let wear = fbm(x / 25.0, y / 25.0, seed ^ 5, 3, 0.5);
+            Material {
+                albedo: scaled(f.color, 1.0 + 0.15 * brushed + 0.2 * wear),
+                f0: [f.f0 * (1.0 + 0.08 * brushed); 3],
+                roughness: (f.roughness * (1.0 + 0.5 * wear)).clamp(0.05, 0.9),
+                normal: n,
+            }
+        }
+        FloorFamily::CuttingMat => {
+            // Thin printed lines every 10 mm, bold ones every 50 mm, over
+            // the mat's faint knife scores and mottle.
+            let line = |t: f64, pitch: f64, width: f64| -> f64 {
+                let d = (t - (t / pitch).round() * pitch).abs();
+                1.0 - ((d - width * 0.5) / 0.15).clamp(0.0, 1.0)
+            };
+            let ink = line(u, sc, 0.25).max(line(v, sc, 0.25)).max(line(u, sc * 5.0, 0.7)).max(line(
+                v,
+                sc * 5.0,
+                0.7,
+            ));
+            let scores = gradient_noise(u / 40.0, v / 0.05, seed ^ 17).abs() * 0.15;
+            let h = |x: f64, y: f64| fbm(x / 1.5, y / 1.5, seed, 2, 0.5) * 0.2;
+            let (n, _) = bumped(&h, f.bump);
+            let base = scaled(f.color, 1.0 + 0.1 * fbm(x / 30.0, y / 30.0, seed ^ 3, 2, 0.5) - scores);
+            plain(mix(base, f.accent, ink), n)
+        }
     }
 }
 

@@ -4,7 +4,7 @@
 use sim::camera::Camera;
 use sim::export::{template_crops, to_gray, TEMPLATE_PIXELS_PER_MM};
 use sim::geometry::{Pose, Vec3};
-use sim::look::{Effects, Light, Style};
+use sim::look::{Effects, Floor, FloorFamily, Light, Style};
 use sim::parts::{Part, PartClass, PartKind, Surface};
 use sim::render::{render, NO_PART};
 use sim::scene::{Preset, Scene, SceneConfig};
@@ -28,6 +28,8 @@ fn neutral() -> Effects {
         shot_noise: 0.0,
         read_noise: 0.0,
         chromatic_px: 0.0,
+        monochrome: false,
+        sharpen: 0.0,
         jpeg_quality: None,
     }
 }
@@ -143,6 +145,9 @@ fn a_light_from_one_side_casts_the_part_s_shadow_to_the_other() {
     look.lights =
         vec![Light { direction: Vec3::new(1.0, 0.0, 1.0).normalized(), radius: 0.0, color: [1.0; 3] }];
     look.effects = neutral();
+    // A plain floor, so that only the light changes it.
+    look.floor =
+        Floor { family: FloorFamily::Foam, color: [0.3; 3], accent: [0.3; 3], bump: 0.0, ..look.floor };
     let frame = render(&scene);
     let gray = to_gray(&frame);
     let cam = scene.camera();

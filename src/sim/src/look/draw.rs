@@ -33,10 +33,16 @@ impl Look {
     pub fn draw(style: Style, width: usize, height: usize, rng: &mut impl Rng) -> Look {
         let held_out = style == Style::HeldOut;
         let (camera, bin_mm) = draw_camera(held_out, width, height, rng);
-        let lights = if held_out { ring_light(rng) } else { draw_lights(rng) };
+        let lights = if held_out {
+            raking_light(rng)
+        } else if rng.random_bool(0.25) {
+            ring_light(rng)
+        } else {
+            draw_lights(rng)
+        };
         let room = draw_room(held_out, rng);
         let floor = draw_floor(held_out, rng);
-        let nut = if held_out { yellow_zinc(rng) } else { steel(rng) };
+        let nut = if held_out { black_oxide(rng) } else { nut_finish(rng) };
         let coin = match rng.random_range(0..3) {
             0 => Finish { albedo: tinted(rng, 0.35, 0.03), f0: tinted(rng, 0.65, 0.03), ..steel(rng) },
             1 => Finish { albedo: [0.35, 0.22, 0.08], f0: [0.85, 0.62, 0.3], ..steel(rng) },
@@ -85,7 +91,10 @@ fn draw_camera(held_out: bool, width: usize, height: usize, rng: &mut impl Rng) 
     let mut camera = Pinhole::looking_down(Vec3::new(0.0, 0.0, height_mm), focal, principal, tilt, tilt_axis);
     camera.fy = camera.fx * rng.random_range(0.995..1.005);
     if held_out {
-        camera.k1 = rng.random_range(-0.28..-0.16);
+        // Pincushion, as a telephoto-ish lens shows.
+        camera.k1 = rng.random_range(0.05..0.1);
+    } else if rng.random_bool(0.35) {
+        camera.k1 = rng.random_range(-0.3..-0.06);
         camera.k2 = rng.random_range(0.0..0.08);
     } else {
         camera.k1 = rng.random_range(-0.06..0.03);
@@ -123,20 +132,39 @@ fn draw_lights(rng: &mut impl Rng) -> Vec<Light> {
         .collect()
 }
 
-/// The held-out light: a ring of 12 small lamps around the lens (about
-/// 10° off the optical axis), with a greenish fluorescent tint.
+/// A ring of 6–16 small lamps around the lens (6–20° off the optical
+/// axis), tinted anywhere from warm to fluorescent green.
 fn ring_light(rng: &mut impl Rng) -> Vec<Light> {
-    let elevation = rng.random_range(78f64.to_radians()..84f64.to_radians());
-    let strength = rng.random_range(0.9..1.5) / 12.0;
-    let tint = [0.92, 1.06, 0.9];
+    let lamps = rng.random_range(6..=16);
+    let elevation = rng.random_range(70f64.to_radians()..84f64.to_radians());
+    let strength = rng.random_range(0.8..1.8) / f64::from(lamps);
+    let white = color_temperature(rng.random_range(3500.0..7000.0));
+    let green = rng.random_range(0.0..0.12);
+    let tint = [white[0] * (1.0 - green), white[1] * (1.0 + green), white[2] * (1.0 - green)];
     let phase = rng.random_range(0.0..std::f64::consts::TAU);
-    (0..12)
+    (0..lamps)
         .map(|k| Light {
-            direction: from_angles(elevation, phase + f64::from(k) * std::f64::consts::TAU / 12.0),
-            radius: 0.01,
+            direction: from_angles(
+                elevation,
+                phase + f64::from(k) * std::f64::consts::TAU / f64::from(lamps),
+            ),
+            radius: rng.random_range(0.005..0.03),
             color: tint.map(|c| c * strength),
         })
         .collect()
+}
+
+/// The held-out light: one hard lamp low at the side (12–22° up, as from
+/// a window or a work lamp on the bench), so every part casts a long shadow.
+fn raking_light(rng: &mut impl Rng) -> Vec<Light> {
+    let elevation = rng.random_range(12f64.to_radians()..22f64.to_radians());
+    let color = color_temperature(rng.random_range(3800.0..5200.0));
+    let strength = rng.random_range(1.6..2.6);
+    vec![Light {
+        direction: from_angles(elevation, rng.random_range(0.0..std::f64::consts::TAU)),
+        radius: rng.random_range(0.005..0.03),
+        color: color.map(|c| c * strength),
+    }]
 }
 
 fn draw_room(held_out: bool, rng: &mut impl Rng) -> Room {
@@ -246,30 +274,71 @@ fn draw_floor(held_out: bool, rng: &mut impl Rng) -> Floor {
         }
         FloorFamily::PerforatedSteel => Floor {
             color: grey(rng, 0.12, 0.3, 0.03),
-            accent: [0.01; 3],
-            scale_mm: rng.random_range(5.0..9.0),
+            accent: grey(rng, 0.005, 0.3, 0.05),
+            scale_mm: rng.random_range(3.0..10.0),
             bump: 0.05,
-            f0: rng.random_range(0.35..0.6),
-            roughness: rng.random_range(0.2..0.45),
+            f0: rng.random_range(0.3..0.65),
+            roughness: rng.random_range(0.15..0.5),
             ..base
         },
         FloorFamily::Terrazzo => {
             let c =
-                hsv(rng.random_range(0.0..360.0), rng.random_range(0.0..0.2), rng.random_range(0.15..0.45));
+                hsv(rng.random_range(0.0..360.0), rng.random_range(0.0..0.25), rng.random_range(0.12..0.75));
             Floor {
                 color: c,
                 accent: hsv(
                     rng.random_range(0.0..360.0),
                     rng.random_range(0.0..0.5),
-                    rng.random_range(0.02..0.7),
+                    rng.random_range(0.02..0.8),
                 ),
-                scale_mm: rng.random_range(1.0..3.5),
+                scale_mm: rng.random_range(0.8..4.0),
                 bump: 0.02,
                 f0: 0.05,
-                roughness: rng.random_range(0.15..0.4),
+                roughness: rng.random_range(0.15..0.45),
                 ..base
             }
         }
+        FloorFamily::TreadPlate => Floor {
+            color: grey(rng, 0.25, 0.45, 0.02),
+            accent: tinted(rng, 0.3, 0.02),
+            scale_mm: rng.random_range(8.0..14.0),
+            bump: rng.random_range(0.6..1.0),
+            f0: rng.random_range(0.55..0.8),
+            roughness: rng.random_range(0.2..0.4),
+            ..base
+        },
+        FloorFamily::CuttingMat => {
+            let hue = [150.0, 210.0, 0.0][rng.random_range(0..3)];
+            let c = hsv(
+                hue + rng.random_range(-10.0..10.0),
+                rng.random_range(0.1..0.6),
+                rng.random_range(0.06..0.25),
+            );
+            Floor {
+                color: c,
+                accent: hsv(
+                    rng.random_range(40.0..70.0),
+                    rng.random_range(0.0..0.4),
+                    rng.random_range(0.5..0.8),
+                ),
+                // The grid's pitch: the printed 10 mm squares.
+                scale_mm: 10.0,
+                bump: rng.random_range(0.02..0.08),
+                f0: 0.045,
+                roughness: rng.random_range(0.35..0.6),
+                ..base
+            }
+        }
+    }
+}
+
+/// A nut's finish in the training style: mostly bright or dull steel and
+/// zinc, a fifth yellow zinc, a sixth blue-passivated zinc.
+fn nut_finish(rng: &mut impl Rng) -> Finish {
+    match rng.random_range(0..30) {
+        0..=5 => yellow_zinc(rng),
+        6..=10 => Finish { f0: [0.5, 0.58, 0.72].map(|c| c * rng.random_range(0.8..1.1)), ..steel(rng) },
+        _ => steel(rng),
     }
 }
 
@@ -284,7 +353,7 @@ fn steel(rng: &mut impl Rng) -> Finish {
     }
 }
 
-/// The held-out finish: yellow zinc plating, golden and mottled.
+/// Yellow zinc plating, golden and mottled.
 fn yellow_zinc(rng: &mut impl Rng) -> Finish {
     Finish {
         albedo: scale([0.45, 0.36, 0.12], rng.random_range(0.5..1.0)),
@@ -295,11 +364,22 @@ fn yellow_zinc(rng: &mut impl Rng) -> Finish {
     }
 }
 
+/// The held-out finish: black oxide, dark and dull with a faint sheen.
+fn black_oxide(rng: &mut impl Rng) -> Finish {
+    Finish {
+        albedo: grey(rng, 0.02, 0.05, 0.05),
+        f0: grey(rng, 0.12, 0.22, 0.05),
+        roughness: rng.random_range(0.25..0.5),
+        grime: rng.random_range(0.2..0.5),
+        variation: rng.random_range(0.1..0.3),
+    }
+}
+
 fn draw_effects(held_out: bool, rng: &mut impl Rng) -> Effects {
     let jpeg = if held_out {
-        Some(rng.random_range(30..=45))
-    } else if rng.random_bool(0.6) {
-        Some(rng.random_range(55..=95))
+        Some(rng.random_range(60..=85))
+    } else if rng.random_bool(0.7) {
+        Some(rng.random_range(25..=95))
     } else {
         None
     };
@@ -318,7 +398,9 @@ fn draw_effects(held_out: bool, rng: &mut impl Rng) -> Effects {
         motion_angle: rng.random_range(0.0..std::f64::consts::PI),
         shot_noise: log_uniform(rng, 0.0003, 0.004),
         read_noise: log_uniform(rng, 0.002, 0.015),
-        chromatic_px: if held_out { rng.random_range(0.8..1.6) } else { 0.0 },
+        chromatic_px: if !held_out && rng.random_bool(0.35) { rng.random_range(0.3..1.6) } else { 0.0 },
+        monochrome: held_out,
+        sharpen: if held_out { rng.random_range(0.8..1.5) } else { 0.0 },
         jpeg_quality: jpeg,
     }
 }

@@ -6,14 +6,24 @@
 //! disjoint sets:
 //!
 //! - [`Style::Randomized`], the training style: 1–4 lights of random
-//!   direction, size, colour temperature and strength over a lit room;
-//!   floors of foam, cardboard, a steel tray, wood or a plastic bin; steel
-//!   and zinc finishes; mild lens distortion; exposure, white balance,
-//!   gamma, vignetting, defocus, motion blur, shot and read noise and JPEG.
-//! - [`Style::HeldOut`], never trained or tuned on: a ring light around the
-//!   lens with a fluorescent tint, perforated-steel and terrazzo floors,
-//!   yellow-zinc nuts, strong barrel distortion, lateral chromatic
-//!   aberration and heavy JPEG.
+//!   direction (25–88° up), size, colour temperature and strength, or a
+//!   ring light of 6–16 lamps around the lens, over a lit room; floors of
+//!   foam, cardboard, a steel tray, wood, a plastic bin, perforated steel
+//!   or terrazzo; bright or dull steel, zinc, yellow and blue zinc
+//!   finishes; mild to strong barrel distortion; exposure, white balance,
+//!   gamma, vignetting, defocus, motion blur, chromatic aberration, shot
+//!   and read noise and JPEG down to quality 25.
+//! - [`Style::HeldOut`], never trained or tuned on (chosen before any model
+//!   saw the training style's present range): one low raking light
+//!   (12–22° up) with long hard shadows, diamond tread-plate and
+//!   gridded cutting-mat floors, black-oxide nuts, pincushion distortion,
+//!   a monochrome sensor and the camera's own sharpening halo.
+//!
+//! The held-out family before this one (ring light, perforated steel,
+//! terrazzo, yellow zinc, strong barrel distortion, chromatic aberration,
+//! heavy JPEG) is now part of the training style: the models failed on it,
+//! so it marks what the training style must cover, and stopped being a
+//! fair test.
 //!
 //! Every draw comes from the scene's seed, so a style and a seed give one
 //! look.
@@ -103,23 +113,29 @@ pub enum FloorFamily {
     Wood,
     /// A moulded plastic bin floor, fine texture.
     PlasticBin,
-    /// Perforated steel plate (held out).
+    /// Perforated steel plate.
     PerforatedSteel,
-    /// Speckled terrazzo (held out).
+    /// Speckled terrazzo.
     Terrazzo,
+    /// Aluminium diamond tread plate (held out).
+    TreadPlate,
+    /// A self-healing cutting mat with its printed grid (held out).
+    CuttingMat,
 }
 
 impl FloorFamily {
     /// The floors the training style draws from.
-    pub const TRAINING: [FloorFamily; 5] = [
+    pub const TRAINING: [FloorFamily; 7] = [
         FloorFamily::Foam,
         FloorFamily::Cardboard,
         FloorFamily::SteelTray,
         FloorFamily::Wood,
         FloorFamily::PlasticBin,
+        FloorFamily::PerforatedSteel,
+        FloorFamily::Terrazzo,
     ];
     /// The floors only the held-out style has.
-    pub const HELD_OUT: [FloorFamily; 2] = [FloorFamily::PerforatedSteel, FloorFamily::Terrazzo];
+    pub const HELD_OUT: [FloorFamily; 2] = [FloorFamily::TreadPlate, FloorFamily::CuttingMat];
 }
 
 /// The bin floor.
@@ -199,6 +215,11 @@ pub struct Effects {
     /// Lateral chromatic aberration: red and blue shift this many pixels
     /// (in opposite directions) at the frame's corners.
     pub chromatic_px: f64,
+    /// A monochrome sensor: every channel carries the luminance.
+    pub monochrome: bool,
+    /// The camera's unsharp-mask sharpening: this share of the detail
+    /// (the image minus its 1.2 px blur) is added back (0: none).
+    pub sharpen: f64,
     /// JPEG quality of the camera's compression, if it compresses.
     pub jpeg_quality: Option<u8>,
 }
@@ -308,21 +329,25 @@ mod tests {
             training.push(Look::draw(Style::Randomized, 640, 480, &mut rng));
             held.push(Look::draw(Style::HeldOut, 640, 480, &mut rng));
         }
+        let low = 25f64.to_radians().sin() - 1e-9;
         for l in &training {
             assert!(FloorFamily::TRAINING.contains(&l.floor.family));
-            assert!((1..=4).contains(&l.lights.len()));
-            assert!(l.camera.k1 > -0.1 && l.effects.chromatic_px == 0.0);
-            assert!(l.nut.f0[2] > 0.3 && (l.nut.f0[0] - l.nut.f0[2]).abs() < 0.1 * l.nut.f0[0], "grey metal");
+            assert!(l.lights.iter().all(|light| light.direction.z >= low), "lights 25° up or more");
+            assert!(l.camera.k1 <= 0.03 && !l.effects.monochrome && l.effects.sharpen == 0.0);
+            assert!(l.nut.f0.iter().cloned().fold(0.0, f64::max) > 0.3, "bright metal");
         }
         for l in &held {
             assert!(FloorFamily::HELD_OUT.contains(&l.floor.family));
-            assert_eq!(l.lights.len(), 12, "the ring light");
-            assert!(l.camera.k1 < -0.1 && l.effects.chromatic_px > 0.5);
-            assert!(l.nut.f0[0] > 2.0 * l.nut.f0[2], "golden metal");
+            assert_eq!(l.lights.len(), 1, "one raking light");
+            assert!(l.lights[0].direction.z < low);
+            assert!(l.camera.k1 > 0.03 && l.effects.monochrome && l.effects.sharpen > 0.5);
+            assert!(l.nut.f0.iter().all(|&f| f < 0.3), "black oxide");
         }
         let families: std::collections::HashSet<_> =
             training.iter().map(|l| format!("{:?}", l.floor.family)).collect();
-        assert_eq!(families.len(), 5, "every training floor is drawn");
+        assert_eq!(families.len(), FloorFamily::TRAINING.len(), "every training floor is drawn");
+        assert!(training.iter().any(|l| l.lights.len() > 4), "ring lights among the training lights");
+        assert!(training.iter().any(|l| l.effects.chromatic_px > 0.5 && l.camera.k1 < -0.1));
     }
 
     #[test]
