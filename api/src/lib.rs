@@ -7,6 +7,8 @@
 //! string they are comma-separated (`z=0.1,-0.2,0,1.5`). Unknown keys are
 //! rejected by the server (serde cannot deny them through `flatten`).
 
+pub mod encoded;
+
 use serde::{Deserialize, Deserializer, Serialize};
 use utoipa::ToSchema;
 

@@ -137,10 +137,19 @@ impl Camera for ReplayCamera {
         }
         let path = &self.files[self.next];
         self.next += 1;
-        let image = image::open(path).map_err(|e| CameraError::Device {
-            source_name: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let device =
+            |message: String| CameraError::Device { source_name: path.display().to_string(), message };
+        let bytes = std::fs::read(path).map_err(|e| device(e.to_string()))?;
+        let format = image::guess_format(&bytes).map_err(|e| device(e.to_string()))?;
+        // A frame file cut short (a copy still being written, a full disk)
+        // decodes into a partly grey picture; refuse it instead.
+        match format {
+            image::ImageFormat::Png => api::encoded::check_png(&bytes),
+            image::ImageFormat::Jpeg => api::encoded::check_jpeg(&bytes),
+            _ => Ok(()),
+        }
+        .map_err(|e| device(e.to_string()))?;
+        let image = image::load_from_memory_with_format(&bytes, format).map_err(|e| device(e.to_string()))?;
         Ok(image.into_luma8())
     }
 
@@ -310,6 +319,23 @@ mod tests {
         assert!(matches!(corrupt.capture(), Err(CameraError::Device { .. })));
         let empty = tempfile::tempdir().expect("tempdir");
         assert!(ReplayCamera::open(empty.path(), false).is_err());
+    }
+
+    #[test]
+    fn replay_refuses_a_frame_file_cut_short() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let frame = GrayImage::from_fn(64, 48, |x, y| image::Luma([(x * 3 + y) as u8]));
+        frame.save(dir.path().join("a.jpg")).expect("save");
+        let jpeg = std::fs::read(dir.path().join("a.jpg")).expect("read");
+        std::fs::write(dir.path().join("b.jpg"), &jpeg[..jpeg.len() / 2]).expect("write");
+        let mut camera = ReplayCamera::open(dir.path(), false).expect("opens");
+        assert_eq!(camera.capture().expect("the whole frame").dimensions(), (64, 48));
+        match camera.capture() {
+            Err(CameraError::Device { message, .. }) => {
+                assert!(message.contains("cut short") || message.contains("ends at"), "{message}")
+            }
+            other => panic!("a half frame was read: {other:?}"),
+        }
     }
 
     #[test]

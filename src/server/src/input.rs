@@ -130,12 +130,19 @@ fn media_type(content_type: &str) -> String {
     content_type.split(';').next().unwrap_or("").trim().to_ascii_lowercase()
 }
 
-/// Decodes PNG or JPEG bytes within the limits.
+/// Decodes PNG or JPEG bytes within the limits; a body cut short
+/// ([`api::encoded`]) is refused before decoding.
 pub fn decode_encoded(
     bytes: &[u8],
     format: image::ImageFormat,
     limits: &Limits,
 ) -> Result<OwnedFrame, ApiError> {
+    let whole = match format {
+        image::ImageFormat::Png => api::encoded::check_png(bytes),
+        image::ImageFormat::Jpeg => api::encoded::check_jpeg(bytes),
+        _ => Ok(()),
+    };
+    whole.map_err(|e| ApiError::bad_request("invalid_image", e.to_string()))?;
     let mut reader = image::ImageReader::with_format(Cursor::new(bytes), format);
     let mut decoder_limits = image::Limits::default();
     decoder_limits.max_image_width = Some(limits.max_side);
@@ -403,6 +410,26 @@ mod tests {
         ))
         .expect("multipart");
         assert_eq!((frame.width, params.frame.seed), (64, Some(9)));
+    }
+
+    #[test]
+    fn frames_cut_short_are_refused_and_whole_ones_decode() {
+        let limits = Limits::default();
+        let img = image::RgbImage::from_fn(96, 64, |x, y| image::Rgb([(x * 2) as u8, (y * 3) as u8, 90]));
+        let mut jpeg = Vec::new();
+        img.write_to(&mut Cursor::new(&mut jpeg), image::ImageFormat::Jpeg).expect("encode");
+        let png = png(96, 64);
+        let decode = |ct: &str, body: &[u8]| {
+            block_on(decode_request::<api::DetectParams>(Some(ct), None, body.to_vec().into(), &limits))
+        };
+        assert_eq!(decode("image/jpeg", &jpeg).expect("whole JPEG").0.width, 96);
+        assert_eq!(decode("image/png", &png).expect("whole PNG").0.height, 64);
+        for cut in [jpeg.len() / 2, jpeg.len() - 2] {
+            let err = decode("image/jpeg", &jpeg[..cut]).expect_err("a JPEG cut short");
+            assert_eq!((err.status, err.code), (StatusCode::BAD_REQUEST, "invalid_image"), "cut at {cut}");
+        }
+        let err = decode("image/png", &png[..png.len() - 12]).expect_err("a PNG without IEND");
+        assert_eq!(err.code, "invalid_image");
     }
 
     #[test]
