@@ -42,6 +42,15 @@ def latentpick_binary() -> Path:
     return REPO / "target" / "release" / "latentpick"
 
 
+def simulator_digest() -> str:
+    """SHA-256 over the simulator's sources: an export made by other code is not reused."""
+    digest = hashlib.sha256()
+    for path in sorted((REPO / "src" / "sim" / "src").rglob("*.rs")):
+        digest.update(path.relative_to(REPO).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def export(out: Path, presets: tuple[str, ...], seed: int, count: int, style: str = "paper") -> Path:
     """Exports `count` scenes per preset in `style`, seeds `seed..seed+count`, into `out`.
 
@@ -49,7 +58,7 @@ def export(out: Path, presets: tuple[str, ...], seed: int, count: int, style: st
     """
     if style == "held_out":
         raise SystemExit("the held_out style is for evaluation only; never train on it")
-    request = {"presets": list(presets), "seed": seed, "count": count}
+    request = {"presets": list(presets), "seed": seed, "count": count, "simulator": simulator_digest()}
     if style != "paper":
         request["style"] = style
     stamp = out / "request.json"

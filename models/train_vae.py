@@ -150,6 +150,10 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=40)
     parser.add_argument("--batch", type=int, default=64)
     parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--init", type=Path, metavar="DIR",
+                        help="start from the encoder.onnx and decoder.onnx in DIR instead of random weights")
+    parser.add_argument("--work", default="yolo",
+                        help="folder under models/build whose exports to train on (the detector's by default)")
     parser.add_argument("--smoke", action="store_true", help="tiny data and a few steps; writes under models/build/smoke")
     parser.add_argument("--trial", metavar="NAME",
                         help="a trial run: writes under models/build/NAME and leaves the shipped models and manifest alone")
@@ -160,7 +164,7 @@ def main() -> None:
 
     torch.manual_seed(args.seed)
     torch.use_deterministic_algorithms(True)
-    work = BUILD / ("smoke" if args.smoke else "yolo")  # the same exports as the detector's
+    work = BUILD / ("smoke" if args.smoke else args.work)  # the same exports as the detector's
     train_dirs, val_dirs = training_data(work, args.seed, args.scenes, args.randomized_scenes, args.held_out)
     parts = [load_crops(d) for d in train_dirs]
     if len(parts) > 1 and len(parts[1]) > args.max_randomized_crops:
@@ -173,6 +177,8 @@ def main() -> None:
           file=sys.stderr)
 
     vae = Vae()
+    if args.init:
+        load_onnx_weights(vae, args.init, held[:16])
     opt = torch.optim.Adam(vae.parameters(), lr=args.lr)
     data = torch.from_numpy(train)
     gen = torch.Generator().manual_seed(args.seed)
@@ -221,7 +227,8 @@ def main() -> None:
         return
 
     command = "models/train_vae.py " + " ".join(
-        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k not in ("smoke", "trial"))
+        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
+        if v is not None and k not in ("smoke", "trial", "work"))
     data_info = data_manifest(args.seed, args.scenes, args.randomized_scenes, args.held_out, len(train), 0)
     data_info.pop("train_boxes")
     data_info.pop("train_frames")
@@ -233,6 +240,9 @@ def main() -> None:
                 "per_set": per_set}
     common = {"architecture": f"paper §3.3 / Fig. 6 VAE, 4-D latent, 4x4 stride-2 convolutions, channels {list(CHANNELS)}", "command": command, "data": data_info,
               "held_out": held_out, "train_seconds": round(train_seconds), "reference": reference}
+    if args.init:
+        common["init"] = {"from": str(args.init), "encoder_sha256": sha256(args.init / "encoder.onnx"),
+                          "decoder_sha256": sha256(args.init / "decoder.onnx")}
     update_manifest("decoder", {
         "path": "decoder.onnx", "sha256": sha256(decoder_path),
         "inputs": [{"name": "z", "shape": ["N", LATENT], "type": "float32"}],
@@ -245,6 +255,39 @@ def main() -> None:
         "outputs": [{"name": "mu", "shape": ["N", LATENT], "type": "float32"},
                     {"name": "logvar", "shape": ["N", LATENT], "type": "float32"}],
         **common})
+
+
+def load_onnx_weights(vae: Vae, folder: Path, probe: np.ndarray) -> None:
+    """Sets `vae`'s weights from an earlier export's encoder.onnx and decoder.onnx in `folder`.
+
+    Raises if a weight is missing or misshapen, or if the loaded network's
+    μ for `probe` differs from ONNX Runtime's by more than 1e-4.
+    """
+    import onnx
+    import onnxruntime as ort
+    from onnx import numpy_helper
+
+    state = vae.state_dict()
+    loaded = set()
+    for part in ("encoder", "decoder"):
+        for init in onnx.load(str(folder / f"{part}.onnx")).graph.initializer:
+            key = init.name.removeprefix("vae.")
+            value = torch.from_numpy(numpy_helper.to_array(init).copy())
+            if key not in state or state[key].shape != value.shape:
+                raise SystemExit(f"{folder / part}.onnx: {init.name} does not fit this VAE")
+            state[key].copy_(value)
+            loaded.add(key)
+    missing = set(state) - loaded
+    if missing:
+        raise SystemExit(f"{folder}: no weights for {sorted(missing)}")
+    session = ort.InferenceSession(str(folder / "encoder.onnx"), providers=["CPUExecutionProvider"])
+    theirs = session.run(["mu"], {"image": probe})[0]
+    with torch.no_grad():
+        ours = vae.encode(torch.from_numpy(probe))[0].numpy()
+    gap = float(np.abs(ours - theirs).max())
+    print(f"warm start from {folder}: μ within {gap:.1e} of ONNX Runtime", file=sys.stderr)
+    if gap > 1e-4:
+        raise SystemExit(f"the loaded VAE differs from {folder}'s export by {gap}")
 
 
 def export_onnx(vae: Vae, decoder_path: Path, encoder_path: Path) -> None:

@@ -76,6 +76,8 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--init", type=Path, metavar="ONNX",
                         help="start from this exported detector's weights (models/warm_start.py) instead of random ones")
+    parser.add_argument("--work", default="yolo",
+                        help="folder under models/build for this run's data and ultralytics' output")
     parser.add_argument("--lr0", type=float, default=None,
                         help="initial learning rate (ultralytics' own choice when unset)")
     parser.add_argument("--warmup-epochs", type=float, default=3.0, help="ultralytics' learning-rate warm-up")
@@ -101,7 +103,7 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(max(1, os.cpu_count() or 1))
-    work = BUILD / ("smoke" if args.smoke else "yolo")
+    work = BUILD / ("smoke" if args.smoke else args.work)
     out_dir = BUILD / "smoke" if args.smoke else (BUILD / args.trial if args.trial else MODELS)
     out_dir.mkdir(parents=True, exist_ok=True)
     train_dirs, val_dirs = training_data(work, args.seed, args.scenes, args.randomized_scenes, args.held_out)
@@ -173,7 +175,7 @@ def main() -> None:
                      "layout": "rows cx, cy, w, h (input pixels), then one score per class"}],
         "command": "models/train_yolo.py " + " ".join(
             f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
-            if v is not None and k not in ("smoke", "reference_only", "trial", "records", "include_unreviewed")),
+            if v is not None and k not in ("smoke", "reference_only", "trial", "records", "include_unreviewed", "work")),
         "data": data_manifest(args.seed, args.scenes, args.randomized_scenes, args.held_out, n_train, n_boxes),
         "held_out": held_out,
         "train_seconds": round(train_seconds),

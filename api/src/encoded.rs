@@ -171,7 +171,7 @@ mod tests {
 
     #[test]
     fn other_formats_are_named_as_such() {
-        assert!(check_jpeg(b"GIF89a").unwrap_err().0.contains("not a JPEG"));
-        assert!(check_png(&jpeg()).unwrap_err().0.contains("not a PNG"));
+        assert!(check_jpeg(b"GIF89a").expect_err("a GIF").0.contains("not a JPEG"));
+        assert!(check_png(&jpeg()).expect_err("a JPEG").0.contains("not a PNG"));
     }
 }

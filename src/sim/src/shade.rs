@@ -427,6 +427,33 @@ fn floor_material(f: &Floor, x: f64, y: f64) -> Material {
                 normal: n,
             }
         }
+        FloorFamily::RubberStuds => {
+            // Round studs, 45 % of the pitch across, on a square lattice.
+            let h = |x: f64, y: f64| {
+                let (u, v) = (x * c + y * s, -x * s + y * c);
+                let (du, dv) = (u - (u / sc).round() * sc, v - (v / sc).round() * sc);
+                let r = du.hypot(dv) / (0.225 * sc);
+                0.1 * sc * (1.0 - r * r).max(0.0).sqrt().min(0.6)
+            };
+            let (n, h0) = bumped(&h, f.bump);
+            let dust = fbm(x / 12.0, y / 12.0, seed ^ 19, 3, 0.5);
+            let albedo = mix(f.color, f.accent, (h0 / (0.06 * sc)).clamp(0.0, 1.0));
+            plain(scaled(albedo, 1.0 + 0.25 * dust), n)
+        }
+        FloorFamily::WovenBelt => {
+            // A plain weave: warp and weft threads alternately over and under.
+            let h = |x: f64, y: f64| {
+                let (u, v) = (x * c + y * s, -x * s + y * c);
+                let (i, j) = ((u / sc).floor(), (v / sc).floor());
+                let (fu, fv) = (u / sc - i, v / sc - j);
+                let over_warp = (i + j).rem_euclid(2.0) < 1.0;
+                let thread = |t: f64| (std::f64::consts::PI * t).sin();
+                0.15 * sc * if over_warp { thread(fu) } else { thread(fv) }
+            };
+            let (n, h0) = bumped(&h, f.bump);
+            let fibre = gradient_noise(u / 0.3, v / 0.3, seed ^ 23) * 0.1;
+            plain(mix(f.accent, f.color, (h0 / (0.15 * sc) + fibre).clamp(0.0, 1.0)), n)
+        }
         FloorFamily::CuttingMat => {
             // Thin printed lines every 10 mm, bold ones every 50 mm, over
             // the mat's faint knife scores and mottle.

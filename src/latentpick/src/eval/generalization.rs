@@ -4,9 +4,10 @@
 //! Conditions, each with coins and with washers:
 //! - in style: the paper presets (`paper`) and the randomized style
 //!   (`randomized`), both generated on other seeds than training's;
-//! - out of style: our held-out family (`held_out`: ring light, perforated
-//!   steel and terrazzo floors, yellow-zinc nuts, barrel distortion,
-//!   chromatic aberration, heavy JPEG), never trained or tuned on, and
+//! - out of style: our held-out family (`held_out`: saturated LED panels,
+//!   studded rubber and woven-belt floors, matte galvanised nuts, heavy
+//!   vignetting, an underexposed noisy sensor; see `sim::look`), never
+//!   trained or tuned on, and
 //!   scenes from another renderer (`blender`: Cycles path tracing, rigid-body
 //!   piles, committed under `models/eval/blender/` by
 //!   `models/blender_bins.py`).

@@ -34,7 +34,7 @@ impl Look {
         let held_out = style == Style::HeldOut;
         let (camera, bin_mm) = draw_camera(held_out, width, height, rng);
         let lights = if held_out {
-            raking_light(rng)
+            led_panels(rng)
         } else if rng.random_bool(0.25) {
             ring_light(rng)
         } else {
@@ -42,7 +42,7 @@ impl Look {
         };
         let room = draw_room(held_out, rng);
         let floor = draw_floor(held_out, rng);
-        let nut = if held_out { black_oxide(rng) } else { nut_finish(rng) };
+        let nut = if held_out { galvanised(rng) } else { nut_finish(rng) };
         let coin = match rng.random_range(0..3) {
             0 => Finish { albedo: tinted(rng, 0.35, 0.03), f0: tinted(rng, 0.65, 0.03), ..steel(rng) },
             1 => Finish { albedo: [0.35, 0.22, 0.08], f0: [0.85, 0.62, 0.3], ..steel(rng) },
@@ -90,14 +90,15 @@ fn draw_camera(held_out: bool, width: usize, height: usize, rng: &mut impl Rng) 
     let tilt_axis = rng.random_range(0.0..std::f64::consts::TAU);
     let mut camera = Pinhole::looking_down(Vec3::new(0.0, 0.0, height_mm), focal, principal, tilt, tilt_axis);
     camera.fy = camera.fx * rng.random_range(0.995..1.005);
-    if held_out {
+    match rng.random_range(0..20) {
+        _ if held_out => camera.k1 = rng.random_range(-0.06..0.03),
+        0..=6 => {
+            camera.k1 = rng.random_range(-0.3..-0.06);
+            camera.k2 = rng.random_range(0.0..0.08);
+        }
         // Pincushion, as a telephoto-ish lens shows.
-        camera.k1 = rng.random_range(0.05..0.1);
-    } else if rng.random_bool(0.35) {
-        camera.k1 = rng.random_range(-0.3..-0.06);
-        camera.k2 = rng.random_range(0.0..0.08);
-    } else {
-        camera.k1 = rng.random_range(-0.06..0.03);
+        7..=9 => camera.k1 = rng.random_range(0.03..0.12),
+        _ => camera.k1 = rng.random_range(-0.06..0.03),
     }
     let (w, h) = (width as f64, height as f64);
     let seen = |u: f64, v: f64| camera.on_plane(u, v, 0.0).unwrap_or_default();
@@ -112,14 +113,18 @@ fn draw_camera(held_out: bool, width: usize, height: usize, rng: &mut impl Rng) 
     (camera, ((x1 - x0).max(1.0), (y1 - y0).max(1.0)))
 }
 
-/// 1–4 lights: the first the strongest; elevations 25–88°, sizes from a
-/// bare bulb to a softbox, 2700–7500 K.
+/// 1–4 lights: the first the strongest; elevations 10–88° (a fifth of
+/// them raking, below 25°), sizes from a bare bulb to a softbox, 2700–7500 K.
 fn draw_lights(rng: &mut impl Rng) -> Vec<Light> {
     let count = rng.random_range(1..=4);
     (0..count)
         .map(|i| {
-            let elevation = rng.random_range(25f64.to_radians()..88f64.to_radians());
-            let strength = if i == 0 { rng.random_range(0.7..1.8) } else { rng.random_range(0.15..0.9) };
+            let elevation = if rng.random_bool(0.2) {
+                rng.random_range(10f64.to_radians()..25f64.to_radians())
+            } else {
+                rng.random_range(25f64.to_radians()..88f64.to_radians())
+            };
+            let strength = if i == 0 { rng.random_range(0.7..2.4) } else { rng.random_range(0.15..0.9) };
             let kelvin = rng.random_range(2700.0..7500.0);
             let tint = tinted(rng, 1.0, 0.04);
             let color = color_temperature(kelvin);
@@ -154,17 +159,21 @@ fn ring_light(rng: &mut impl Rng) -> Vec<Light> {
         .collect()
 }
 
-/// The held-out light: one hard lamp low at the side (12–22° up, as from
-/// a window or a work lamp on the bench), so every part casts a long shadow.
-fn raking_light(rng: &mut impl Rng) -> Vec<Light> {
-    let elevation = rng.random_range(12f64.to_radians()..22f64.to_radians());
-    let color = color_temperature(rng.random_range(3800.0..5200.0));
-    let strength = rng.random_range(1.6..2.6);
-    vec![Light {
-        direction: from_angles(elevation, rng.random_range(0.0..std::f64::consts::TAU)),
-        radius: rng.random_range(0.005..0.03),
-        color: color.map(|c| c * strength),
-    }]
+/// The held-out light: two diffuse panels of machine-vision LEDs, both
+/// of one saturated colour (red, green or blue), 40–80° up on either side.
+fn led_panels(rng: &mut impl Rng) -> Vec<Light> {
+    let colour = [[1.0, 0.03, 0.01], [0.03, 1.0, 0.04], [0.02, 0.12, 1.0]][rng.random_range(0..3)];
+    let azimuth = rng.random_range(0.0..std::f64::consts::TAU);
+    (0..2)
+        .map(|k| Light {
+            direction: from_angles(
+                rng.random_range(40f64.to_radians()..80f64.to_radians()),
+                azimuth + f64::from(k) * std::f64::consts::PI,
+            ),
+            radius: rng.random_range(0.08..0.25),
+            color: colour.map(|c| c * rng.random_range(0.8..1.4)),
+        })
+        .collect()
 }
 
 fn draw_room(held_out: bool, rng: &mut impl Rng) -> Room {
@@ -307,6 +316,28 @@ fn draw_floor(held_out: bool, rng: &mut impl Rng) -> Floor {
             roughness: rng.random_range(0.2..0.4),
             ..base
         },
+        FloorFamily::RubberStuds => Floor {
+            color: grey(rng, 0.02, 0.12, 0.08),
+            accent: grey(rng, 0.02, 0.12, 0.08),
+            scale_mm: rng.random_range(6.0..12.0),
+            bump: rng.random_range(0.6..1.0),
+            f0: 0.04,
+            roughness: rng.random_range(0.5..0.8),
+            ..base
+        },
+        FloorFamily::WovenBelt => {
+            let c =
+                hsv(rng.random_range(0.0..360.0), rng.random_range(0.05..0.5), rng.random_range(0.08..0.5));
+            Floor {
+                color: c,
+                accent: scale(c, rng.random_range(0.5..0.8)),
+                scale_mm: rng.random_range(2.0..4.5),
+                bump: rng.random_range(0.3..0.7),
+                f0: 0.04,
+                roughness: 0.8,
+                ..base
+            }
+        }
         FloorFamily::CuttingMat => {
             let hue = [150.0, 210.0, 0.0][rng.random_range(0..3)];
             let c = hsv(
@@ -332,12 +363,13 @@ fn draw_floor(held_out: bool, rng: &mut impl Rng) -> Floor {
     }
 }
 
-/// A nut's finish in the training style: mostly bright or dull steel and
-/// zinc, a fifth yellow zinc, a sixth blue-passivated zinc.
+/// A nut's finish in the training style: half bright or dull steel and
+/// zinc, a sixth yellow zinc, a sixth blue-passivated zinc, a sixth black oxide.
 fn nut_finish(rng: &mut impl Rng) -> Finish {
-    match rng.random_range(0..30) {
-        0..=5 => yellow_zinc(rng),
-        6..=10 => Finish { f0: [0.5, 0.58, 0.72].map(|c| c * rng.random_range(0.8..1.1)), ..steel(rng) },
+    match rng.random_range(0..6) {
+        0 => yellow_zinc(rng),
+        1 => Finish { f0: [0.5, 0.58, 0.72].map(|c| c * rng.random_range(0.8..1.1)), ..steel(rng) },
+        2 => black_oxide(rng),
         _ => steel(rng),
     }
 }
@@ -364,7 +396,18 @@ fn yellow_zinc(rng: &mut impl Rng) -> Finish {
     }
 }
 
-/// The held-out finish: black oxide, dark and dull with a faint sheen.
+/// The held-out finish: hot-dip galvanised, matte grey zinc.
+fn galvanised(rng: &mut impl Rng) -> Finish {
+    Finish {
+        albedo: grey(rng, 0.2, 0.35, 0.03),
+        f0: grey(rng, 0.25, 0.4, 0.03),
+        roughness: rng.random_range(0.6..0.9),
+        grime: rng.random_range(0.3..0.7),
+        variation: rng.random_range(0.1..0.4),
+    }
+}
+
+/// Black oxide, dark and dull with a faint sheen.
 fn black_oxide(rng: &mut impl Rng) -> Finish {
     Finish {
         albedo: grey(rng, 0.02, 0.05, 0.05),
@@ -377,14 +420,14 @@ fn black_oxide(rng: &mut impl Rng) -> Finish {
 
 fn draw_effects(held_out: bool, rng: &mut impl Rng) -> Effects {
     let jpeg = if held_out {
-        Some(rng.random_range(60..=85))
+        rng.random_bool(0.5).then(|| rng.random_range(60..=90))
     } else if rng.random_bool(0.7) {
         Some(rng.random_range(25..=95))
     } else {
         None
     };
     Effects {
-        exposure: log_uniform(rng, 0.55, 1.6),
+        exposure: if held_out { rng.random_range(0.4..0.7) } else { log_uniform(rng, 0.55, 1.6) },
         white_balance: {
             // Auto white balance errs along the amber–blue axis, a little along green–magenta.
             let (warm, green) = (rng.random_range(-0.12..0.12), rng.random_range(-0.03..0.03));
@@ -392,15 +435,15 @@ fn draw_effects(held_out: bool, rng: &mut impl Rng) -> Effects {
         },
         gamma: rng.random_range(1.8..2.6),
         contrast: rng.random_range(0.8..1.25),
-        vignette: rng.random_range(0.0..0.45),
+        vignette: if held_out { rng.random_range(0.5..0.7) } else { rng.random_range(0.0..0.45) },
         defocus_px: rng.random_range(0.3..1.4),
         motion_px: if rng.random_bool(0.25) { rng.random_range(1.0..4.0) } else { 0.0 },
         motion_angle: rng.random_range(0.0..std::f64::consts::PI),
         shot_noise: log_uniform(rng, 0.0003, 0.004),
-        read_noise: log_uniform(rng, 0.002, 0.015),
+        read_noise: if held_out { rng.random_range(0.02..0.04) } else { log_uniform(rng, 0.002, 0.015) },
         chromatic_px: if !held_out && rng.random_bool(0.35) { rng.random_range(0.3..1.6) } else { 0.0 },
-        monochrome: held_out,
-        sharpen: if held_out { rng.random_range(0.8..1.5) } else { 0.0 },
+        monochrome: !held_out && rng.random_bool(0.2),
+        sharpen: if !held_out && rng.random_bool(0.3) { rng.random_range(0.3..1.5) } else { 0.0 },
         jpeg_quality: jpeg,
     }
 }

@@ -6,25 +6,29 @@
 //! disjoint sets:
 //!
 //! - [`Style::Randomized`], the training style: 1–4 lights of random
-//!   direction (25–88° up), size, colour temperature and strength, or a
+//!   direction (10–88° up), size, colour temperature and strength, or a
 //!   ring light of 6–16 lamps around the lens, over a lit room; floors of
-//!   foam, cardboard, a steel tray, wood, a plastic bin, perforated steel
-//!   or terrazzo; bright or dull steel, zinc, yellow and blue zinc
-//!   finishes; mild to strong barrel distortion; exposure, white balance,
-//!   gamma, vignetting, defocus, motion blur, chromatic aberration, shot
-//!   and read noise and JPEG down to quality 25.
-//! - [`Style::HeldOut`], never trained or tuned on (chosen before any model
-//!   saw the training style's present range): one low raking light
-//!   (12–22° up) with long hard shadows, diamond tread-plate and
-//!   gridded cutting-mat floors, black-oxide nuts, pincushion distortion,
-//!   a monochrome sensor and the camera's own sharpening halo.
+//!   foam, cardboard, a steel tray, wood, a plastic bin, perforated steel,
+//!   terrazzo, diamond tread plate or a gridded cutting mat; bright or dull
+//!   steel and zinc, yellow and blue zinc, black oxide; barrel to
+//!   pincushion distortion; exposure, white balance, gamma, vignetting,
+//!   defocus, motion blur, chromatic aberration, shot and read noise,
+//!   colour or monochrome sensors, the camera's sharpening and JPEG down
+//!   to quality 25.
+//! - [`Style::HeldOut`], never trained or tuned on, and chosen before any
+//!   model saw the training style's present range: machine-vision
+//!   lighting (two diffuse panels of saturated red, green or blue LEDs),
+//!   studded rubber mats and coarse woven belts, matte hot-dip galvanised
+//!   nuts, heavy vignetting and an underexposed, noisy sensor.
 //!
-//! The held-out family before this one (ring light, perforated steel,
-//! terrazzo, yellow zinc, strong barrel distortion, chromatic aberration,
-//! heavy JPEG) is now part of the training style: the models failed on it,
-//! so it marks what the training style must cover, and stopped being a
-//! fair test.
-//!
+//! Each held-out family serves once. The first (a ring light, perforated
+//! steel and terrazzo, yellow zinc, strong barrel distortion, chromatic
+//! aberration, heavy JPEG) and the second (one low raking light, tread
+//! plate and cutting mat, black oxide, pincushion, a monochrome sensor with
+//! sharpening) measured models that had not seen them, and then joined the
+//! training style: a family the models failed on marks what the training
+//! style must cover, and stops being a fair test once it is covered.
+
 //! Every draw comes from the scene's seed, so a style and a seed give one
 //! look.
 
@@ -117,15 +121,19 @@ pub enum FloorFamily {
     PerforatedSteel,
     /// Speckled terrazzo.
     Terrazzo,
-    /// Aluminium diamond tread plate (held out).
+    /// Aluminium diamond tread plate.
     TreadPlate,
-    /// A self-healing cutting mat with its printed grid (held out).
+    /// A self-healing cutting mat with its printed grid.
     CuttingMat,
+    /// A rubber mat with round studs (held out).
+    RubberStuds,
+    /// A coarse woven belt (held out).
+    WovenBelt,
 }
 
 impl FloorFamily {
     /// The floors the training style draws from.
-    pub const TRAINING: [FloorFamily; 7] = [
+    pub const TRAINING: [FloorFamily; 9] = [
         FloorFamily::Foam,
         FloorFamily::Cardboard,
         FloorFamily::SteelTray,
@@ -133,9 +141,11 @@ impl FloorFamily {
         FloorFamily::PlasticBin,
         FloorFamily::PerforatedSteel,
         FloorFamily::Terrazzo,
+        FloorFamily::TreadPlate,
+        FloorFamily::CuttingMat,
     ];
     /// The floors only the held-out style has.
-    pub const HELD_OUT: [FloorFamily; 2] = [FloorFamily::TreadPlate, FloorFamily::CuttingMat];
+    pub const HELD_OUT: [FloorFamily; 2] = [FloorFamily::RubberStuds, FloorFamily::WovenBelt];
 }
 
 /// The bin floor.
@@ -324,30 +334,45 @@ mod tests {
     #[test]
     fn the_held_out_family_shares_no_floor_light_or_finish_with_training() {
         let (mut training, mut held) = (Vec::new(), Vec::new());
-        for seed in 0..60 {
+        for seed in 0..120 {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             training.push(Look::draw(Style::Randomized, 640, 480, &mut rng));
             held.push(Look::draw(Style::HeldOut, 640, 480, &mut rng));
         }
-        let low = 25f64.to_radians().sin() - 1e-9;
+        let saturation = |c: [f64; 3]| {
+            let (lo, hi) =
+                (c.iter().cloned().fold(f64::MAX, f64::min), c.iter().cloned().fold(0.0, f64::max));
+            1.0 - lo / hi
+        };
         for l in &training {
             assert!(FloorFamily::TRAINING.contains(&l.floor.family));
-            assert!(l.lights.iter().all(|light| light.direction.z >= low), "lights 25° up or more");
-            assert!(l.camera.k1 <= 0.03 && !l.effects.monochrome && l.effects.sharpen == 0.0);
-            assert!(l.nut.f0.iter().cloned().fold(0.0, f64::max) > 0.3, "bright metal");
+            assert!(
+                l.lights.iter().all(|light| saturation(light.color) < 0.93),
+                "lamps, 2700 K at the warmest"
+            );
+            assert!(l.nut.roughness <= 0.55 && l.effects.vignette <= 0.45 && l.effects.read_noise <= 0.015);
         }
         for l in &held {
             assert!(FloorFamily::HELD_OUT.contains(&l.floor.family));
-            assert_eq!(l.lights.len(), 1, "one raking light");
-            assert!(l.lights[0].direction.z < low);
-            assert!(l.camera.k1 > 0.03 && l.effects.monochrome && l.effects.sharpen > 0.5);
-            assert!(l.nut.f0.iter().all(|&f| f < 0.3), "black oxide");
+            assert_eq!(l.lights.len(), 2, "two LED panels");
+            assert!(l.lights.iter().all(|light| saturation(light.color) > 0.95), "saturated LEDs");
+            assert!(l.nut.roughness >= 0.6 && l.effects.vignette >= 0.5 && l.effects.read_noise >= 0.02);
         }
         let families: std::collections::HashSet<_> =
             training.iter().map(|l| format!("{:?}", l.floor.family)).collect();
         assert_eq!(families.len(), FloorFamily::TRAINING.len(), "every training floor is drawn");
         assert!(training.iter().any(|l| l.lights.len() > 4), "ring lights among the training lights");
         assert!(training.iter().any(|l| l.effects.chromatic_px > 0.5 && l.camera.k1 < -0.1));
+        assert!(
+            training.iter().any(|l| l.effects.monochrome) && training.iter().any(|l| l.effects.sharpen > 0.0)
+        );
+        assert!(training.iter().any(|l| l.camera.k1 > 0.03), "pincushion");
+        assert!(training.iter().any(|l| l.nut.f0.iter().all(|&f| f < 0.3)), "dark finishes");
+        let low = 25f64.to_radians().sin();
+        assert!(
+            training.iter().any(|l| l.lights.iter().any(|light| light.direction.z < low)),
+            "raking light"
+        );
     }
 
     #[test]
