@@ -28,6 +28,21 @@ impl std::error::Error for Incomplete {}
 /// The 8-byte PNG signature.
 const PNG_SIGNATURE: [u8; 8] = [0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1A, b'\n'];
 
+/// A JPEG's start-of-image marker.
+const JPEG_SOI: [u8; 2] = [0xFF, 0xD8];
+
+/// Checks a PNG or a JPEG, told apart by their first bytes, with
+/// [`check_png`] or [`check_jpeg`]; other bytes pass (their decoder judges them).
+pub fn check_complete(bytes: &[u8]) -> Result<(), Incomplete> {
+    if bytes.starts_with(&PNG_SIGNATURE) {
+        check_png(bytes)
+    } else if bytes.starts_with(&JPEG_SOI) {
+        check_jpeg(bytes)
+    } else {
+        Ok(())
+    }
+}
+
 /// Checks that `bytes` are a PNG whose chunks run whole to `IEND`.
 pub fn check_png(bytes: &[u8]) -> Result<(), Incomplete> {
     if !bytes.starts_with(&PNG_SIGNATURE) {
@@ -56,7 +71,7 @@ pub fn check_png(bytes: &[u8]) -> Result<(), Incomplete> {
 
 /// Checks that `bytes` are a JPEG whose segments and scans run whole to `EOI`.
 pub fn check_jpeg(bytes: &[u8]) -> Result<(), Incomplete> {
-    if !bytes.starts_with(&[0xFF, 0xD8]) {
+    if !bytes.starts_with(&JPEG_SOI) {
         return Err(Incomplete("not a JPEG (no start-of-image marker)".into()));
     }
     let cut = || Incomplete(format!("the JPEG ends at byte {} before its end-of-image marker", bytes.len()));
@@ -167,6 +182,14 @@ mod tests {
         assert!(check_jpeg(&b).is_err(), "the scan never ends");
         b.extend([0xFF, 0xD9]);
         assert_eq!(check_jpeg(&b), Ok(()));
+    }
+
+    #[test]
+    fn check_complete_tells_the_formats_apart() {
+        assert_eq!(check_complete(&jpeg()), Ok(()));
+        assert_eq!(check_complete(&png()), Ok(()));
+        assert!(check_complete(&jpeg()[..10]).is_err() && check_complete(&png()[..20]).is_err());
+        assert_eq!(check_complete(b"P5 4 4 255"), Ok(()), "PGM is its decoder's to judge");
     }
 
     #[test]

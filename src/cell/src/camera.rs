@@ -140,16 +140,10 @@ impl Camera for ReplayCamera {
         let device =
             |message: String| CameraError::Device { source_name: path.display().to_string(), message };
         let bytes = std::fs::read(path).map_err(|e| device(e.to_string()))?;
-        let format = image::guess_format(&bytes).map_err(|e| device(e.to_string()))?;
         // A frame file cut short (a copy still being written, a full disk)
         // decodes into a partly grey picture; refuse it instead.
-        match format {
-            image::ImageFormat::Png => api::encoded::check_png(&bytes),
-            image::ImageFormat::Jpeg => api::encoded::check_jpeg(&bytes),
-            _ => Ok(()),
-        }
-        .map_err(|e| device(e.to_string()))?;
-        let image = image::load_from_memory_with_format(&bytes, format).map_err(|e| device(e.to_string()))?;
+        api::encoded::check_complete(&bytes).map_err(|e| device(e.to_string()))?;
+        let image = image::load_from_memory(&bytes).map_err(|e| device(e.to_string()))?;
         Ok(image.into_luma8())
     }
 

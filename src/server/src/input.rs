@@ -137,12 +137,7 @@ pub fn decode_encoded(
     format: image::ImageFormat,
     limits: &Limits,
 ) -> Result<OwnedFrame, ApiError> {
-    let whole = match format {
-        image::ImageFormat::Png => api::encoded::check_png(bytes),
-        image::ImageFormat::Jpeg => api::encoded::check_jpeg(bytes),
-        _ => Ok(()),
-    };
-    whole.map_err(|e| ApiError::bad_request("invalid_image", e.to_string()))?;
+    api::encoded::check_complete(bytes).map_err(|e| ApiError::bad_request("invalid_image", e.to_string()))?;
     let mut reader = image::ImageReader::with_format(Cursor::new(bytes), format);
     let mut decoder_limits = image::Limits::default();
     decoder_limits.max_image_width = Some(limits.max_side);

@@ -307,7 +307,9 @@ fn coin_relief(x: f64, y: f64, radius: f64, seed: u64) -> f64 {
 /// The floor's material at table point `(x, y)` mm.
 fn floor_material(f: &Floor, x: f64, y: f64) -> Material {
     let (s, c) = f.angle.sin_cos();
-    let (u, v) = (x * c + y * s, -x * s + y * c);
+    // Table millimetres to the floor's grain axes.
+    let along = |x: f64, y: f64| (x * c + y * s, -x * s + y * c);
+    let (u, v) = along(x, y);
     let seed = f.seed;
     let sc = f.scale_mm;
     let up = Vec3::new(0.0, 0.0, 1.0);
@@ -406,7 +408,7 @@ fn floor_material(f: &Floor, x: f64, y: f64) -> Material {
         FloorFamily::TreadPlate => {
             // Raised lozenges on a square lattice, alternately turned ±45°.
             let h = |x: f64, y: f64| {
-                let (u, v) = (x * c + y * s, -x * s + y * c);
+                let (u, v) = along(x, y);
                 let (i, j) = ((u / sc).floor(), (v / sc).floor());
                 let (du, dv) = (u - (i + 0.5) * sc, v - (j + 0.5) * sc);
                 let turn = if (i + j).rem_euclid(2.0) < 1.0 { 1.0 } else { -1.0 };
@@ -430,7 +432,7 @@ fn floor_material(f: &Floor, x: f64, y: f64) -> Material {
         FloorFamily::RubberStuds => {
             // Round studs, 45 % of the pitch across, on a square lattice.
             let h = |x: f64, y: f64| {
-                let (u, v) = (x * c + y * s, -x * s + y * c);
+                let (u, v) = along(x, y);
                 let (du, dv) = (u - (u / sc).round() * sc, v - (v / sc).round() * sc);
                 let r = du.hypot(dv) / (0.225 * sc);
                 0.1 * sc * (1.0 - r * r).max(0.0).sqrt().min(0.6)
@@ -443,7 +445,7 @@ fn floor_material(f: &Floor, x: f64, y: f64) -> Material {
         FloorFamily::WovenBelt => {
             // A plain weave: warp and weft threads alternately over and under.
             let h = |x: f64, y: f64| {
-                let (u, v) = (x * c + y * s, -x * s + y * c);
+                let (u, v) = along(x, y);
                 let (i, j) = ((u / sc).floor(), (v / sc).floor());
                 let (fu, fv) = (u / sc - i, v / sc - j);
                 let over_warp = (i + j).rem_euclid(2.0) < 1.0;
