@@ -317,6 +317,11 @@ impl CellConfig {
                 return bad(format!("pick.threshold {t} must lie in -1..=1"));
             }
         }
+        if let Some(r) = self.pick.threshold_reference {
+            if !(r.is_finite() && r > 0.0 && r <= 1.0) {
+                return bad(format!("pick.threshold_reference {r} must lie in 0 (exclusive) to 1"));
+            }
+        }
         let seal = self.pick.min_seal_score;
         if !(seal.is_finite() && (0.0..=1.0).contains(&seal)) {
             return bad(format!("pick.min_seal_score {seal} must lie in 0..=1 (0 turns the seal check off)"));
@@ -381,9 +386,9 @@ mod tests {
     }
 
     /// `LoopConfig::new` is the default configuration's loop, and both
-    /// `paper_loop`s turn off the same four additions.
+    /// `paper_loop`s turn off the same five additions.
     #[test]
-    fn loop_defaults_come_from_the_configuration_and_the_paper_loop_drops_four_additions() {
+    fn loop_defaults_come_from_the_configuration_and_the_paper_loop_drops_five_additions() {
         for mode in [Mode::Template, Mode::Hybrid] {
             let mut c = CellConfig::default();
             c.pick.mode = mode;
@@ -399,6 +404,15 @@ mod tests {
             assert_eq!(q.min_seal_score, 0.0);
             assert_eq!(paper.seal_mode(), crate::seal::SealFloor::Off);
             assert!(matches!(ours.seal_mode(), crate::seal::SealFloor::Calibrated { .. }));
+            let tuned = mode.default_threshold();
+            assert_eq!(paper.threshold_mode(), crate::threshold::MatchThreshold::Fixed(tuned));
+            assert_eq!(
+                ours.threshold_mode(),
+                crate::threshold::MatchThreshold::Calibrated {
+                    tuned,
+                    tuned_reference: mode.default_reference()
+                }
+            );
             // Nothing else changes.
             let restored = LoopConfig {
                 pick: PickSettings {
@@ -407,6 +421,7 @@ mod tests {
                     max_sweeps: p.max_sweeps,
                     min_seal_score: p.min_seal_score,
                     calibrate_seal: p.calibrate_seal,
+                    calibrate_threshold: p.calibrate_threshold,
                     ..paper.pick.clone()
                 },
                 ..paper.clone()
@@ -430,6 +445,11 @@ mod tests {
         c.validate().expect("replay with a real port");
         c.pick.threshold = Some(f32::NAN);
         assert!(c.validate().is_err());
+        c.pick.threshold = None;
+        for bad in [0.0, 1.5, f32::NAN] {
+            c.pick.threshold_reference = Some(bad);
+            assert!(c.validate().is_err(), "threshold_reference {bad}");
+        }
         let mut c = CellConfig::default();
         for bad in [-0.1, 1.5, f32::NAN] {
             c.pick.min_seal_score = bad;

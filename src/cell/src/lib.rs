@@ -10,6 +10,8 @@
 //! - [`detector`]: what the loop asks of the server, as a trait; a scripted fake for tests.
 //! - [`pick`]: the pick loop (template and hybrid modes) and trial figures.
 //! - [`record`]: the data engine's records.
+//! - [`reference`], [`seal`], [`threshold`]: the seal floor and the match
+//!   threshold, calibrated from each trial's first frames.
 //! - [`status`]: `/status` and `/metrics` of the cell.
 //! - [`simbin`]: the simulated bin that the simulated camera and arm share.
 //! - [`config`]: the TOML configuration.
@@ -25,8 +27,10 @@ pub mod detector;
 pub mod dobot;
 pub mod pick;
 pub mod record;
+pub mod reference;
 pub mod robot;
 pub mod seal;
 pub mod simbin;
 pub mod simcell;
 pub mod status;
+pub mod threshold;

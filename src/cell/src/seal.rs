@@ -10,9 +10,9 @@
 //!
 //! The calibrated floor measures what a free nut scores on this cell. From
 //! the first frames of a trial (a fresh bin, whose best candidate is
-//! nearly always a free nut on top of the pile) it takes the reference `R`:
-//! the median, over the first [`CALIBRATION_FRAMES`] frames, of each
-//! frame's best seal score. (The median of each frame's best five, tried
+//! nearly always a free nut on top of the pile) it takes the reference `R`
+//! ([`crate::reference`]): the median, over the first
+//! [`CALIBRATION_FRAMES`] frames, of each frame's best seal score. (The median of each frame's best five, tried
 //! first, let covered nuts set the reference in `overlap` bins, where a
 //! frame holds one or two free nuts and several covered ones: the floor fell
 //! to its lowest and the cell picked covered nuts.) The floor then asks a candidate
@@ -27,11 +27,9 @@
 //! picking trials). Until the first frame has been seen, and for a frame
 //! with no candidate, the reference is that frame's own.
 
-/// Frames of a trial that set the reference.
-pub const CALIBRATION_FRAMES: usize = 3;
+use crate::reference::{best_finite, FirstFrames};
 
-/// Seal scores per frame that count towards the reference (the best ones).
-pub const REFERENCE_TOP: usize = 1;
+pub use crate::reference::CALIBRATION_FRAMES;
 
 /// How much more dissimilar than the reference a candidate may be, by default.
 pub const DEFAULT_MARGIN: f32 = 2.3;
@@ -59,20 +57,7 @@ pub enum SealFloor {
 /// The calibration's state over one trial.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SealCalibration {
-    /// The best seal scores of each calibration frame seen so far.
-    samples: Vec<f32>,
-    frames: usize,
-}
-
-/// The median of `values` (which must not be empty).
-fn median(values: &mut [f32]) -> f32 {
-    values.sort_by(f32::total_cmp);
-    let n = values.len();
-    if n % 2 == 1 {
-        values[n / 2]
-    } else {
-        (values[n / 2 - 1] + values[n / 2]) / 2.0
-    }
+    first_frames: FirstFrames,
 }
 
 /// The floor a reference seal score gives with `margin`.
@@ -80,52 +65,34 @@ pub fn floor_for(reference: f32, margin: f32) -> f32 {
     (1.0 - (1.0 + margin) * (1.0 - reference)).clamp(LOWEST_FLOOR, 1.0)
 }
 
-/// The best [`REFERENCE_TOP`] finite seal scores of a frame.
-fn best_of(frame: &[f32]) -> Vec<f32> {
-    let mut best: Vec<f32> = frame.iter().copied().filter(|s| s.is_finite()).collect();
-    best.sort_by(|a, b| b.total_cmp(a));
-    best.truncate(REFERENCE_TOP);
-    best
-}
-
 impl SealCalibration {
-    /// Notes a frame's candidates' seal scores (during the first
-    /// [`CALIBRATION_FRAMES`] frames; later frames change nothing).
+    /// Notes a frame's candidates' seal scores (its best one counts, during
+    /// the first [`CALIBRATION_FRAMES`] frames; later frames change nothing).
     pub fn observe(&mut self, seal_scores: &[f32]) {
-        if self.frames >= CALIBRATION_FRAMES {
-            return;
-        }
-        let best = best_of(seal_scores);
-        if !best.is_empty() {
-            self.samples.extend(best);
-            self.frames += 1;
-        }
+        self.first_frames.observe(best_finite(seal_scores));
     }
 
     /// The reference seal score so far, if a frame has been seen.
     pub fn reference(&self) -> Option<f32> {
-        (!self.samples.is_empty()).then(|| median(&mut self.samples.clone()))
+        self.first_frames.median()
     }
 
     /// Whether the reference is final.
     pub fn settled(&self) -> bool {
-        self.frames >= CALIBRATION_FRAMES
+        self.first_frames.settled()
     }
 
     /// The floor `mode` sets for a frame whose candidates seal at
     /// `frame_scores`: fixed, off (0), or from the reference (the frame's
-    /// own best scores until a frame has been observed).
+    /// own best score until a frame has been observed).
     pub fn floor(&self, mode: SealFloor, frame_scores: &[f32]) -> f32 {
         match mode {
             SealFloor::Off => 0.0,
             SealFloor::Fixed(f) => f,
-            SealFloor::Calibrated { margin, at_most } => {
-                let reference = self.reference().or_else(|| {
-                    let mut best = best_of(frame_scores);
-                    (!best.is_empty()).then(|| median(&mut best))
-                });
-                reference.map_or(0.0, |r| floor_for(r, margin).min(at_most))
-            }
+            SealFloor::Calibrated { margin, at_most } => self
+                .reference()
+                .or(best_finite(frame_scores))
+                .map_or(0.0, |r| floor_for(r, margin).min(at_most)),
         }
     }
 }

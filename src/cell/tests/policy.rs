@@ -290,3 +290,68 @@ async fn each_trial_reports_its_own_updates_and_retries_though_the_board_is_shar
     let status = board.lock().expect("board").clone();
     assert_eq!((status.template_updates, status.server_retries), (2, 2), "the board counts for the daemon");
 }
+
+#[tokio::test]
+async fn a_camera_that_scores_every_nut_lower_is_picked_from_once_the_threshold_is_calibrated() {
+    // Every nut matches at 0.60–0.62 on this camera, under the tuned 0.68;
+    // once the bin is empty the best peak is floor texture at 0.3.
+    let (a, b) = ([100.0, 100.0], [400.0, 300.0]);
+    let floor = [peak([320.0, 240.0], 0.3, 0.2)];
+    let script = || {
+        let mut s = vec![template(&[peak(a, 0.62, 0.99)]), matched(&[peak(b, 0.60, 0.99)])];
+        for _ in 0..5 {
+            s.extend([matched(&floor), template(&floor)]);
+        }
+        s
+    };
+    let calibrated = policy(|p| p.calibrate_threshold = true);
+    let r = run(calibrated.clone(), script(), vec![], Default::default()).await;
+    assert!(r.trial.error.is_none(), "{:?}", r.trial.error);
+    let picks: Vec<[f64; 2]> = r.arm.picks().iter().map(|t| [t[0], t[1]]).collect();
+    assert_eq!(picks, vec![robot_xy(a), robot_xy(b)], "both nuts, and not the floor");
+    assert_eq!(r.trial.report.stopped, "5 frames in a row below threshold");
+    let expected = cell::threshold::threshold_for(0.62, 0.68, cell::pick::config::TEMPLATE_REFERENCE);
+    let threshold = r.trial.report.threshold.expect("reported");
+    assert!((threshold - expected).abs() < 1e-6 && threshold < 0.6, "{threshold}");
+    // Until three frames have set the reference, the server is asked for
+    // everything the calibration could still accept; then for the threshold.
+    let Asked::Template(first) = &r.detector.asked[0] else { panic!("{:?}", r.detector.asked[0]) };
+    let lowest = calibrated.threshold_mode().lowest();
+    assert_eq!(first.threshold, Some(lowest));
+    let Some(Asked::Template(late)) = r.detector.asked.last() else { panic!() };
+    assert_eq!(late.threshold, Some(threshold));
+
+    // The fixed threshold refuses both nuts and halts without a pick.
+    let r = run(template_loop(), script(), vec![], Default::default()).await;
+    assert!(r.arm.picks().is_empty(), "{:?}", r.arm.log());
+    assert_eq!(r.trial.report.threshold, Some(0.68));
+}
+
+#[tokio::test]
+async fn a_calibrated_hybrid_loop_asks_for_the_lowest_threshold_and_judges_boxes_itself() {
+    let boxed = |x: f32, score: f32, accepted: bool| api::RefinedDetection {
+        bbox: [x - 40.0, 200.0, x + 40.0, 280.0],
+        grasp_point: Some([x, 240.0]),
+        seal_score: Some(0.99),
+        score,
+        accepted,
+        latent: Some([1.0, 0.0, 0.0, 0.0]),
+        ..Default::default()
+    };
+    // The server accepts from the threshold it was asked for; the loop
+    // accepts from the one it calibrates (0.5 × 0.47 / 0.95 ≈ 0.25, raised
+    // to the lowest, 0.3): the 0.47 box, not the 0.25 one.
+    let refined = Scripted::Refine(Ok(api::RefineResponse {
+        detections: vec![boxed(100.0, 0.25, false), boxed(400.0, 0.47, true)],
+        ..Default::default()
+    }));
+    let config = policy(|p| {
+        (p.mode, p.calibrate_threshold, p.max_attempts) = (Mode::Hybrid, true, 1);
+    });
+    let r = run(config, vec![refined], vec![], Default::default()).await;
+    let pick = r.arm.picks()[0];
+    assert_eq!([pick[0], pick[1]], robot_xy([400.0, 240.0]));
+    let Asked::Refine(p) = &r.detector.asked[0] else { panic!() };
+    assert_eq!(p.accept_threshold, Some(0.3));
+    assert!((r.trial.report.threshold.expect("reported") - 0.3).abs() < 1e-6);
+}

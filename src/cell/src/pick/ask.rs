@@ -30,7 +30,7 @@ fn peak_candidates(peaks: &[api::MatchPeak]) -> Vec<Candidate> {
 
 /// A refined box as a candidate: at its template's aligned centre where the
 /// server reports one, else the box's centre; a box the server did not
-/// accept never counts as reaching `threshold`.
+/// accept (below `threshold`, the one asked for) never counts as reaching it.
 fn box_candidate(d: &api::RefinedDetection, threshold: f32) -> Candidate {
     Candidate {
         center: d.grasp_point.unwrap_or([(d.bbox[0] + d.bbox[2]) / 2.0, (d.bbox[1] + d.bbox[3]) / 2.0]),
@@ -57,7 +57,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// The lowest score worth reporting: weaker peaks come back too when
     /// sweeps are on, as they show where a pile is to sweep.
     fn report_from(&self) -> f32 {
-        let threshold = self.config.threshold();
+        let threshold = self.request_threshold();
         if self.config.pick.max_sweeps > 0 {
             threshold.min(SWEEP_HINT_SCORE)
         } else {
@@ -75,11 +75,11 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// Hybrid mode: `/v1/refine`; when no box can be picked and sweeps are
     /// left, a full-frame template search whose peaks aim the sweep.
     async fn query_hybrid(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
-        let threshold = self.config.threshold();
+        let asked = self.request_threshold();
         let params = api::RefineParams {
             frame: self.frame_params(),
             strategy: Some(self.config.pick.refine_strategy.to_string()),
-            accept_threshold: Some(threshold),
+            accept_threshold: Some(asked),
             ..Default::default()
         };
         let r = self.detector.refine(image, &params).await?;
@@ -88,7 +88,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .detections
             .iter()
             .filter(|d| d.accepted || keep_rejected)
-            .map(|d| box_candidate(d, threshold))
+            .map(|d| box_candidate(d, asked))
             .collect();
         candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
         let best_score = candidates.first().map(|c| c.score);
@@ -102,7 +102,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .and_then(|d| d.latent)
             .or(self.latent);
         let server_ms = r.timings.total_ms;
-        let floor = self.seal_floor(&candidates);
+        let (threshold, floor) = (self.threshold(&candidates), self.seal_floor(&candidates));
         if candidates.iter().any(|c| c.pickable(threshold, floor)) || !self.sweeps_left() {
             return Ok(Answer { candidates, latent, updated: false, best_score, server_ms });
         }
@@ -122,7 +122,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         image: &GrayImage,
         latent: Option<api::Latent>,
     ) -> Result<Answer, ClientError> {
-        let below = self.config.threshold() - f32::EPSILON;
+        // Below any threshold the calibration could set.
+        let below = self.request_threshold() - f32::EPSILON;
         let aims = self.template_search(image, latent, SWEEP_HINT_SCORE).await?;
         let candidates = aims
             .detections
@@ -141,7 +142,6 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// Template mode: `/v1/match` with the current template while it finds
     /// something to pick, else `/v1/template` for a new one on this frame.
     async fn query_template(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
-        let threshold = self.config.threshold();
         let mut server_ms = 0.0;
         if let Some(z) = self.latent {
             let params = api::MatchParams {
@@ -153,7 +153,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             let r = self.detector.match_template(image, &params).await?;
             server_ms += r.timings.total_ms;
             let candidates = peak_candidates(&r.detections);
-            let floor = self.seal_floor(&candidates);
+            let (threshold, floor) = (self.threshold(&candidates), self.seal_floor(&candidates));
             if candidates.iter().any(|c| c.pickable(threshold, floor)) {
                 let best_score = Some(r.best_score);
                 return Ok(Answer { candidates, latent: Some(z), updated: false, best_score, server_ms });

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::client::Backoff;
 use crate::seal::SealFloor;
+use crate::threshold::MatchThreshold;
 
 /// Which of the paper's loops to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -29,6 +30,16 @@ impl Mode {
         }
     }
 
+    /// The best match score of a fresh bin's first frames where the mode's
+    /// threshold was chosen (our training styles): the calibrated
+    /// threshold's `R_tuned` ([`crate::threshold`]).
+    pub fn default_reference(self) -> f32 {
+        match self {
+            Mode::Template => TEMPLATE_REFERENCE,
+            Mode::Hybrid => HYBRID_REFERENCE,
+        }
+    }
+
     /// The mode's name.
     pub fn name(self) -> &'static str {
         match self {
@@ -46,8 +57,18 @@ pub struct PickSettings {
     /// `template` (§4.1) or `hybrid` (§4.2).
     pub mode: Mode,
     /// Score a detection needs to be picked; the paper's 0.68 (template) or
-    /// 0.5 (hybrid) when unset ([`LoopConfig::threshold`]).
+    /// 0.5 (hybrid) when unset ([`LoopConfig::threshold`]). With
+    /// `calibrate_threshold` it is the threshold on a camera where a fresh
+    /// bin's best nut scores `threshold_reference`, and the highest it may be.
     pub threshold: Option<f32>,
+    /// Scale the threshold by what a fresh bin's best nut scores on this
+    /// cell, measured on each trial's first frames ([`crate::threshold`]),
+    /// rather than use it as it is.
+    pub calibrate_threshold: bool,
+    /// The best score of a fresh bin where `threshold` was chosen; the
+    /// mode's ([`Mode::default_reference`]: 0.987 template, 0.994 hybrid)
+    /// when unset.
+    pub threshold_reference: Option<f32>,
     /// Frames in a row below threshold before halting (the paper's 5; at least 1).
     pub halt_after: u32,
     /// Most pick attempts per trial.
@@ -103,6 +124,8 @@ impl Default for PickSettings {
         Self {
             mode: Mode::Template,
             threshold: None,
+            calibrate_threshold: true,
+            threshold_reference: None,
             halt_after: 5,
             max_attempts: 100,
             update_strategy: api::UpdateStrategyName::Cem,
@@ -125,8 +148,9 @@ impl Default for PickSettings {
 
 impl PickSettings {
     /// Turns off what our loop adds to the paper's: retry memory, stuck
-    /// spots, sweeps and the seal check.
+    /// spots, sweeps, the seal check and the calibrated threshold.
     pub fn paper_loop(&mut self) {
+        self.calibrate_threshold = false;
         self.avoid_repeat_frames = 0;
         self.stuck_after = 0;
         self.max_sweeps = 0;
@@ -170,6 +194,17 @@ pub struct LoopConfig {
 /// the main cause of failed picks.
 pub const MIN_SEAL_SCORE: f32 = 0.95;
 
+/// What a fresh bin's best nut scores in full-frame matching where the
+/// paper's 0.68 was chosen (the paper style): the median over trials of
+/// each trial's reference (the highest of its first three frames' best
+/// scores; 0.983–0.991 over 6 trials of the `overlap` and `lighting` bins
+/// on tuning seeds 300 000–300 002, see `models/eval/README.md`).
+pub const TEMPLATE_REFERENCE: f32 = 0.987;
+
+/// The same for refined YOLO boxes, where the paper's 0.5 was chosen
+/// (hybrid mode; 0.992–0.998 over the same 6 trials).
+pub const HYBRID_REFERENCE: f32 = 0.994;
+
 /// Pixels per millimetre of the shipped templates (the manifest's
 /// `template_pixels_per_mm`); frames this close to it go unscaled.
 pub const TEMPLATE_PIXELS_PER_MM: f64 = 3.4;
@@ -202,9 +237,21 @@ impl LoopConfig {
         self
     }
 
-    /// The score a candidate needs: the configured one, else the mode's.
+    /// The score a candidate needs as tuned: the configured one, else the
+    /// mode's (the calibration scales it, [`LoopConfig::threshold_mode`]).
     pub fn threshold(&self) -> f32 {
         self.pick.threshold.unwrap_or(self.pick.mode.default_threshold())
+    }
+
+    /// How the match threshold is set.
+    pub fn threshold_mode(&self) -> MatchThreshold {
+        let tuned = self.threshold();
+        if self.pick.calibrate_threshold {
+            let tuned_reference = self.pick.threshold_reference.unwrap_or(self.pick.mode.default_reference());
+            MatchThreshold::Calibrated { tuned, tuned_reference }
+        } else {
+            MatchThreshold::Fixed(tuned)
+        }
     }
 
     /// Frames in a row below threshold before halting (at least 1).

@@ -51,6 +51,7 @@ use crate::record::{LabelBox, Recorder};
 use crate::robot::Robot;
 use crate::seal::SealCalibration;
 use crate::status::{CellState, StatusBoard};
+use crate::threshold::ThresholdCalibration;
 use ask::Asked;
 
 /// Tells the loop how a pick went. In the simulator the bin knows; on a
@@ -101,6 +102,8 @@ pub struct PickLoop<C, R, D = ServerClient> {
     spots: SpotMemory,
     /// What free nuts seal at on this cell, from the trial's first frames.
     seal_calibration: SealCalibration,
+    /// What a fresh bin's best nut matches at, from the trial's first frames.
+    threshold_calibration: ThresholdCalibration,
     /// Sweeps made this trial (the report's count, kept here because the
     /// seal floor and the hybrid fallback read it mid-trial).
     sweeps: u64,
@@ -148,6 +151,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             seq: 0,
             spots,
             seal_calibration: SealCalibration::default(),
+            threshold_calibration: ThresholdCalibration::default(),
             sweeps: 0,
             counters: Counters::default(),
             rng,
@@ -219,6 +223,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         self.sweeps = 0;
         self.counters = Counters::default();
         self.seal_calibration = SealCalibration::default();
+        self.threshold_calibration = ThresholdCalibration::default();
         self.update_status(|s| {
             s.state = CellState::Starting;
             s.mode = self.config.pick.mode.name().into();
@@ -296,6 +301,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         if answer.latent.is_some() {
             self.latent = answer.latent;
         }
+        self.threshold_calibration.observe(answer.best_score);
         // Frames answered by a template search for sweep aims carry no
         // pick candidates and say nothing of how free nuts seal.
         if !(self.config.pick.mode == Mode::Hybrid && answer.updated) {
@@ -438,6 +444,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         report.sweeps = self.sweeps;
         report.template_updates = self.counters.template_updates;
         report.server_retries = self.counters.server_retries;
+        report.threshold = Some(self.threshold(&[]));
+        report.seal_reference = self.seal_calibration.reference();
         report.complete_figures(self.judge.cleared(), started.elapsed().as_secs_f64());
         let failed = result.is_err();
         report.stopped = match &result {
@@ -466,11 +474,12 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         chosen: Option<usize>,
         outcome: &str,
     ) -> Result<(), CellError> {
+        let threshold = self.threshold(&answer.candidates);
         let Some(recorder) = self.recorder.as_mut() else { return Ok(()) };
         let accepted: Vec<LabelBox> = answer
             .candidates
             .iter()
-            .filter(|c| c.score >= self.config.threshold())
+            .filter(|c| c.score >= threshold)
             .map(|c| LabelBox { bbox: c.bbox, score: c.score })
             .collect();
         let line = serde_json::json!({
@@ -478,7 +487,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             "seq": frame.seq,
             "image": format!("images/{:06}.png", frame.seq),
             "mode": self.config.pick.mode.name(),
-            "threshold": self.config.threshold(),
+            "threshold": threshold,
             "answer": answer,
             "chosen": chosen,
             "outcome": outcome,

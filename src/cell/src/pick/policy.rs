@@ -10,6 +10,7 @@ use super::report::{Outcome, TrialReport};
 use super::PickLoop;
 use crate::camera::Camera;
 use crate::detector::Detector;
+use crate::reference::best_finite;
 use crate::robot::Robot;
 
 /// Where attempts failed: the loop passes over a spot for
@@ -145,13 +146,24 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         self.seal_calibration.floor(self.config.seal_mode(), &self.seal_samples(candidates))
     }
 
+    /// The match score a candidate needs now, judging a frame whose
+    /// candidates are `candidates`: the configured threshold, or the one
+    /// calibrated from the trial's first frames ([`crate::threshold`]).
+    pub(super) fn threshold(&self, candidates: &[Candidate]) -> f32 {
+        let scores: Vec<f32> = candidates.iter().map(|c| c.score).collect();
+        self.threshold_calibration.threshold(self.config.threshold_mode(), best_finite(&scores))
+    }
+
+    /// The threshold the server is asked to report from (never above any
+    /// threshold the calibration may still set).
+    pub(super) fn request_threshold(&self) -> f32 {
+        self.threshold_calibration.request_threshold(self.config.threshold_mode())
+    }
+
     /// The seal scores of the candidates at or above the threshold.
     pub(super) fn seal_samples(&self, candidates: &[Candidate]) -> Vec<f32> {
-        candidates
-            .iter()
-            .filter(|c| c.score >= self.config.threshold())
-            .filter_map(|c| c.seal_score)
-            .collect()
+        let threshold = self.threshold(candidates);
+        candidates.iter().filter(|c| c.score >= threshold).filter_map(|c| c.seal_score).collect()
     }
 
     /// The best candidate above threshold whose target the calibration
@@ -165,13 +177,13 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         self.spots.forget_old(self.seq);
         let spots = &self.spots;
         let near_miss = |c: &Candidate| spots.passes_over(c.center);
-        let floor = self.seal_floor(&answer.candidates);
+        let (threshold, floor) = (self.threshold(&answer.candidates), self.seal_floor(&answer.candidates));
         let above: Vec<(usize, Candidate)> = answer
             .candidates
             .iter()
             .copied()
             .enumerate()
-            .filter(|(_, c)| c.pickable(self.config.threshold(), floor))
+            .filter(|(_, c)| c.pickable(threshold, floor))
             .collect();
         let mut refused = 0;
         let mut pick = None;

@@ -133,6 +133,13 @@ pub struct TrialReport {
     /// The frame the first pick attempt acted on (1 = the first frame).
     #[serde(default)]
     pub first_attempt_frame: Option<u64>,
+    /// The match threshold in force at the end (calibrated or fixed).
+    #[serde(default)]
+    pub threshold: Option<f32>,
+    /// The seal floor's reference: the median of the first frames' best
+    /// seal scores, when the floor is calibrated.
+    #[serde(default)]
+    pub seal_reference: Option<f32>,
     /// Total sensing seconds.
     pub t_sense_s: f64,
     /// Total computation seconds.

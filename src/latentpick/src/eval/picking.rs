@@ -50,6 +50,10 @@ pub struct PickingArgs {
     /// Use `--min-seal-score` as a fixed floor instead of calibrating it.
     #[arg(long)]
     pub fixed_seal: bool,
+    /// Use the mode's threshold as it is instead of scaling it by what a
+    /// fresh bin's best nut scores in each trial's first frames.
+    #[arg(long)]
+    pub fixed_threshold: bool,
     /// The calibrated seal floor's margin.
     #[arg(long, default_value_t = cell::seal::DEFAULT_MARGIN)]
     pub seal_margin: f32,
@@ -111,6 +115,8 @@ struct PickTrial {
     updates: u64,
     /// The frame the first attempt acted on.
     first_attempt_frame: Option<u64>,
+    /// The match threshold in force at the end of the trial.
+    threshold: Option<f32>,
     /// (score of the chosen candidate, whether that frame was updated) per attempt.
     cycles: Vec<(f64, bool)>,
 }
@@ -137,6 +143,7 @@ fn trial_config(
     config.pick.min_seal_score = args.min_seal_score;
     config.pick.calibrate_seal = !args.fixed_seal;
     config.pick.seal_margin = args.seal_margin;
+    config.pick.calibrate_threshold = !args.fixed_threshold;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -180,7 +187,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     let addr = crate::demo::start_server(args.common.models.clone()).await?;
     let url = format!("http://{addr}");
     let mut table = format!(
-        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     let mut plotted = Vec::new();
@@ -220,6 +227,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                     attempts: r.attempts,
                     updates: r.template_updates,
                     first_attempt_frame: r.first_attempt_frame,
+                    threshold: r.threshold,
                     cycles,
                 });
             }
@@ -236,8 +244,16 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
             let first: Option<Vec<u64>> = results.iter().map(|t| t.first_attempt_frame).collect();
             let first = first.and_then(|f| f.into_iter().max()).map_or("none".to_string(), |f| f.to_string());
             let style = args.style.name();
+            let thresholds: Vec<f32> = results.iter().filter_map(|t| t.threshold).collect();
+            let span = match (
+                thresholds.iter().copied().reduce(f32::min),
+                thresholds.iter().copied().reduce(f32::max),
+            ) {
+                (Some(lo), Some(hi)) => format!("{lo:.2}–{hi:.2}"),
+                _ => "–".to_string(),
+            };
             table.push_str(&format!(
-                "| {condition} | {style} | {strategy} | {sr:.1} ± {sr_sd:.1} % | {cl:.1} ± {cl_sd:.1} % | {pph:.0} ± {pph_sd:.0} | {att:.1} | {upd:.1} | {first} |\n"
+                "| {condition} | {style} | {strategy} | {sr:.1} ± {sr_sd:.1} % | {cl:.1} ± {cl_sd:.1} % | {pph:.0} ± {pph_sd:.0} | {att:.1} | {upd:.1} | {first} | {span} |\n"
             ));
             rows.push(json!({
                 "condition": condition, "strategy": strategy,
@@ -247,6 +263,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 "attempts": results.iter().map(|t| t.attempts).collect::<Vec<_>>(),
                 "template_updates": results.iter().map(|t| t.updates).collect::<Vec<_>>(),
                 "first_attempt_frame": results.iter().map(|t| t.first_attempt_frame).collect::<Vec<_>>(),
+                "threshold": results.iter().map(|t| t.threshold).collect::<Vec<_>>(),
                 "score_per_cycle_first_trial": results.first().map(|t| t.cycles.clone()),
             }));
             if let Some(first) = results.first() {
@@ -259,14 +276,17 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     plots::score_per_cycle(&args.common.out.join(plot), &plotted)?;
     let command = command_line();
     let loop_kind = if args.paper_loop {
-        "the paper's loop (no retry memory, no seal check, no sweeps)".to_string()
-    } else if args.fixed_seal {
-        format!(
-            "our loop (retry memory, stuck spots, a fixed seal floor of {} and pile sweeps on)",
-            args.min_seal_score
-        )
+        "the paper's loop (no retry memory, no seal check, no sweeps, the paper's fixed threshold)"
+            .to_string()
     } else {
-        format!("our loop (retry memory, stuck spots, a seal floor calibrated from each trial's first frames with margin {} and pile sweeps on)", args.seal_margin)
+        let seal = if args.fixed_seal {
+            format!("a fixed seal floor of {}", args.min_seal_score)
+        } else {
+            format!("a seal floor calibrated from each trial's first frames with margin {}", args.seal_margin)
+        };
+        let threshold =
+            if args.fixed_threshold { "the mode's fixed threshold" } else { "a calibrated threshold" };
+        format!("our loop (retry memory, stuck spots, {seal}, {threshold} and pile sweeps on)")
     };
     let md = format!(
         "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, {mode_text}, {loop_kind}; \
@@ -278,6 +298,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "command": command, "trials": trials, "nuts": nuts, "mode": args.mode, "refine_strategy": args.refine_strategy,
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
+        "fixed_threshold": args.fixed_threshold,
         "rows": rows, "plot": plot,
     });
     write(&args.common.out, "picking.json", &serde_json::to_string_pretty(&doc)?)?;
