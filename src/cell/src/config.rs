@@ -406,13 +406,19 @@ mod tests {
             assert!(matches!(ours.seal_mode(), crate::seal::SealFloor::Calibrated { .. }));
             let tuned = mode.default_threshold();
             assert_eq!(paper.threshold_mode(), crate::threshold::MatchThreshold::Fixed(tuned));
-            assert_eq!(
-                ours.threshold_mode(),
-                crate::threshold::MatchThreshold::Calibrated {
-                    tuned,
-                    tuned_reference: mode.default_reference()
-                }
-            );
+            let calibrated = crate::threshold::MatchThreshold::Calibrated {
+                tuned,
+                tuned_reference: mode.default_reference(),
+            };
+            let by_default = if mode == Mode::Hybrid {
+                calibrated
+            } else {
+                crate::threshold::MatchThreshold::Fixed(tuned)
+            };
+            assert_eq!(ours.threshold_mode(), by_default, "{mode:?}");
+            let mut on = ours.clone();
+            on.pick.calibrate_threshold = Some(true);
+            assert_eq!(on.threshold_mode(), calibrated);
             // Nothing else changes.
             let restored = LoopConfig {
                 pick: PickSettings {

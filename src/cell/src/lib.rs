@@ -13,6 +13,7 @@
 //! - [`reference`], [`seal`], [`threshold`]: the seal floor and the match
 //!   threshold, calibrated from each trial's first frames.
 //! - [`status`]: `/status` and `/metrics` of the cell.
+//! - [`stereo`]: depth at a grasp point from the camera's two images.
 //! - [`simbin`]: the simulated bin that the simulated camera and arm share.
 //! - [`config`]: the TOML configuration.
 //! - [`simcell`]: a whole simulated cell wired together.
@@ -33,4 +34,5 @@ pub mod seal;
 pub mod simbin;
 pub mod simcell;
 pub mod status;
+pub mod stereo;
 pub mod threshold;

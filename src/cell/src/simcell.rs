@@ -94,3 +94,20 @@ pub fn build(
         calibration,
     })
 }
+
+/// The exact stereo calibration of a simulated ZED 2i (both eyes' crops of
+/// `size`): what a factory file would hold for the simulator's camera.
+pub fn stereo_calibration(rig: &sim::stereo::StereoRig, size: [u32; 2]) -> crate::stereo::StereoCalibration {
+    let eye = |p: &sim::camera::Pinhole| crate::stereo::Intrinsics {
+        k1: p.k1,
+        k2: p.k2,
+        ..crate::stereo::Intrinsics { fy: p.fy, ..crate::stereo::Intrinsics::pinhole(p.fx, p.cx, p.cy) }
+    };
+    crate::stereo::StereoCalibration {
+        image_size: size,
+        left: eye(&rig.left),
+        right: eye(&rig.right),
+        rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        translation_mm: [rig.baseline_mm, 0.0, 0.0],
+    }
+}

@@ -304,7 +304,7 @@ async fn a_camera_that_scores_every_nut_lower_is_picked_from_once_the_threshold_
         }
         s
     };
-    let calibrated = policy(|p| p.calibrate_threshold = true);
+    let calibrated = policy(|p| p.calibrate_threshold = Some(true));
     let r = run(calibrated.clone(), script(), vec![], Default::default()).await;
     assert!(r.trial.error.is_none(), "{:?}", r.trial.error);
     let picks: Vec<[f64; 2]> = r.arm.picks().iter().map(|t| [t[0], t[1]]).collect();
@@ -346,7 +346,7 @@ async fn a_calibrated_hybrid_loop_asks_for_the_lowest_threshold_and_judges_boxes
         ..Default::default()
     }));
     let config = policy(|p| {
-        (p.mode, p.calibrate_threshold, p.max_attempts) = (Mode::Hybrid, true, 1);
+        (p.mode, p.calibrate_threshold, p.max_attempts) = (Mode::Hybrid, Some(true), 1);
     });
     let r = run(config, vec![refined], vec![], Default::default()).await;
     let pick = r.arm.picks()[0];

@@ -22,6 +22,7 @@
 //! - [`noise`]: procedural gradient noise for textures.
 //! - [`render`]: the paper style's shading, blur and sensor noise; dispatch.
 //! - [`shade`]: the styled renderer.
+//! - [`stereo`]: the right eye of a styled scene's ZED 2i.
 //! - [`photo`]: camera effects (lens, sensor, tone curve, JPEG).
 //! - [`truth`]: ground truth per part.
 //! - [`export`]: YOLO labels and grasp-centred crops for training.
@@ -37,4 +38,5 @@ pub mod photo;
 pub mod render;
 pub mod scene;
 pub mod shade;
+pub mod stereo;
 pub mod truth;

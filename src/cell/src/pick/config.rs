@@ -40,6 +40,23 @@ impl Mode {
         }
     }
 
+    /// Whether the mode calibrates its threshold unless told
+    /// (`pick.calibrate_threshold`). Measured in the randomized training
+    /// style on tuning seeds 300 000–300 002 (3 trials × `overlap` and
+    /// `lighting`), against the fixed threshold: in hybrid mode it cleared
+    /// more of the `overlap` bins (90.7 % against 86.7 %) at about the same
+    /// success (89.4 % against 92.4 %; `lighting` unchanged, 100 % cleared);
+    /// in template mode it cleared more of `overlap` (86.7 % against
+    /// 76.0 %) but succeeded far less often (74 % against 97 %; 77 against
+    /// 90 % in `lighting`), as full-frame matches of tilted or covered nuts
+    /// and of the floor itself score 0.5–0.6 in that style: off there.
+    pub fn calibrates_threshold(self) -> bool {
+        match self {
+            Mode::Template => false,
+            Mode::Hybrid => true,
+        }
+    }
+
     /// The mode's name.
     pub fn name(self) -> &'static str {
         match self {
@@ -63,8 +80,9 @@ pub struct PickSettings {
     pub threshold: Option<f32>,
     /// Scale the threshold by what a fresh bin's best nut scores on this
     /// cell, measured on each trial's first frames ([`crate::threshold`]),
-    /// rather than use it as it is.
-    pub calibrate_threshold: bool,
+    /// rather than use it as it is; unset: the mode's default
+    /// ([`Mode::calibrates_threshold`]: on in hybrid mode, off in template mode).
+    pub calibrate_threshold: Option<bool>,
     /// The best score of a fresh bin where `threshold` was chosen; the
     /// mode's ([`Mode::default_reference`]: 0.987 template, 0.994 hybrid)
     /// when unset.
@@ -124,7 +142,7 @@ impl Default for PickSettings {
         Self {
             mode: Mode::Template,
             threshold: None,
-            calibrate_threshold: true,
+            calibrate_threshold: None,
             threshold_reference: None,
             halt_after: 5,
             max_attempts: 100,
@@ -150,7 +168,7 @@ impl PickSettings {
     /// Turns off what our loop adds to the paper's: retry memory, stuck
     /// spots, sweeps, the seal check and the calibrated threshold.
     pub fn paper_loop(&mut self) {
-        self.calibrate_threshold = false;
+        self.calibrate_threshold = Some(false);
         self.avoid_repeat_frames = 0;
         self.stuck_after = 0;
         self.max_sweeps = 0;
@@ -246,7 +264,7 @@ impl LoopConfig {
     /// How the match threshold is set.
     pub fn threshold_mode(&self) -> MatchThreshold {
         let tuned = self.threshold();
-        if self.pick.calibrate_threshold {
+        if self.pick.calibrate_threshold.unwrap_or(self.pick.mode.calibrates_threshold()) {
             let tuned_reference = self.pick.threshold_reference.unwrap_or(self.pick.mode.default_reference());
             MatchThreshold::Calibrated { tuned, tuned_reference }
         } else {

@@ -16,10 +16,13 @@
 //! - `search` (Figs. 9–10): one CEM search on one frame, step by step: the
 //!   trajectory of the sampling distribution in latent space and the
 //!   template decoded from its mean at each step, with that template's score.
+//! - `generalization`: AP in the styles trained on and in styles never seen.
+//! - `depth`: depth at graspable nuts from the simulated stereo pair.
 //!
 //! Scenes use seeds from 200 000 on, away from every training (0–69) and
 //! held-out (100 000–100 019) seed of the shipped models.
 
+mod depth;
 mod detection;
 mod generalization;
 mod picking;
@@ -40,6 +43,7 @@ use sim::truth::{ground_truth, PartTruth, MAX_GRASP_TILT_DEG};
 use vision::models::default_models_dir;
 use vision::{Models, SessionOptions};
 
+pub use depth::DepthArgs;
 pub use detection::DetectionArgs;
 pub use generalization::GeneralizationArgs;
 pub use picking::PickingArgs;
@@ -63,6 +67,8 @@ pub enum EvalCommand {
     /// AP in style and out of style: the paper and randomized styles we
     /// train on, our held-out style and another renderer's scenes.
     Generalization(GeneralizationArgs),
+    /// Depth at graspable nuts from the simulated stereo pair, against truth.
+    Depth(DepthArgs),
 }
 
 /// What every evaluation takes.
@@ -99,6 +105,7 @@ pub fn run(command: &EvalCommand) -> anyhow::Result<()> {
         EvalCommand::UpdateCost(a) => update_cost::run(a),
         EvalCommand::Search(a) => search::run(a),
         EvalCommand::Generalization(a) => generalization::run(a),
+        EvalCommand::Depth(a) => depth::run(a),
         EvalCommand::Picking(a) => {
             server::init_logging_with_default("text", "error");
             let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;

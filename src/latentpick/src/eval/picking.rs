@@ -50,10 +50,11 @@ pub struct PickingArgs {
     /// Use `--min-seal-score` as a fixed floor instead of calibrating it.
     #[arg(long)]
     pub fixed_seal: bool,
-    /// Use the mode's threshold as it is instead of scaling it by what a
-    /// fresh bin's best nut scores in each trial's first frames.
+    /// Scale the threshold by what a fresh bin's best nut scores in each
+    /// trial's first frames (true) or use it as it is (false); unset: the
+    /// mode's default (on in hybrid mode, off in template mode).
     #[arg(long)]
-    pub fixed_threshold: bool,
+    pub calibrate_threshold: Option<bool>,
     /// The calibrated seal floor's margin.
     #[arg(long, default_value_t = cell::seal::DEFAULT_MARGIN)]
     pub seal_margin: f32,
@@ -143,7 +144,7 @@ fn trial_config(
     config.pick.min_seal_score = args.min_seal_score;
     config.pick.calibrate_seal = !args.fixed_seal;
     config.pick.seal_margin = args.seal_margin;
-    config.pick.calibrate_threshold = !args.fixed_threshold;
+    config.pick.calibrate_threshold = args.calibrate_threshold;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -284,8 +285,8 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         } else {
             format!("a seal floor calibrated from each trial's first frames with margin {}", args.seal_margin)
         };
-        let threshold =
-            if args.fixed_threshold { "the mode's fixed threshold" } else { "a calibrated threshold" };
+        let calibrated = args.calibrate_threshold.unwrap_or(args.mode.calibrates_threshold());
+        let threshold = if calibrated { "a calibrated threshold" } else { "the mode's fixed threshold" };
         format!("our loop (retry memory, stuck spots, {seal}, {threshold} and pile sweeps on)")
     };
     let md = format!(
@@ -298,7 +299,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "command": command, "trials": trials, "nuts": nuts, "mode": args.mode, "refine_strategy": args.refine_strategy,
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
-        "fixed_threshold": args.fixed_threshold,
+        "calibrate_threshold": args.calibrate_threshold.unwrap_or(args.mode.calibrates_threshold()),
         "rows": rows, "plot": plot,
     });
     write(&args.common.out, "picking.json", &serde_json::to_string_pretty(&doc)?)?;

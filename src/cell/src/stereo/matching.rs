@@ -1,0 +1,362 @@
+//! The disparity search at one grasp point.
+//!
+//! A nut's grasp point is the middle of its hole, where each eye sees
+//! something else (the floor through the hole, from two viewpoints 120 mm
+//! apart). The search matches a ring around it instead, from inside the
+//! hole's edge to the hexagon's corners, so that the top face's two
+//! outlines (its strongest texture) are in it: the pixels between
+//! [`DepthParams::inner_radius_mm`] and [`DepthParams::outer_radius_mm`]
+//! of the rectified left image, against
+//! the same ring in the rectified right image at each whole disparity the
+//! depth limits allow, by normalised cross-correlation. A tilted face's
+//! ring is symmetric about its centre, so its best single disparity is the
+//! centre's. The best disparity is refined by a parabola through its
+//! neighbours' scores.
+//!
+//! The answer is refused ([`DepthRefusal`]) when the ring leaves either
+//! frame, when it has too little texture to match (gray-level spread under
+//! `min_texture`), when the best score is under `min_score`, when a
+//! second, distant disparity scores nearly as well (`min_uniqueness`), or
+//! when matching the right ring back along the left row does not land
+//! within `max_left_right_px` of where it started (left-right consistency).
+
+use image::GrayImage;
+
+use super::calibration::Rectified;
+
+/// The search's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthParams {
+    /// Nearest depth searched, mm along the rectified axis.
+    pub min_depth_mm: f64,
+    /// Farthest depth searched, mm.
+    pub max_depth_mm: f64,
+    /// Inner radius of the matched ring, mm: inside an M8 nut's hole
+    /// (radius 4.2 mm), so that the hole's edge is matched.
+    pub inner_radius_mm: f64,
+    /// Outer radius, mm: at its hexagon's corners (7.5 mm), so that its
+    /// outline is matched. (The face between hole and flats alone, tried
+    /// first, has 2–6 gray levels of texture and matched in 1 of 6 nuts.)
+    pub outer_radius_mm: f64,
+    /// The rectified left image's pixels per mm near the grasp point.
+    pub pixels_per_mm: f64,
+    /// Lowest acceptable best score. The two eyes see a metal part's
+    /// highlights differently, so true matches can score low; 0.3 was
+    /// chosen on randomized scenes of tuning seeds 300 000–300 005 (at 0.5,
+    /// 11 of 90 nuts were refused whose disparity the left-right check
+    /// confirms at 0.3, and the 95th percentile error stayed under 2 mm).
+    pub min_score: f32,
+    /// Lowest gray-level standard deviation over the left ring.
+    pub min_texture: f32,
+    /// Least margin of the best score over any disparity more than 2 px away.
+    pub min_uniqueness: f32,
+    /// Largest left-right disagreement, pixels.
+    pub max_left_right_px: f64,
+}
+
+impl Default for DepthParams {
+    fn default() -> Self {
+        Self {
+            min_depth_mm: 150.0,
+            max_depth_mm: 600.0,
+            inner_radius_mm: 3.0,
+            outer_radius_mm: 7.5,
+            pixels_per_mm: 3.4,
+            min_score: 0.3,
+            min_texture: 2.0,
+            min_uniqueness: 0.02,
+            max_left_right_px: 1.0,
+        }
+    }
+}
+
+/// A depth measured at a grasp point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspDepth {
+    /// The top face's centre in the left eye's coordinates, mm.
+    pub point_mm: [f64; 3],
+    /// Its depth along the left eye's optical axis, mm.
+    pub depth_mm: f64,
+    /// The disparity, pixels (sub-pixel).
+    pub disparity_px: f64,
+    /// The best match's normalised cross-correlation.
+    pub score: f32,
+    /// Its margin over the best match more than 2 px away.
+    pub uniqueness: f32,
+    /// The left ring's gray-level standard deviation.
+    pub texture: f32,
+}
+
+/// Why no depth was given: the loop falls back on the table-plane Z.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum DepthRefusal {
+    /// The ring leaves one of the frames at some disparity searched.
+    OutOfView,
+    /// Too little texture to match.
+    LowTexture {
+        /// The ring's gray-level standard deviation.
+        texture: f32,
+    },
+    /// Nothing matches well.
+    NoMatch {
+        /// The best score.
+        score: f32,
+    },
+    /// Two distant disparities match nearly as well.
+    Ambiguous {
+        /// The best score's margin over the other.
+        uniqueness: f32,
+    },
+    /// Matching back from the right does not return to the start.
+    Inconsistent {
+        /// How far off it lands, pixels.
+        left_right_px: f64,
+    },
+}
+
+impl std::fmt::Display for DepthRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            DepthRefusal::OutOfView => write!(f, "the grasp ring leaves the frame"),
+            DepthRefusal::LowTexture { texture } => {
+                write!(f, "too little texture ({texture:.1} gray levels)")
+            }
+            DepthRefusal::NoMatch { score } => write!(f, "no match (best {score:.2})"),
+            DepthRefusal::Ambiguous { uniqueness } => write!(f, "ambiguous match (margin {uniqueness:.3})"),
+            DepthRefusal::Inconsistent { left_right_px } => {
+                write!(f, "left-right check off by {left_right_px:.1} px")
+            }
+        }
+    }
+}
+
+/// Bilinear gray level at `(u, v)`, or `None` outside the image.
+fn sample(image: &GrayImage, [u, v]: [f64; 2]) -> Option<f32> {
+    let (w, h) = (image.width() as f64, image.height() as f64);
+    let (x, y) = (u - 0.5, v - 0.5);
+    if !(x >= 0.0 && y >= 0.0 && x <= w - 1.0 && y <= h - 1.0) {
+        return None;
+    }
+    let (x0, y0) = (x.floor() as u32, y.floor() as u32);
+    let (x1, y1) = ((x0 + 1).min(image.width() - 1), (y0 + 1).min(image.height() - 1));
+    let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+    let p = |x, y| f32::from(image.get_pixel(x, y).0[0]);
+    let top = p(x0, y0) * (1.0 - fx) + p(x1, y0) * fx;
+    let bottom = p(x0, y1) * (1.0 - fx) + p(x1, y1) * fx;
+    Some(top * (1.0 - fy) + bottom * fy)
+}
+
+/// Mean and standard deviation.
+fn mean_sd(v: &[f32]) -> (f32, f32) {
+    let n = v.len() as f32;
+    let mean = v.iter().sum::<f32>() / n;
+    let var = v.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / n;
+    (mean, var.sqrt())
+}
+
+/// Normalised cross-correlation of `a` (zero-mean, `a_norm` its norm) and `b`.
+fn zncc(a: &[f32], a_norm: f32, b: impl Iterator<Item = f32> + Clone) -> f32 {
+    let n = a.len() as f32;
+    let mean_b = b.clone().sum::<f32>() / n;
+    let (mut dot, mut bb) = (0.0f32, 0.0f32);
+    for (x, y) in a.iter().zip(b) {
+        let y = y - mean_b;
+        dot += x * y;
+        bb += y * y;
+    }
+    let denom = a_norm * bb.sqrt();
+    if denom > 1e-6 {
+        dot / denom
+    } else {
+        0.0
+    }
+}
+
+/// A rectified strip of one eye: rows `v0 - r ..= v0 + r`, columns at
+/// whole-pixel steps from `u_start`; NaN where it leaves the frame.
+struct Strip {
+    values: Vec<f32>,
+    width: usize,
+}
+
+impl Strip {
+    fn sample(
+        image: &GrayImage,
+        raw: impl Fn(f64, f64) -> [f64; 2],
+        (u_start, v0): (f64, f64),
+        width: usize,
+        r: i64,
+    ) -> Self {
+        let mut values = Vec::with_capacity(width * (2 * r as usize + 1));
+        for dy in -r..=r {
+            for j in 0..width {
+                values.push(sample(image, raw(u_start + j as f64, v0 + dy as f64)).unwrap_or(f32::NAN));
+            }
+        }
+        Self { values, width }
+    }
+
+    fn at(&self, row: usize, col: usize) -> f32 {
+        self.values[row * self.width + col]
+    }
+}
+
+/// The ring's offsets `(dx, dy)` from its centre, pixels.
+fn ring(params: &DepthParams) -> (Vec<(i64, i64)>, i64) {
+    let (inner, outer) =
+        (params.inner_radius_mm * params.pixels_per_mm, params.outer_radius_mm * params.pixels_per_mm);
+    let r = outer.ceil() as i64;
+    let offsets = (-r..=r)
+        .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
+        .filter(|&(dx, dy)| {
+            let d = ((dx * dx + dy * dy) as f64).sqrt();
+            d >= inner && d <= outer
+        })
+        .collect();
+    (offsets, r)
+}
+
+/// Scores of `template` (zero-mean ring values) against `strip` at each
+/// column shift `0..shifts`: the ring's column `dx` lands on strip column
+/// `base + dx + shift`. NaN where the ring leaves the frame.
+fn scores_along(
+    template: &[f32],
+    norm: f32,
+    strip: &Strip,
+    ring: &[(i64, i64)],
+    r: i64,
+    base: i64,
+    shifts: usize,
+) -> Vec<f32> {
+    (0..shifts)
+        .map(|s| {
+            let values =
+                ring.iter().map(|&(dx, dy)| strip.at((dy + r) as usize, (base + dx + s as i64) as usize));
+            if values.clone().any(f32::is_nan) {
+                f32::NAN
+            } else {
+                zncc(template, norm, values)
+            }
+        })
+        .collect()
+}
+
+/// Index of the best score (`None` when every shift left the frame, or
+/// when the best lies at the edge of the shifts in view, where the true
+/// match may lie beyond), and the best score more than 2 away from it.
+fn best_and_rival(scores: &[f32]) -> Option<(usize, f32)> {
+    let (best, _) =
+        scores.iter().enumerate().filter(|(_, s)| !s.is_nan()).max_by(|a, b| a.1.total_cmp(b.1))?;
+    let in_view = |i: Option<usize>| i.and_then(|i| scores.get(i)).is_some_and(|s| !s.is_nan());
+    if !in_view(best.checked_sub(1)) || !in_view(Some(best + 1)) {
+        return None;
+    }
+    let rival = scores
+        .iter()
+        .enumerate()
+        .filter(|(i, s)| i.abs_diff(best) > 2 && !s.is_nan())
+        .map(|(_, s)| *s)
+        .fold(f32::NEG_INFINITY, f32::max);
+    Some((best, rival))
+}
+
+/// The depth at raw left pixel `grasp_px` of a rectified pair's raw frames.
+pub fn depth_at(
+    rect: &Rectified,
+    left: &GrayImage,
+    right: &GrayImage,
+    grasp_px: [f64; 2],
+    params: &DepthParams,
+) -> Result<GraspDepth, DepthRefusal> {
+    let [ul, vl] = rect.left_rectified(grasp_px[0], grasp_px[1]);
+    let (ring, r) = ring(params);
+    let d_lo = rect.disparity_at(params.max_depth_mm).floor() as i64;
+    let d_hi = rect.disparity_at(params.min_depth_mm).ceil() as i64;
+    let span = (d_hi - d_lo + 1).max(1) as usize;
+    // The left ring.
+    let left_strip =
+        Strip::sample(left, |u, v| rect.left_raw(u, v), (ul - r as f64, vl), 2 * r as usize + 1, r);
+    let raw: Vec<f32> =
+        ring.iter().map(|&(dx, dy)| left_strip.at((dy + r) as usize, (dx + r) as usize)).collect();
+    if raw.iter().any(|v| v.is_nan()) {
+        return Err(DepthRefusal::OutOfView);
+    }
+    let (mean, texture) = mean_sd(&raw);
+    if texture < params.min_texture {
+        return Err(DepthRefusal::LowTexture { texture });
+    }
+    let template: Vec<f32> = raw.iter().map(|v| v - mean).collect();
+    let norm = template.iter().map(|v| v * v).sum::<f32>().sqrt();
+    // The right strip: column j is rectified right u = right_of(ul, d_hi) − r + j,
+    // so the ring at disparity d, offset dx, is column dx + r + (d_hi − d).
+    let u_start = rect.right_of(ul, d_hi as f64) - r as f64;
+    let right_strip =
+        Strip::sample(right, |u, v| rect.right_raw(u, v), (u_start, vl), span + 2 * r as usize, r);
+    // Shift s is disparity d_hi − s.
+    let scores = scores_along(&template, norm, &right_strip, &ring, r, r, span);
+    let (s_best, rival) = best_and_rival(&scores).ok_or(DepthRefusal::OutOfView)?;
+    let score = scores[s_best];
+    if score < params.min_score {
+        return Err(DepthRefusal::NoMatch { score });
+    }
+    let uniqueness = if rival.is_finite() { score - rival } else { 1.0 };
+    if uniqueness < params.min_uniqueness {
+        return Err(DepthRefusal::Ambiguous { uniqueness });
+    }
+    // Sub-pixel: a parabola through the neighbours (in shift, which runs
+    // against disparity; both are in view).
+    let (a, c) = (scores[s_best - 1], scores[s_best + 1]);
+    let curvature = a - 2.0 * score + c;
+    let offset = if curvature < 0.0 { f64::from(0.5 * (a - c) / curvature).clamp(-0.5, 0.5) } else { 0.0 };
+    let disparity = (d_hi - s_best as i64) as f64 - offset;
+    left_right_check(
+        rect,
+        left,
+        &right_strip,
+        &ring,
+        r,
+        (ul, vl),
+        (s_best, d_hi - s_best as i64),
+        (d_lo, d_hi),
+        params,
+    )?;
+    let point_mm = rect.point(ul, vl, disparity);
+    Ok(GraspDepth { point_mm, depth_mm: point_mm[2], disparity_px: disparity, score, uniqueness, texture })
+}
+
+/// Matches the right ring found at whole disparity `d` back along the left
+/// row over the searched disparities; it must land within
+/// `max_left_right_px` of the start.
+#[allow(clippy::too_many_arguments)]
+fn left_right_check(
+    rect: &Rectified,
+    left: &GrayImage,
+    right_strip: &Strip,
+    ring: &[(i64, i64)],
+    r: i64,
+    (ul, vl): (f64, f64),
+    (shift, d): (usize, i64),
+    (d_lo, d_hi): (i64, i64),
+    params: &DepthParams,
+) -> Result<(), DepthRefusal> {
+    let raw: Vec<f32> = ring
+        .iter()
+        .map(|&(dx, dy)| right_strip.at((dy + r) as usize, (dx + r + shift as i64) as usize))
+        .collect();
+    let (mean, _) = mean_sd(&raw);
+    let template: Vec<f32> = raw.iter().map(|v| v - mean).collect();
+    let norm = template.iter().map(|v| v * v).sum::<f32>().sqrt();
+    // Left positions ul + (e − d) for disparities e in d_lo..=d_hi: column
+    // j of the strip is ul + (d_lo − d) − r + j.
+    let span = (d_hi - d_lo + 1) as usize;
+    let u_start = ul + (d_lo - d) as f64 - r as f64;
+    let strip = Strip::sample(left, |u, v| rect.left_raw(u, v), (u_start, vl), span + 2 * r as usize, r);
+    let scores = scores_along(&template, norm, &strip, ring, r, r, span);
+    let (best, _) =
+        best_and_rival(&scores).ok_or(DepthRefusal::Inconsistent { left_right_px: f64::INFINITY })?;
+    let off = ((d_lo + best as i64) - d) as f64;
+    if off.abs() > params.max_left_right_px {
+        return Err(DepthRefusal::Inconsistent { left_right_px: off.abs() });
+    }
+    Ok(())
+}

@@ -1,0 +1,16 @@
+//! Depth at a detection from the camera's two images (the ZED 2i reaches
+//! us over plain UVC, the two eyes side by side; its SDK needs CUDA).
+//!
+//! - [`calibration`]: both eyes' intrinsics and the right eye's pose in the
+//!   left's, read from the ZED's factory file (`SN<serial>.conf`) or our
+//!   JSON; the rectification of a pair from them.
+//! - [`matching`]: a disparity search at one grasp point, never a
+//!   full-frame depth map, with its confidence.
+//!
+//! The server never sees the right image: depth is the cell's.
+
+pub mod calibration;
+pub mod matching;
+
+pub use calibration::{Intrinsics, Rectified, StereoCalibration, StereoError};
+pub use matching::{depth_at, DepthParams, DepthRefusal, GraspDepth};

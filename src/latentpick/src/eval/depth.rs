@@ -1,0 +1,173 @@
+//! `latentpick eval depth`: depth from the simulated ZED 2i's two images at
+//! the graspable nuts, against the simulator's truth (issue: pick height
+//! from the stereo pair).
+//!
+//! Each scene is rendered from both eyes ([`sim::stereo`]); each graspable
+//! nut's grasp point (its truth, moved by a random detection error of
+//! `--grasp-jitter-px`) goes through the cell's disparity search
+//! ([`cell::stereo::depth_at`]) with the rig's exact calibration. The error
+//! is the measured depth along the left eye's optical axis minus the true
+//! depth of the nut's top-face centre. In style (`randomized`, the training
+//! style) and out of style (`held_out`, never trained or tuned on); the
+//! stereo settings were chosen on randomized scenes of other seeds.
+
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use serde_json::json;
+use sim::look::Style;
+use sim::scene::{Preset, Scene, SceneConfig};
+
+use super::{command_line, write, CommonArgs};
+
+/// `latentpick eval depth` flags.
+#[derive(Debug, Clone, Args)]
+pub struct DepthArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Styles (those with a pinhole camera: randomized, held_out).
+    #[arg(long, value_delimiter = ',', default_value = "randomized,held_out")]
+    pub styles: Vec<String>,
+    /// Bin presets (`overlap` piles nuts on each other).
+    #[arg(long, value_delimiter = ',', default_value = "overlap,poses")]
+    pub conditions: Vec<String>,
+    /// Standard deviation of the grasp point's detection error, pixels.
+    #[arg(long, default_value_t = 1.0)]
+    pub grasp_jitter_px: f64,
+    /// Lowest match score the search accepts (the cell's default unless set).
+    #[arg(long)]
+    pub min_score: Option<f32>,
+}
+
+/// What one style and condition measured.
+#[derive(Debug, Default)]
+struct Tally {
+    nuts: usize,
+    errors: Vec<f64>,
+    refusals: std::collections::BTreeMap<&'static str, usize>,
+    /// Each refusal as the cell would log it.
+    refused: Vec<String>,
+    millis: Vec<f64>,
+}
+
+fn gray(r: &sim::render::Rendered) -> anyhow::Result<image::GrayImage> {
+    let rgb =
+        image::RgbImage::from_raw(r.width as u32, r.height as u32, r.rgb.clone()).context("frame size")?;
+    Ok(image::DynamicImage::ImageRgb8(rgb).into_luma8())
+}
+
+/// The `q` quantile (0–1) of sorted `v`, nearest rank.
+fn quantile(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
+}
+
+fn refusal_name(r: &cell::stereo::DepthRefusal) -> &'static str {
+    use cell::stereo::DepthRefusal::*;
+    match r {
+        OutOfView => "out of view",
+        LowTexture { .. } => "low texture",
+        NoMatch { .. } => "no match",
+        Ambiguous { .. } => "ambiguous",
+        Inconsistent { .. } => "left-right",
+    }
+}
+
+/// Measures one scene into `tally`.
+fn measure(
+    scene: &Scene,
+    args: &DepthArgs,
+    jitter: &Normal<f64>,
+    rng: &mut rand_chacha::ChaCha8Rng,
+    tally: &mut Tally,
+) -> anyhow::Result<()> {
+    let rig = sim::stereo::rig(scene).context("the style has no pinhole camera")?;
+    let left = sim::render::render(scene);
+    let right = sim::stereo::render_right(scene).context("no right eye")?;
+    let size = [left.width as u32, left.height as u32];
+    let rect = cell::simcell::stereo_calibration(&rig, size).rectify()?;
+    let ppm = scene.camera().pixels_per_mm_at(f64::from(size[0]) / 2.0, f64::from(size[1]) / 2.0, 0.0);
+    let defaults = cell::stereo::DepthParams::default();
+    let min_score = args.min_score.unwrap_or(defaults.min_score);
+    let params = cell::stereo::DepthParams { pixels_per_mm: ppm, min_score, ..defaults };
+    let (l, r) = (gray(&left)?, gray(&right)?);
+    for nut in sim::truth::ground_truth(scene, &left)
+        .iter()
+        .filter(|t| t.graspable && t.class == sim::parts::PartClass::Nut)
+    {
+        tally.nuts += 1;
+        let [x, y, z] = nut.grasp_mm;
+        let truth = rig.depth_mm(sim::geometry::Vec3::new(x, y, z));
+        let at = [nut.grasp_px[0] + jitter.sample(rng), nut.grasp_px[1] + jitter.sample(rng)];
+        let started = Instant::now();
+        let got = cell::stereo::depth_at(&rect, &l, &r, at, &params);
+        tally.millis.push(started.elapsed().as_secs_f64() * 1e3);
+        match got {
+            Ok(d) => tally.errors.push(d.depth_mm - truth),
+            Err(e) => {
+                *tally.refusals.entry(refusal_name(&e)).or_default() += 1;
+                tally.refused.push(e.to_string());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Runs `latentpick eval depth`.
+pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
+    let scenes = args.common.trials(10, 2);
+    let jitter = Normal::new(0.0, args.grasp_jitter_px.max(0.0)).context("--grasp-jitter-px")?;
+    let mut table = String::from(
+        "| style | in style? | condition | scenes | graspable nuts | depth given | median abs error | 95th percentile | mean error (bias) | refused (why) | ms per depth (median, one core) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut rows = Vec::new();
+    for style_name in &args.styles {
+        let style = Style::from_name(style_name).with_context(|| format!("unknown style {style_name:?}"))?;
+        for condition in &args.conditions {
+            let preset =
+                Preset::from_name(condition).with_context(|| format!("unknown condition {condition:?}"))?;
+            let mut tally = Tally::default();
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.common.seed ^ 0xde97);
+            for t in 0..scenes {
+                let scene = Scene::generate(SceneConfig::styled(preset, style, args.common.seed + t as u64));
+                measure(&scene, args, &jitter, &mut rng, &mut tally)?;
+            }
+            let mut abs: Vec<f64> = tally.errors.iter().map(|e| e.abs()).collect();
+            abs.sort_by(f64::total_cmp);
+            let mut ms = tally.millis.clone();
+            ms.sort_by(f64::total_cmp);
+            let bias = tally.errors.iter().sum::<f64>() / tally.errors.len().max(1) as f64;
+            let (median, p95, ms_median) = (quantile(&abs, 0.5), quantile(&abs, 0.95), quantile(&ms, 0.5));
+            let refused: Vec<String> = tally.refusals.iter().map(|(k, n)| format!("{n} {k}")).collect();
+            let given = tally.errors.len();
+            let in_style = if style == Style::HeldOut { "no" } else { "yes" };
+            table.push_str(&format!(
+                "| {style_name} | {in_style} | {condition} | {scenes} | {} | {given} ({:.0} %) | {median:.2} mm | {p95:.2} mm | {bias:+.2} mm | {} | {ms_median:.1} |\n",
+                tally.nuts,
+                100.0 * given as f64 / tally.nuts.max(1) as f64,
+                if refused.is_empty() { "none".to_string() } else { refused.join(", ") },
+            ));
+            rows.push(json!({
+                "style": style_name, "condition": condition, "scenes": scenes, "nuts": tally.nuts,
+                "errors_mm": tally.errors, "refusals": tally.refusals, "refused": tally.refused, "median_abs_mm": median, "p95_abs_mm": p95,
+                "bias_mm": bias, "ms_per_depth": tally.millis,
+            }));
+        }
+    }
+    let command = command_line();
+    let md = format!(
+        "# Depth at graspable nuts from the stereo pair\n\n`{command}`\n\nThe simulated ZED 2i (120 mm baseline; 640×480 crops of each eye, about 1100 px focal length), \
+         each graspable nut's grasp point moved by a detection error of σ = {} px; error = measured − true depth of the nut's top-face centre along the left eye's axis.\n\n{table}",
+        args.grasp_jitter_px
+    );
+    print!("{md}");
+    write(&args.common.out, "depth.md", &md)?;
+    let doc = json!({"command": command, "grasp_jitter_px": args.grasp_jitter_px, "rows": rows});
+    write(&args.common.out, "depth.json", &serde_json::to_string_pretty(&doc)?)?;
+    Ok(())
+}
