@@ -342,6 +342,10 @@ impl CellConfig {
         if (self.camera.source == "sim") != (self.robot.port == "sim") {
             return bad("the simulated camera and the simulated arm go together: set both camera.source and robot.port to \"sim\", or neither".into());
         }
+        let travel = self.sim.bin.cup_travel_mm;
+        if !(travel.is_finite() && travel >= 0.0) {
+            return bad(format!("sim.bin.cup_travel_mm {travel} must be 0 or more"));
+        }
         if self.sim.speedup.is_nan() || self.sim.speedup <= 0.0 {
             return bad("sim.speedup must be positive".into());
         }

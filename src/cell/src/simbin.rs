@@ -43,7 +43,20 @@ pub struct SimBinConfig {
     pub grasp_tolerance_mm: f64,
     /// Chance that a grasp on a graspable nut fails anyway.
     pub slip_probability: f64,
+    /// How far the suction cup gives when pressed onto a part, mm: a pick
+    /// aimed lower than the part's top by more fails and shoves the part.
+    /// [`SPRING_TRAVEL_MM`] (the default) for a spring-loaded level
+    /// compensator, [`BELLOWS_TRAVEL_MM`] for the Magician's stock cup.
+    pub cup_travel_mm: f64,
 }
+
+/// Travel of a spring-loaded level compensator under the cup, mm (what the
+/// simulated cell has always had).
+pub const SPRING_TRAVEL_MM: f64 = 25.0;
+
+/// Travel of the Magician's stock suction cup, a small bellows, mm (an
+/// assumption: a few millimetres; we take 4).
+pub const BELLOWS_TRAVEL_MM: f64 = 4.0;
 
 impl Default for SimBinConfig {
     fn default() -> Self {
@@ -56,6 +69,7 @@ impl Default for SimBinConfig {
             height: 480,
             grasp_tolerance_mm: 4.0,
             slip_probability: 0.02,
+            cup_travel_mm: SPRING_TRAVEL_MM,
         }
     }
 }
@@ -269,8 +283,8 @@ impl SimBin {
         let z = f64::from(at[2]);
         let outcome = if z > top_z + 2.0 {
             miss("the cup stopped above the part", Some(distance))
-        } else if z < top_z - 25.0 {
-            miss("the cup pressed past its spring travel", Some(distance))
+        } else if z < top_z - self.config.cup_travel_mm {
+            miss("the cup pressed past its travel", Some(distance))
         } else if t.class != sim::parts::PartClass::Nut {
             miss("not a nut", Some(distance))
         } else if t.tilt_deg > sim::truth::MAX_GRASP_TILT_DEG {
@@ -500,6 +514,26 @@ mod tests {
         // Nothing at the robot base's side of the table.
         bin.grasp([140.0, -90.0, -50.0]);
         assert!(!bin.take_outcome().expect("an outcome").success);
+    }
+
+    #[test]
+    fn the_stock_cup_fails_where_the_spring_compensator_gives() {
+        // A nut's top is at z; the table-plane pick comes down 10 mm lower.
+        let pick_10mm_low = |travel| {
+            let config =
+                SimBinConfig { slip_probability: 0.0, cup_travel_mm: travel, ..SimBinConfig::default() };
+            let mut bin = SimBin::new(config).expect("bin");
+            let (scene, rendered) = (bin.scene.clone(), bin.rendered().clone());
+            let t =
+                ground_truth(&scene, &rendered).into_iter().find(|t| t.graspable).expect("a graspable nut");
+            let ppm = scene.config.pixels_per_mm();
+            let [x, y] = bin.pixel_to_robot([t.grasp_mm[0] * ppm, t.grasp_mm[1] * ppm]);
+            bin.grasp([x as f32, y as f32, (TABLE_Z_MM + t.grasp_mm[2] - 10.0) as f32]);
+            bin.take_outcome().expect("an outcome")
+        };
+        assert!(pick_10mm_low(SPRING_TRAVEL_MM).success);
+        let stock = pick_10mm_low(BELLOWS_TRAVEL_MM);
+        assert!(!stock.success && stock.reason.contains("past its travel"), "{stock:?}");
     }
 
     #[test]

@@ -58,6 +58,10 @@ pub struct PickingArgs {
     /// The calibrated seal floor's margin.
     #[arg(long, default_value_t = cell::seal::DEFAULT_MARGIN)]
     pub seal_margin: f32,
+    /// How far the simulated suction cup gives, mm: 25 (a spring level
+    /// compensator, the default) or 4 (the Magician's stock bellows cup).
+    #[arg(long, default_value_t = cell::simbin::SPRING_TRAVEL_MM)]
+    pub cup_travel_mm: f64,
     /// Run no trials: redraw the score-per-cycle plot from the picking.json
     /// already in `--out`.
     #[arg(long)]
@@ -151,6 +155,7 @@ fn trial_config(
     config.sim.speedup = args.speedup;
     config.sim.bin.preset = condition.to_string();
     config.sim.bin.style = args.style.name().to_string();
+    config.sim.bin.cup_travel_mm = args.cup_travel_mm;
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
     config.record.dir = Some(records.join(condition).join(strategy.to_string().replace(':', "-")));
@@ -289,8 +294,10 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         let threshold = if calibrated { "a calibrated threshold" } else { "the mode's fixed threshold" };
         format!("our loop (retry memory, stuck spots, {seal}, {threshold} and pile sweeps on)")
     };
+    let cup =
+        format!("a suction cup that gives {} mm, picking at the fixed table-plane Z", args.cup_travel_mm);
     let md = format!(
-        "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, {mode_text}, {loop_kind}; \
+        "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, {mode_text}, {loop_kind}, {cup}; \
          mean ± sd over trials. Picks per hour: sensing + computation as measured + robot time from the simulated arm's motion model.\n\n{table}"
     );
     print!("{md}");
@@ -300,6 +307,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrate_threshold.unwrap_or(args.mode.calibrates_threshold()),
+        "cup_travel_mm": args.cup_travel_mm,
         "rows": rows, "plot": plot,
     });
     write(&args.common.out, "picking.json", &serde_json::to_string_pretty(&doc)?)?;
