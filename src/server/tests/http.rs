@@ -375,14 +375,17 @@ async fn a_request_that_cannot_start_before_its_deadline_gets_504() {
 
 #[tokio::test]
 async fn best_so_far_answers_200_with_partial_results_when_the_deadline_passes_mid_search() {
+    // Searches that cannot end by themselves (200 steps, a determinant
+    // ratio no search reaches) and a deadline a loaded machine's worker
+    // still picks the job up within (with 1 ms the job sometimes started
+    // late and was refused with 504).
+    let endless = "deadline_ms=300&best_so_far=true&det_ratio=1e-300&max_iterations=200";
     let state = ready_state();
     let (status, v) =
-        json(&state, post("/v1/refine?strategy=cem&deadline_ms=1&best_so_far=true", "image/png", png()))
-            .await;
+        json(&state, post(&format!("/v1/refine?strategy=cem&{endless}"), "image/png", png())).await;
     assert_eq!(status, StatusCode::OK, "{v}");
     assert_eq!(v["partial"], true);
-    let (status, v) =
-        json(&state, post("/v1/template?deadline_ms=1&best_so_far=true", "image/png", png())).await;
+    let (status, v) = json(&state, post(&format!("/v1/template?{endless}"), "image/png", png())).await;
     assert_eq!(status, StatusCode::OK, "{v}");
     assert_eq!(v["partial"], true);
     let (status, v) = json(&state, post("/v1/refine?strategy=reconstruction", "image/png", png())).await;
