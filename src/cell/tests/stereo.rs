@@ -36,3 +36,33 @@ fn depth_at_graspable_nuts_matches_the_truth_to_a_millimetre() {
     let median = errors[errors.len() / 2];
     assert!(median < 1.0, "median error {median:.2} mm over {errors:?}");
 }
+
+#[test]
+fn the_table_plane_from_a_piled_bin_gives_each_nut_its_height() {
+    // A floor with texture to match (this seed's own is smooth plastic, on
+    // which 88 of 144 lattice points had too little texture: a real cell
+    // with such a floor needs textured markers for its table plane).
+    let mut scene = Scene::generate(SceneConfig::styled(Preset::Overlap, Style::Randomized, 12));
+    if let Some(look) = scene.look.as_mut() {
+        look.floor.family = sim::look::FloorFamily::Terrazzo;
+    }
+    let rig = sim::stereo::rig(&scene).expect("styled");
+    let left = sim::render::render(&scene);
+    let right = sim::stereo::render_right(&scene).expect("right eye");
+    let size = [left.width as u32, left.height as u32];
+    let rect = cell::simcell::stereo_calibration(&rig, size).rectify().expect("rectifies");
+    let ppm = scene.camera().pixels_per_mm_at(size[0] as f64 / 2.0, size[1] as f64 / 2.0, 0.0);
+    let params = DepthParams { pixels_per_mm: ppm, ..DepthParams::default() };
+    let (l, r) = (gray(&left), gray(&right));
+    let table = cell::stereo::TablePlane::from_stereo(&rect, &l, &r, 12, &params).expect("a plane");
+    assert!(table.inliers >= 20 && table.rms_mm < 1.0, "{table:?}");
+    let mut errors = Vec::new();
+    for nut in sim::truth::ground_truth(&scene, &left).iter().filter(|t| t.graspable) {
+        if let Ok(d) = depth_at(&rect, &l, &r, nut.grasp_px, &params) {
+            // The table is the world's z = 0: the truth's z is the height.
+            errors.push((table.height_mm(d.point_mm) - nut.grasp_mm[2]).abs());
+        }
+    }
+    assert!(!errors.is_empty());
+    assert!(errors.iter().all(|e| *e < 2.0), "height errors {errors:?} mm");
+}

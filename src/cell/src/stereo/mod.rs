@@ -6,11 +6,15 @@
 //!   JSON; the rectification of a pair from them.
 //! - [`matching`]: a disparity search at one grasp point, never a
 //!   full-frame depth map, with its confidence.
+//! - [`table`]: the table's plane from depths over the workspace, and a
+//!   point's height above it.
 //!
 //! The server never sees the right image: depth is the cell's.
 
 pub mod calibration;
 pub mod matching;
+pub mod table;
 
 pub use calibration::{Intrinsics, Rectified, StereoCalibration, StereoError};
 pub use matching::{depth_at, DepthParams, DepthRefusal, GraspDepth};
+pub use table::TablePlane;
