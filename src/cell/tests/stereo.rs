@@ -9,19 +9,35 @@ fn gray(r: &sim::render::Rendered) -> image::GrayImage {
     image::DynamicImage::ImageRgb8(rgb).into_luma8()
 }
 
+/// A styled scene seen by both eyes: the rig, the left frame (for its
+/// truth), the rectification, both gray frames and the matcher's settings
+/// at the scene's scale.
+struct Pair {
+    rig: sim::stereo::StereoRig,
+    left: sim::render::Rendered,
+    rect: cell::stereo::Rectified,
+    gray: (image::GrayImage, image::GrayImage),
+    params: DepthParams,
+}
+
+fn pair(scene: &Scene) -> Pair {
+    let rig = sim::stereo::rig(scene).expect("styled");
+    let left = sim::render::render(scene);
+    let right = sim::stereo::render_right(scene).expect("right eye");
+    let size = [left.width as u32, left.height as u32];
+    let rect = cell::simcell::stereo_calibration(&rig, size).rectify().expect("rectifies");
+    let ppm = scene.camera().pixels_per_mm_at(size[0] as f64 / 2.0, size[1] as f64 / 2.0, 0.0);
+    let params = DepthParams { pixels_per_mm: ppm, ..DepthParams::default() };
+    let gray = (gray(&left), gray(&right));
+    Pair { rig, left, rect, gray, params }
+}
+
 #[test]
 fn depth_at_graspable_nuts_matches_the_truth_to_a_millimetre() {
     let mut errors = Vec::new();
     for seed in [11, 12] {
         let scene = Scene::generate(SceneConfig::styled(Preset::Overlap, Style::Randomized, seed));
-        let rig = sim::stereo::rig(&scene).expect("styled");
-        let left = sim::render::render(&scene);
-        let right = sim::stereo::render_right(&scene).expect("right eye");
-        let size = [left.width as u32, left.height as u32];
-        let rect = cell::simcell::stereo_calibration(&rig, size).rectify().expect("rectifies");
-        let ppm = scene.camera().pixels_per_mm_at(size[0] as f64 / 2.0, size[1] as f64 / 2.0, 0.0);
-        let params = DepthParams { pixels_per_mm: ppm, ..DepthParams::default() };
-        let (l, r) = (gray(&left), gray(&right));
+        let Pair { rig, left, rect, gray: (l, r), params } = pair(&scene);
         for nut in sim::truth::ground_truth(&scene, &left).iter().filter(|t| t.graspable) {
             let [x, y, z] = nut.grasp_mm;
             let truth = rig.depth_mm(sim::geometry::Vec3::new(x, y, z));
@@ -46,14 +62,7 @@ fn the_table_plane_from_a_piled_bin_gives_each_nut_its_height() {
     if let Some(look) = scene.look.as_mut() {
         look.floor.family = sim::look::FloorFamily::Terrazzo;
     }
-    let rig = sim::stereo::rig(&scene).expect("styled");
-    let left = sim::render::render(&scene);
-    let right = sim::stereo::render_right(&scene).expect("right eye");
-    let size = [left.width as u32, left.height as u32];
-    let rect = cell::simcell::stereo_calibration(&rig, size).rectify().expect("rectifies");
-    let ppm = scene.camera().pixels_per_mm_at(size[0] as f64 / 2.0, size[1] as f64 / 2.0, 0.0);
-    let params = DepthParams { pixels_per_mm: ppm, ..DepthParams::default() };
-    let (l, r) = (gray(&left), gray(&right));
+    let Pair { left, rect, gray: (l, r), params, .. } = pair(&scene);
     let table = cell::stereo::TablePlane::from_stereo(&rect, &l, &r, 12, &params).expect("a plane");
     assert!(table.inliers >= 20 && table.rms_mm < 1.0, "{table:?}");
     let mut errors = Vec::new();
