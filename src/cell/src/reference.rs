@@ -32,8 +32,8 @@ pub(crate) fn median(values: &mut [f32]) -> f32 {
 }
 
 /// The highest finite value of `scores`, if any.
-pub fn best_finite(scores: &[f32]) -> Option<f32> {
-    scores.iter().copied().filter(|s| s.is_finite()).max_by(f32::total_cmp)
+pub fn best_finite(scores: impl IntoIterator<Item = f32>) -> Option<f32> {
+    scores.into_iter().filter(|s| s.is_finite()).max_by(f32::total_cmp)
 }
 
 impl FirstFrames {
@@ -55,7 +55,7 @@ impl FirstFrames {
 
     /// The highest of the frames' best scores so far, if a frame has been seen.
     pub fn highest(&self) -> Option<f32> {
-        best_finite(&self.samples)
+        best_finite(self.samples.iter().copied())
     }
 
     /// Whether any frame has been seen.
@@ -93,7 +93,7 @@ mod tests {
             (Some(0.88), Some(0.92)),
             "frames after the first three change nothing"
         );
-        assert_eq!(best_finite(&[0.2, f32::NAN, 0.7, 0.4]), Some(0.7));
-        assert_eq!(best_finite(&[f32::NAN]), None);
+        assert_eq!(best_finite([0.2, f32::NAN, 0.7, 0.4]), Some(0.7));
+        assert_eq!(best_finite([f32::NAN]), None);
     }
 }

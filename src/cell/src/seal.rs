@@ -12,11 +12,12 @@
 //! the first frames of a trial (a fresh bin, whose best candidate is
 //! nearly always a free nut on top of the pile) it takes the reference `R`
 //! ([`crate::reference`]): the median, over the first
-//! [`CALIBRATION_FRAMES`] frames, of each frame's best seal score. (The median of each frame's best five, tried
-//! first, let covered nuts set the reference in `overlap` bins, where a
-//! frame holds one or two free nuts and several covered ones: the floor fell
-//! to its lowest and the cell picked covered nuts.) The floor then asks a candidate
-//! to be no more than `1 + margin` times as dissimilar as the reference:
+//! [`CALIBRATION_FRAMES`] frames, of each frame's best seal score. (The
+//! median of each frame's best five, tried first, let covered nuts set the
+//! reference in `overlap` bins, where a frame holds one or two free nuts and
+//! several covered ones: the floor fell to its lowest and the cell picked
+//! covered nuts.) The floor then asks a candidate to be no more than
+//! `1 + margin` times as dissimilar as the reference:
 //! `floor = 1 − (1 + margin)·(1 − R)`. With the default margin of 2.3 a
 //! reference of 0.985 (our training styles) gives 0.95, the fixed floor
 //! that was tuned there; a reference of 0.88 gives 0.60. The calibration
@@ -69,7 +70,7 @@ impl SealCalibration {
     /// Notes a frame's candidates' seal scores (its best one counts, during
     /// the first [`CALIBRATION_FRAMES`] frames; later frames change nothing).
     pub fn observe(&mut self, seal_scores: &[f32]) {
-        self.first_frames.observe(best_finite(seal_scores));
+        self.first_frames.observe(best_finite(seal_scores.iter().copied()));
     }
 
     /// The reference seal score so far, if a frame has been seen.
@@ -91,7 +92,7 @@ impl SealCalibration {
             SealFloor::Fixed(f) => f,
             SealFloor::Calibrated { margin, at_most } => self
                 .reference()
-                .or(best_finite(frame_scores))
+                .or(best_finite(frame_scores.iter().copied()))
                 .map_or(0.0, |r| floor_for(r, margin).min(at_most)),
         }
     }

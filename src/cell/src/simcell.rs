@@ -99,9 +99,10 @@ pub fn build(
 /// `size`): what a factory file would hold for the simulator's camera.
 pub fn stereo_calibration(rig: &sim::stereo::StereoRig, size: [u32; 2]) -> crate::stereo::StereoCalibration {
     let eye = |p: &sim::camera::Pinhole| crate::stereo::Intrinsics {
+        fy: p.fy,
         k1: p.k1,
         k2: p.k2,
-        ..crate::stereo::Intrinsics { fy: p.fy, ..crate::stereo::Intrinsics::pinhole(p.fx, p.cx, p.cy) }
+        ..crate::stereo::Intrinsics::pinhole(p.fx, p.cx, p.cy)
     };
     crate::stereo::StereoCalibration {
         image_size: size,

@@ -77,8 +77,7 @@ pub fn rig(scene: &Scene) -> Option<StereoRig> {
 /// unstyled scene): the left eye's look from [`StereoRig::right`], its
 /// noise drawn afresh.
 pub fn render_right(scene: &Scene) -> Option<Rendered> {
-    let look = scene.look.as_ref()?;
-    let rig = StereoRig::zed2i(look.camera);
+    let (look, rig) = (scene.look.as_ref()?, rig(scene)?);
     let right = Look { camera: rig.right, ..look.clone() };
     let (linear, ids) = crate::shade::render_linear(scene, &right);
     let (w, h) = (scene.config.width, scene.config.height);

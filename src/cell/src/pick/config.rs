@@ -165,6 +165,12 @@ impl Default for PickSettings {
 }
 
 impl PickSettings {
+    /// Whether the threshold is calibrated: as `calibrate_threshold` says,
+    /// else as the mode does by default.
+    pub fn calibrates_threshold(&self) -> bool {
+        self.calibrate_threshold.unwrap_or(self.mode.calibrates_threshold())
+    }
+
     /// Turns off what our loop adds to the paper's: retry memory, stuck
     /// spots, sweeps, the seal check and the calibrated threshold.
     pub fn paper_loop(&mut self) {
@@ -264,7 +270,7 @@ impl LoopConfig {
     /// How the match threshold is set.
     pub fn threshold_mode(&self) -> MatchThreshold {
         let tuned = self.threshold();
-        if self.pick.calibrate_threshold.unwrap_or(self.pick.mode.calibrates_threshold()) {
+        if self.pick.calibrates_threshold() {
             let tuned_reference = self.pick.threshold_reference.unwrap_or(self.pick.mode.default_reference());
             MatchThreshold::Calibrated { tuned, tuned_reference }
         } else {

@@ -150,8 +150,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// candidates are `candidates`: the configured threshold, or the one
     /// calibrated from the trial's first frames ([`crate::threshold`]).
     pub(super) fn threshold(&self, candidates: &[Candidate]) -> f32 {
-        let scores: Vec<f32> = candidates.iter().map(|c| c.score).collect();
-        self.threshold_calibration.threshold(self.config.threshold_mode(), best_finite(&scores))
+        let best = best_finite(candidates.iter().map(|c| c.score));
+        self.threshold_calibration.threshold(self.config.threshold_mode(), best)
     }
 
     /// The threshold the server is asked to report from (never above any

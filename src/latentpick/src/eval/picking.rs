@@ -68,6 +68,14 @@ pub struct PickingArgs {
     pub replot: bool,
 }
 
+impl PickingArgs {
+    /// Whether the trials' loop calibrates its threshold: as told, else the
+    /// mode's default; never the paper's loop.
+    fn calibrates_threshold(&self) -> bool {
+        !self.paper_loop && self.calibrate_threshold.unwrap_or(self.mode.calibrates_threshold())
+    }
+}
+
 /// The plot's name in `--out`.
 const PLOT: &str = "picking_scores.svg";
 
@@ -290,8 +298,8 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         } else {
             format!("a seal floor calibrated from each trial's first frames with margin {}", args.seal_margin)
         };
-        let calibrated = args.calibrate_threshold.unwrap_or(args.mode.calibrates_threshold());
-        let threshold = if calibrated { "a calibrated threshold" } else { "the mode's fixed threshold" };
+        let threshold =
+            if args.calibrates_threshold() { "a calibrated threshold" } else { "the mode's fixed threshold" };
         format!("our loop (retry memory, stuck spots, {seal}, {threshold} and pile sweeps on)")
     };
     let cup =
@@ -306,7 +314,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "command": command, "trials": trials, "nuts": nuts, "mode": args.mode, "refine_strategy": args.refine_strategy,
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
-        "calibrate_threshold": args.calibrate_threshold.unwrap_or(args.mode.calibrates_threshold()),
+        "calibrate_threshold": args.calibrates_threshold(),
         "cup_travel_mm": args.cup_travel_mm,
         "rows": rows, "plot": plot,
     });
