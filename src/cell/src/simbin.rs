@@ -89,6 +89,12 @@ impl SimBinConfig {
     }
 }
 
+/// A rendered frame as the simulated camera delivers it: BT.601 gray.
+pub fn gray_frame(r: &Rendered) -> GrayImage {
+    let (w, h) = (r.width as u32, r.height as u32);
+    GrayImage::from_raw(w, h, sim::export::to_gray(r)).unwrap_or_else(|| GrayImage::new(w, h))
+}
+
 /// Height above the table of the calibration markers on a styled bin's
 /// (perspective) camera, mm: at about a nut's top, so the calibration's
 /// plane is where picks happen.
@@ -182,10 +188,7 @@ impl SimBin {
     /// The frame the camera sees now.
     pub fn capture(&mut self) -> GrayImage {
         self.frames += 1;
-        let r = self.rendered();
-        let gray = sim::export::to_gray(r);
-        let (w, h) = (r.width as u32, r.height as u32);
-        GrayImage::from_raw(w, h, gray).unwrap_or_else(|| GrayImage::new(w, h))
+        gray_frame(self.rendered())
     }
 
     /// Frames captured so far.

@@ -4,11 +4,6 @@ use cell::stereo::{depth_at, DepthParams};
 use sim::look::Style;
 use sim::scene::{Preset, Scene, SceneConfig};
 
-fn gray(r: &sim::render::Rendered) -> image::GrayImage {
-    let rgb = image::RgbImage::from_raw(r.width as u32, r.height as u32, r.rgb.clone()).expect("rgb");
-    image::DynamicImage::ImageRgb8(rgb).into_luma8()
-}
-
 /// A styled scene seen by both eyes: the rig, the left frame (for its
 /// truth), the rectification, both gray frames and the matcher's settings
 /// at the scene's scale.
@@ -28,7 +23,7 @@ fn pair(scene: &Scene) -> Pair {
     let rect = cell::simcell::stereo_calibration(&rig, size).rectify().expect("rectifies");
     let ppm = scene.camera().pixels_per_mm_at(size[0] as f64 / 2.0, size[1] as f64 / 2.0, 0.0);
     let params = DepthParams { pixels_per_mm: ppm, ..DepthParams::default() };
-    let gray = (gray(&left), gray(&right));
+    let gray = (cell::simbin::gray_frame(&left), cell::simbin::gray_frame(&right));
     Pair { rig, left, rect, gray, params }
 }
 

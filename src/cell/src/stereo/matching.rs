@@ -42,9 +42,10 @@ pub struct DepthParams {
     pub pixels_per_mm: f64,
     /// Lowest acceptable best score. The two eyes see a metal part's
     /// highlights differently, so true matches can score low; 0.3 was
-    /// chosen on randomized scenes of tuning seeds 300 000–300 005 (at 0.5,
-    /// 11 of 90 nuts were refused whose disparity the left-right check
-    /// confirms at 0.3, and the 95th percentile error stayed under 2 mm).
+    /// chosen on randomized scenes of tuning seeds 300 000–300 005: at 0.5,
+    /// 11 of 90 nuts were refused for a weak match; at 0.3, 4 of them got a
+    /// depth and the 95th percentile error stayed under 2 mm, though the
+    /// worst rose from 3.4 to 13.2 mm.
     pub min_score: f32,
     /// Lowest gray-level standard deviation over the left ring.
     pub min_texture: f32,

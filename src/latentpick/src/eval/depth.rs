@@ -53,12 +53,6 @@ struct Tally {
     millis: Vec<f64>,
 }
 
-fn gray(r: &sim::render::Rendered) -> anyhow::Result<image::GrayImage> {
-    let rgb =
-        image::RgbImage::from_raw(r.width as u32, r.height as u32, r.rgb.clone()).context("frame size")?;
-    Ok(image::DynamicImage::ImageRgb8(rgb).into_luma8())
-}
-
 /// The `q` quantile (0–1) of sorted `v`, nearest rank.
 fn quantile(v: &[f64], q: f64) -> f64 {
     if v.is_empty() {
@@ -95,7 +89,7 @@ fn measure(
     let defaults = cell::stereo::DepthParams::default();
     let min_score = args.min_score.unwrap_or(defaults.min_score);
     let params = cell::stereo::DepthParams { pixels_per_mm: ppm, min_score, ..defaults };
-    let (l, r) = (gray(&left)?, gray(&right)?);
+    let (l, r) = (cell::simbin::gray_frame(&left), cell::simbin::gray_frame(&right));
     for nut in sim::truth::ground_truth(scene, &left)
         .iter()
         .filter(|t| t.graspable && t.class == sim::parts::PartClass::Nut)
@@ -123,7 +117,7 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
     let scenes = args.common.trials(10, 2);
     let jitter = Normal::new(0.0, args.grasp_jitter_px.max(0.0)).context("--grasp-jitter-px")?;
     let mut table = String::from(
-        "| style | in style? | condition | scenes | graspable nuts | depth given | median abs error | 95th percentile | mean error (bias) | refused (why) | ms per depth (median, one core) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| style | in style? | condition | scenes | graspable nuts | depth given | median abs error | 95th percentile | worst | mean error (bias) | refused (why) | ms per depth (median, one core) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     for style_name in &args.styles {
@@ -143,11 +137,12 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
             ms.sort_by(f64::total_cmp);
             let bias = tally.errors.iter().sum::<f64>() / tally.errors.len().max(1) as f64;
             let (median, p95, ms_median) = (quantile(&abs, 0.5), quantile(&abs, 0.95), quantile(&ms, 0.5));
+            let worst = abs.last().copied().unwrap_or(f64::NAN);
             let refused: Vec<String> = tally.refusals.iter().map(|(k, n)| format!("{n} {k}")).collect();
             let given = tally.errors.len();
             let in_style = if style == Style::HeldOut { "no" } else { "yes" };
             table.push_str(&format!(
-                "| {style_name} | {in_style} | {condition} | {scenes} | {} | {given} ({:.0} %) | {median:.2} mm | {p95:.2} mm | {bias:+.2} mm | {} | {ms_median:.1} |\n",
+                "| {style_name} | {in_style} | {condition} | {scenes} | {} | {given} ({:.0} %) | {median:.2} mm | {p95:.2} mm | {worst:.1} mm | {bias:+.2} mm | {} | {ms_median:.1} |\n",
                 tally.nuts,
                 100.0 * given as f64 / tally.nuts.max(1) as f64,
                 if refused.is_empty() { "none".to_string() } else { refused.join(", ") },
