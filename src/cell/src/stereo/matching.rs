@@ -202,44 +202,67 @@ impl Strip {
     }
 }
 
-/// The ring's offsets `(dx, dy)` from its centre, pixels.
-fn ring(params: &DepthParams) -> (Vec<(i64, i64)>, i64) {
-    let (inner, outer) =
-        (params.inner_radius_mm * params.pixels_per_mm, params.outer_radius_mm * params.pixels_per_mm);
-    let r = outer.ceil() as i64;
-    let offsets = (-r..=r)
-        .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
-        .filter(|&(dx, dy)| {
-            let d = ((dx * dx + dy * dy) as f64).sqrt();
-            d >= inner && d <= outer
-        })
-        .collect();
-    (offsets, r)
+/// The matched ring: its pixels' offsets `(dx, dy)` from its centre, and
+/// its half-width `r` (a strip has `2r + 1` rows, its centre on the middle one).
+struct Ring {
+    offsets: Vec<(i64, i64)>,
+    r: i64,
 }
 
-/// Scores of `template` (zero-mean ring values) against `strip` at each
-/// column shift `0..shifts`: the ring's column `dx` lands on strip column
-/// `base + dx + shift`. NaN where the ring leaves the frame.
-fn scores_along(
-    template: &[f32],
+impl Ring {
+    fn new(params: &DepthParams) -> Self {
+        let (inner, outer) =
+            (params.inner_radius_mm * params.pixels_per_mm, params.outer_radius_mm * params.pixels_per_mm);
+        let r = outer.ceil() as i64;
+        let offsets = (-r..=r)
+            .flat_map(|dy| (-r..=r).map(move |dx| (dx, dy)))
+            .filter(|&(dx, dy)| {
+                let d = ((dx * dx + dy * dy) as f64).sqrt();
+                d >= inner && d <= outer
+            })
+            .collect();
+        Self { offsets, r }
+    }
+
+    /// The ring's values in `strip` with its centre on column `centre`.
+    fn values<'a>(&'a self, strip: &'a Strip, centre: i64) -> impl Iterator<Item = f32> + Clone + 'a {
+        self.offsets.iter().map(move |&(dx, dy)| strip.at((dy + self.r) as usize, (centre + dx) as usize))
+    }
+
+    /// Its width in strip columns, beyond the shifts searched.
+    fn width(&self) -> usize {
+        2 * self.r as usize
+    }
+}
+
+/// Ring values less their mean, and their norm.
+struct Template {
+    values: Vec<f32>,
     norm: f32,
-    strip: &Strip,
-    ring: &[(i64, i64)],
-    r: i64,
-    base: i64,
-    shifts: usize,
-) -> Vec<f32> {
-    (0..shifts)
-        .map(|s| {
-            let values =
-                ring.iter().map(|&(dx, dy)| strip.at((dy + r) as usize, (base + dx + s as i64) as usize));
-            if values.clone().any(f32::is_nan) {
-                f32::NAN
-            } else {
-                zncc(template, norm, values)
-            }
-        })
-        .collect()
+}
+
+impl Template {
+    fn new(raw: &[f32], mean: f32) -> Self {
+        let values: Vec<f32> = raw.iter().map(|v| v - mean).collect();
+        let norm = values.iter().map(|v| v * v).sum::<f32>().sqrt();
+        Self { values, norm }
+    }
+
+    /// Scores against `strip` at each column shift `0..shifts`: shift `s`
+    /// puts the ring's centre on column `r + s`. NaN where the ring leaves
+    /// the frame.
+    fn scores_along(&self, strip: &Strip, ring: &Ring, shifts: usize) -> Vec<f32> {
+        (0..shifts)
+            .map(|s| {
+                let values = ring.values(strip, ring.r + s as i64);
+                if values.clone().any(f32::is_nan) {
+                    f32::NAN
+                } else {
+                    zncc(&self.values, self.norm, values)
+                }
+            })
+            .collect()
+    }
 }
 
 /// Index of the best score (`None` when every shift left the frame, or
@@ -261,6 +284,58 @@ fn best_and_rival(scores: &[f32]) -> Option<(usize, f32)> {
     Some((best, rival))
 }
 
+/// One search: the pair, the ring, and the whole disparities the depth
+/// limits allow.
+struct Search<'a> {
+    rect: &'a Rectified,
+    ring: Ring,
+    d_lo: i64,
+    d_hi: i64,
+    params: &'a DepthParams,
+}
+
+impl Search<'_> {
+    /// How many disparities are searched.
+    fn span(&self) -> usize {
+        (self.d_hi - self.d_lo + 1).max(1) as usize
+    }
+
+    /// Matches the right ring found at whole disparity `d` (in
+    /// `right_strip`, whose shift `s` is disparity `d_hi − s`) back along
+    /// the left row over the searched disparities; it must land within
+    /// `max_left_right_px` of the start at `(ul, vl)`.
+    fn left_right_check(
+        &self,
+        left: &GrayImage,
+        right_strip: &Strip,
+        (ul, vl): (f64, f64),
+        d: i64,
+    ) -> Result<(), DepthRefusal> {
+        let (ring, r) = (&self.ring, self.ring.r);
+        let raw: Vec<f32> = ring.values(right_strip, r + (self.d_hi - d)).collect();
+        let (mean, _) = mean_sd(&raw);
+        let template = Template::new(&raw, mean);
+        // Left positions ul + (e − d) for disparities e in d_lo..=d_hi: column
+        // j of the strip is ul + (d_lo − d) − r + j.
+        let u_start = ul + (self.d_lo - d) as f64 - r as f64;
+        let strip = Strip::sample(
+            left,
+            |u, v| self.rect.left_raw(u, v),
+            (u_start, vl),
+            self.span() + ring.width(),
+            r,
+        );
+        let scores = template.scores_along(&strip, ring, self.span());
+        let (best, _) =
+            best_and_rival(&scores).ok_or(DepthRefusal::Inconsistent { left_right_px: f64::INFINITY })?;
+        let off = ((self.d_lo + best as i64) - d) as f64;
+        if off.abs() > self.params.max_left_right_px {
+            return Err(DepthRefusal::Inconsistent { left_right_px: off.abs() });
+        }
+        Ok(())
+    }
+}
+
 /// The depth at raw left pixel `grasp_px` of a rectified pair's raw frames.
 pub fn depth_at(
     rect: &Rectified,
@@ -270,15 +345,18 @@ pub fn depth_at(
     params: &DepthParams,
 ) -> Result<GraspDepth, DepthRefusal> {
     let [ul, vl] = rect.left_rectified(grasp_px[0], grasp_px[1]);
-    let (ring, r) = ring(params);
-    let d_lo = rect.disparity_at(params.max_depth_mm).floor() as i64;
-    let d_hi = rect.disparity_at(params.min_depth_mm).ceil() as i64;
-    let span = (d_hi - d_lo + 1).max(1) as usize;
+    let search = Search {
+        rect,
+        ring: Ring::new(params),
+        d_lo: rect.disparity_at(params.max_depth_mm).floor() as i64,
+        d_hi: rect.disparity_at(params.min_depth_mm).ceil() as i64,
+        params,
+    };
+    let (ring, r, d_hi, span) = (&search.ring, search.ring.r, search.d_hi, search.span());
     // The left ring.
     let left_strip =
-        Strip::sample(left, |u, v| rect.left_raw(u, v), (ul - r as f64, vl), 2 * r as usize + 1, r);
-    let raw: Vec<f32> =
-        ring.iter().map(|&(dx, dy)| left_strip.at((dy + r) as usize, (dx + r) as usize)).collect();
+        Strip::sample(left, |u, v| rect.left_raw(u, v), (ul - r as f64, vl), ring.width() + 1, r);
+    let raw: Vec<f32> = ring.values(&left_strip, r).collect();
     if raw.iter().any(|v| v.is_nan()) {
         return Err(DepthRefusal::OutOfView);
     }
@@ -286,15 +364,14 @@ pub fn depth_at(
     if texture < params.min_texture {
         return Err(DepthRefusal::LowTexture { texture });
     }
-    let template: Vec<f32> = raw.iter().map(|v| v - mean).collect();
-    let norm = template.iter().map(|v| v * v).sum::<f32>().sqrt();
+    let template = Template::new(&raw, mean);
     // The right strip: column j is rectified right u = right_of(ul, d_hi) − r + j,
     // so the ring at disparity d, offset dx, is column dx + r + (d_hi − d).
     let u_start = rect.right_of(ul, d_hi as f64) - r as f64;
     let right_strip =
-        Strip::sample(right, |u, v| rect.right_raw(u, v), (u_start, vl), span + 2 * r as usize, r);
+        Strip::sample(right, |u, v| rect.right_raw(u, v), (u_start, vl), span + ring.width(), r);
     // Shift s is disparity d_hi − s.
-    let scores = scores_along(&template, norm, &right_strip, &ring, r, r, span);
+    let scores = template.scores_along(&right_strip, ring, span);
     let (s_best, rival) = best_and_rival(&scores).ok_or(DepthRefusal::OutOfView)?;
     let score = scores[s_best];
     if score < params.min_score {
@@ -309,55 +386,9 @@ pub fn depth_at(
     let (a, c) = (scores[s_best - 1], scores[s_best + 1]);
     let curvature = a - 2.0 * score + c;
     let offset = if curvature < 0.0 { f64::from(0.5 * (a - c) / curvature).clamp(-0.5, 0.5) } else { 0.0 };
-    let disparity = (d_hi - s_best as i64) as f64 - offset;
-    left_right_check(
-        rect,
-        left,
-        &right_strip,
-        &ring,
-        r,
-        (ul, vl),
-        (s_best, d_hi - s_best as i64),
-        (d_lo, d_hi),
-        params,
-    )?;
+    let d_best = d_hi - s_best as i64;
+    search.left_right_check(left, &right_strip, (ul, vl), d_best)?;
+    let disparity = d_best as f64 - offset;
     let point_mm = rect.point(ul, vl, disparity);
     Ok(GraspDepth { point_mm, depth_mm: point_mm[2], disparity_px: disparity, score, uniqueness, texture })
-}
-
-/// Matches the right ring found at whole disparity `d` back along the left
-/// row over the searched disparities; it must land within
-/// `max_left_right_px` of the start.
-#[allow(clippy::too_many_arguments)]
-fn left_right_check(
-    rect: &Rectified,
-    left: &GrayImage,
-    right_strip: &Strip,
-    ring: &[(i64, i64)],
-    r: i64,
-    (ul, vl): (f64, f64),
-    (shift, d): (usize, i64),
-    (d_lo, d_hi): (i64, i64),
-    params: &DepthParams,
-) -> Result<(), DepthRefusal> {
-    let raw: Vec<f32> = ring
-        .iter()
-        .map(|&(dx, dy)| right_strip.at((dy + r) as usize, (dx + r + shift as i64) as usize))
-        .collect();
-    let (mean, _) = mean_sd(&raw);
-    let template: Vec<f32> = raw.iter().map(|v| v - mean).collect();
-    let norm = template.iter().map(|v| v * v).sum::<f32>().sqrt();
-    // Left positions ul + (e − d) for disparities e in d_lo..=d_hi: column
-    // j of the strip is ul + (d_lo − d) − r + j.
-    let span = (d_hi - d_lo + 1) as usize;
-    let u_start = ul + (d_lo - d) as f64 - r as f64;
-    let strip = Strip::sample(left, |u, v| rect.left_raw(u, v), (u_start, vl), span + 2 * r as usize, r);
-    let scores = scores_along(&template, norm, &strip, ring, r, r, span);
-    let (best, _) =
-        best_and_rival(&scores).ok_or(DepthRefusal::Inconsistent { left_right_px: f64::INFINITY })?;
-    let off = ((d_lo + best as i64) - d) as f64;
-    if off.abs() > params.max_left_right_px {
-        return Err(DepthRefusal::Inconsistent { left_right_px: off.abs() });
-    }
-    Ok(())
 }
