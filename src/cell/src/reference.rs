@@ -21,7 +21,7 @@ pub struct FirstFrames {
 }
 
 /// The median of `values` (which must not be empty).
-pub(crate) fn median(values: &mut [f32]) -> f32 {
+fn median(values: &mut [f32]) -> f32 {
     values.sort_by(f32::total_cmp);
     let n = values.len();
     if n % 2 == 1 {

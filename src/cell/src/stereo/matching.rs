@@ -115,6 +115,19 @@ pub enum DepthRefusal {
     },
 }
 
+impl DepthRefusal {
+    /// A short name of the reason, for counting refusals by kind.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            DepthRefusal::OutOfView => "out of view",
+            DepthRefusal::LowTexture { .. } => "low texture",
+            DepthRefusal::NoMatch { .. } => "no match",
+            DepthRefusal::Ambiguous { .. } => "ambiguous",
+            DepthRefusal::Inconsistent { .. } => "left-right",
+        }
+    }
+}
+
 impl std::fmt::Display for DepthRefusal {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {

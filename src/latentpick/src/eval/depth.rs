@@ -61,17 +61,6 @@ fn quantile(v: &[f64], q: f64) -> f64 {
     v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
 }
 
-fn refusal_name(r: &cell::stereo::DepthRefusal) -> &'static str {
-    use cell::stereo::DepthRefusal::*;
-    match r {
-        OutOfView => "out of view",
-        LowTexture { .. } => "low texture",
-        NoMatch { .. } => "no match",
-        Ambiguous { .. } => "ambiguous",
-        Inconsistent { .. } => "left-right",
-    }
-}
-
 /// Measures one scene into `tally`.
 fn measure(
     scene: &Scene,
@@ -104,7 +93,7 @@ fn measure(
         match got {
             Ok(d) => tally.errors.push(d.depth_mm - truth),
             Err(e) => {
-                *tally.refusals.entry(refusal_name(&e)).or_default() += 1;
+                *tally.refusals.entry(e.kind()).or_default() += 1;
                 tally.refused.push(e.to_string());
             }
         }
