@@ -25,7 +25,8 @@ pub const TABLE_Z_MM: f64 = -55.0;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimBinConfig {
-    /// The scene preset (`poses`, `overlap`, `lighting`, `coins`, `washers`).
+    /// The scene preset (`poses`, `overlap`, `lighting`, `coins`, `washers`,
+    /// `stacked`).
     pub preset: String,
     /// How the camera sees it: `paper` (the presets' overhead camera, the
     /// default), `randomized` or `held_out` (a pinhole camera and a look

@@ -26,12 +26,16 @@ pub enum Preset {
     Coins,
     /// A nut pile with washers among the nuts.
     Washers,
+    /// Nuts stacked two and three high: most land flat on a nut already
+    /// there, so the top layer lies 5–15 mm above the table (not one of
+    /// the paper's conditions; for picking heights from depth).
+    Stacked,
 }
 
 impl Preset {
     /// Every preset, in a fixed order.
-    pub const ALL: [Preset; 5] =
-        [Preset::Poses, Preset::Overlap, Preset::Lighting, Preset::Coins, Preset::Washers];
+    pub const ALL: [Preset; 6] =
+        [Preset::Poses, Preset::Overlap, Preset::Lighting, Preset::Coins, Preset::Washers, Preset::Stacked];
 
     /// The preset's command-line name.
     pub fn name(self) -> &'static str {
@@ -41,6 +45,7 @@ impl Preset {
             Preset::Lighting => "lighting",
             Preset::Coins => "coins",
             Preset::Washers => "washers",
+            Preset::Stacked => "stacked",
         }
     }
 
@@ -191,7 +196,28 @@ impl Scene {
         let mut parts: Vec<Part> = Vec::with_capacity(kinds.len());
         let margin = 9.0;
         for kind in kinds {
-            let (x, y) = if config.preset == Preset::Overlap && !parts.is_empty() && rng.random_bool(0.7) {
+            // Stacks two and three high: on a flat nut of the first two layers.
+            let bases: Vec<Pose> = match config.preset {
+                Preset::Stacked => parts
+                    .iter()
+                    .map(|p| p.pose)
+                    .filter(|p| p.tilt < 0.12 && p.position.z < 2.0 * kind.thickness())
+                    .collect(),
+                _ => Vec::new(),
+            };
+            let (x, y) = if !bases.is_empty() && rng.random_bool(0.6) {
+                // On top of one of them, off its centre by under a millimetre.
+                let anchor = bases[rng.random_range(0..bases.len())];
+                let (angle, dist) =
+                    (rng.random_range(0.0..std::f64::consts::TAU), rng.random_range(0.0..0.8));
+                let (x, y) = (anchor.position.x + dist * angle.cos(), anchor.position.y + dist * angle.sin());
+                // Turned 30° from the nut under it (where its corners
+                // reach), so that the drop's rim samples land on that nut's
+                // face and it rests flat on it.
+                let yaw = anchor.yaw + std::f64::consts::FRAC_PI_6 + rng.random_range(-0.05..0.05);
+                parts.push(Self::drop_part(&mut rng, &parts, kind, (x, y, Some(yaw)), config.preset, None));
+                continue;
+            } else if config.preset == Preset::Overlap && !parts.is_empty() && rng.random_bool(0.7) {
                 let anchor = parts[rng.random_range(0..parts.len())].pose.position;
                 let (angle, dist) =
                     (rng.random_range(0.0..std::f64::consts::TAU), rng.random_range(6.0..12.0));
@@ -202,7 +228,7 @@ impl Scene {
             } else {
                 (uniform(&mut rng, margin, w_mm - margin), uniform(&mut rng, margin, h_mm - margin))
             };
-            parts.push(Self::drop_part(&mut rng, &parts, kind, x, y, config.preset, None));
+            parts.push(Self::drop_part(&mut rng, &parts, kind, (x, y, None), config.preset, None));
         }
         let extra_light = (config.preset == Preset::Lighting).then(|| ExtraLight {
             direction: Vec3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), 0.8),
@@ -275,8 +301,7 @@ impl Scene {
                     &mut chacha,
                     &self.parts,
                     part.kind,
-                    x,
-                    y,
+                    (x, y, None),
                     self.config.preset,
                     Some((w_mm, h_mm)),
                 )
@@ -303,12 +328,14 @@ impl Scene {
         let y = keep_within(part.pose.position.y + dy, 9.0, h_mm - 9.0);
         let mut chacha = ChaCha8Rng::seed_from_u64(rng.random());
         let bin = Some((w_mm, h_mm));
-        let moved = Self::drop_part(&mut chacha, &self.parts, part.kind, x, y, self.config.preset, bin);
+        let moved =
+            Self::drop_part(&mut chacha, &self.parts, part.kind, (x, y, None), self.config.preset, bin);
         self.parts.push(moved);
         self.settle(&mut chacha);
     }
 
-    /// Rests a part of `kind` at `(x, y)` on what is already there. With
+    /// Rests a part of `kind` at `(x, y)`, turned `yaw` (drawn when `None`),
+    /// on what is already there. With
     /// `slide_within` (the bin's size, mm), a part landing on a slope
     /// steeper than [`REPOSE_ANGLE`] first slides down it, as a part moving
     /// in a running bin does; scenes are generated without sliding, so a
@@ -317,12 +344,11 @@ impl Scene {
         rng: &mut ChaCha8Rng,
         placed: &[Part],
         kind: PartKind,
-        x: f64,
-        y: f64,
+        (x, y, yaw): (f64, f64, Option<f64>),
         preset: Preset,
         slide_within: Option<(f64, f64)>,
     ) -> Part {
-        let yaw = rng.random_range(0.0..std::f64::consts::TAU);
+        let yaw = yaw.unwrap_or_else(|| rng.random_range(0.0..std::f64::consts::TAU));
         let (x, y) = slide_within.map_or((x, y), |bin| slide_to_rest(placed, kind, x, y, yaw, bin));
         let support = Support::under(placed, kind, x, y, yaw);
         // Leaning on a neighbour: tilt so the part spans the height step.
@@ -360,7 +386,8 @@ impl Scene {
             let base = p.position.z - half_height(part.kind, p.tilt);
             if base > rest + SETTLE_TOLERANCE_MM {
                 let (x, y) = (p.position.x, p.position.y);
-                self.parts[i] = Self::drop_part(rng, below, part.kind, x, y, self.config.preset, Some(bin));
+                self.parts[i] =
+                    Self::drop_part(rng, below, part.kind, (x, y, None), self.config.preset, Some(bin));
             }
         }
     }
@@ -547,7 +574,7 @@ mod tests {
         let mut scene = Scene::generate(config);
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let mut drop = |scene: &mut Scene, x: f64, y: f64| {
-            let part = Scene::drop_part(&mut rng, &scene.parts, nut, x, y, Preset::Lighting, None);
+            let part = Scene::drop_part(&mut rng, &scene.parts, nut, (x, y, None), Preset::Lighting, None);
             scene.parts.push(part);
         };
         drop(&mut scene, 60.0, 60.0); // 0: on the table
@@ -575,8 +602,7 @@ mod tests {
                 &mut rng,
                 &placed,
                 nut,
-                80.0 + offset,
-                80.0,
+                (80.0 + offset, 80.0, None),
                 Preset::Lighting,
                 None,
             ));
@@ -593,7 +619,8 @@ mod tests {
                 continue;
             }
             steep += 1;
-            let part = Scene::drop_part(&mut r, &placed, nut, x, y, Preset::Lighting, Some((188.0, 141.0)));
+            let part =
+                Scene::drop_part(&mut r, &placed, nut, (x, y, None), Preset::Lighting, Some((188.0, 141.0)));
             let (px, py) = (part.pose.position.x, part.pose.position.y);
             assert!(slope(px, py, part.pose.yaw) <= REPOSE_ANGLE, "seed {seed}: rests at ({px}, {py})");
             slid += usize::from((px - x).hypot(py - y) > 1.0);

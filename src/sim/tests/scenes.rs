@@ -116,3 +116,16 @@ fn crops_are_centred_on_their_nuts_and_labels_only_graspable_nuts() {
         assert!(fields[1..].iter().all(|v| (0.0..=1.0).contains(v)), "{line}");
     }
 }
+
+#[test]
+fn a_stacked_bin_has_graspable_nuts_on_other_nuts() {
+    let mut heights = Vec::new();
+    for seed in [3, 4] {
+        let scene = Scene::generate(SceneConfig::new(Preset::Stacked, seed));
+        let truth = ground_truth(&scene, &render(&scene));
+        heights.extend(truth.iter().filter(|t| t.graspable).map(|t| t.grasp_mm[2]));
+    }
+    let on_table = heights.iter().filter(|z| **z < 9.0).count();
+    let stacked = heights.iter().filter(|z| **z > 11.0).count();
+    assert!(on_table >= 2 && stacked >= 4, "graspable top faces at {heights:?} mm");
+}
