@@ -123,6 +123,8 @@ pub struct GraspOutcome {
 pub struct SimBin {
     scene: Scene,
     rendered: Option<Rendered>,
+    /// The right eye's gray frame of the scene as it lies now.
+    right: Option<GrayImage>,
     rng: ChaCha8Rng,
     config: SimBinConfig,
     initial_nuts: usize,
@@ -168,6 +170,7 @@ impl SimBin {
         Ok(Self {
             scene,
             rendered: None,
+            right: None,
             rng: ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed),
             config,
             initial_nuts,
@@ -190,6 +193,34 @@ impl SimBin {
     pub fn capture(&mut self) -> GrayImage {
         self.frames += 1;
         gray_frame(self.rendered())
+    }
+
+    /// Both eyes of the bin's stereo camera as they see it now (`None` for
+    /// the paper style's overhead camera, which has no second eye). The
+    /// left frame is [`Self::capture`]'s; the right eye, with sensor noise
+    /// of its own, is rendered once per change of the scene.
+    pub fn capture_stereo(&mut self) -> Option<(GrayImage, GrayImage)> {
+        if self.right.is_none() {
+            self.right = Some(gray_frame(&sim::stereo::render_right(&self.scene)?));
+        }
+        let right = self.right.clone()?;
+        Some((self.capture(), right))
+    }
+
+    /// Forgets the frames rendered of the scene before it changed.
+    fn scene_changed(&mut self) {
+        self.rendered = None;
+        self.right = None;
+    }
+
+    /// The stereo rig of the bin's camera (`None` in the paper style).
+    pub fn stereo_rig(&self) -> Option<sim::stereo::StereoRig> {
+        sim::stereo::rig(&self.scene)
+    }
+
+    /// The scene as it lies now.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
     }
 
     /// Frames captured so far.
@@ -318,7 +349,7 @@ impl SimBin {
         } else {
             self.scene.pick(index, false, &mut self.rng);
         }
-        self.rendered = None;
+        self.scene_changed();
         outcome
     }
 }
@@ -461,7 +492,7 @@ impl Workcell for SimBin {
                 &mut self.rng,
             );
         }
-        self.rendered = None;
+        self.scene_changed();
     }
 
     fn grasp(&mut self, at: [f32; 3]) {
@@ -476,7 +507,7 @@ impl Workcell for SimBin {
             if self.inside_bin(wx, wy) {
                 // Released over the bin: the part falls back in.
                 self.scene.parts.push(part);
-                self.rendered = None;
+                self.scene_changed();
             } else if part.kind.class() == sim::parts::PartClass::Nut {
                 self.moved += 1;
             }

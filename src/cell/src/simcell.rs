@@ -112,3 +112,21 @@ pub fn stereo_calibration(rig: &sim::stereo::StereoRig, size: [u32; 2]) -> crate
         translation_mm: [rig.baseline_mm, 0.0, 0.0],
     }
 }
+
+/// The height gauge of a simulated bin's stereo camera: its exact stereo
+/// calibration, and `calibration`'s markers for the plane heights are
+/// measured from. `None` for the paper style's overhead camera.
+pub fn height_gauge(
+    bin: &SimBin,
+    calibration: &Calibration,
+    limits: crate::stereo::HeightLimits,
+) -> Option<Result<crate::stereo::HeightGauge, crate::stereo::StereoError>> {
+    let rig = bin.stereo_rig()?;
+    let size = calibration.image_size;
+    let gauge = stereo_calibration(&rig, size).rectify().and_then(|rect| {
+        let params =
+            crate::stereo::DepthParams { pixels_per_mm: calibration.pixels_per_mm(), ..Default::default() };
+        crate::stereo::HeightGauge::new(rect, &calibration.pairs, [0.0, 0.0], params, limits)
+    });
+    Some(gauge)
+}

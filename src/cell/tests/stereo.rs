@@ -70,3 +70,49 @@ fn the_table_plane_from_a_piled_bin_gives_each_nut_its_height() {
     assert!(!errors.is_empty());
     assert!(errors.iter().all(|e| *e < 2.0), "height errors {errors:?} mm");
 }
+
+/// Height errors (measured − true, mm) at the graspable nuts of stacked
+/// bins in `style`, through the gauge a simulated cell uses, and how many
+/// nuts there were.
+fn stacked_height_errors(style: &str, seeds: [u64; 2]) -> (Vec<f64>, usize, Vec<f64>) {
+    use cell::calibration::{Calibration, MapKind};
+    use cell::simbin::{SimBin, SimBinConfig, MARKER_HEIGHT_MM};
+    let (mut errors, mut nuts, mut heights) = (Vec::new(), 0, Vec::new());
+    for seed in seeds {
+        let config =
+            SimBinConfig { preset: "stacked".into(), style: style.into(), seed, ..SimBinConfig::default() };
+        let mut bin = SimBin::new(config).expect("bin");
+        let pairs = bin.marker_pairs(4, 24.0, 0.3, 7);
+        let calibration =
+            Calibration::fit(MapKind::Homography, &pairs, [640, 480], None, None, [-60.0, 120.0])
+                .expect("calibrates");
+        let gauge = cell::simcell::height_gauge(&bin, &calibration, Default::default())
+            .expect("a styled bin has two eyes")
+            .expect("the markers fit the camera");
+        assert!(gauge.markers().rms_mm < 1.0, "{:?}", gauge.markers());
+        let (left, right) = bin.capture_stereo().expect("two eyes");
+        let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+        for nut in truth.iter().filter(|t| t.graspable) {
+            nuts += 1;
+            let at = [nut.grasp_px[0] as f32, nut.grasp_px[1] as f32];
+            if let Ok(h) = gauge.height_at(&left, &right, at) {
+                errors.push(h.height_mm - (nut.grasp_mm[2] - MARKER_HEIGHT_MM));
+                heights.push(nut.grasp_mm[2]);
+            }
+        }
+    }
+    (errors, nuts, heights)
+}
+
+#[test]
+fn the_gauge_gives_stacked_nuts_their_height_in_and_out_of_style() {
+    for style in ["randomized", "held_out"] {
+        let (errors, nuts, heights) = stacked_height_errors(style, [21, 22]);
+        assert!(errors.len() * 10 >= nuts * 7, "{style}: a height at {} of {nuts} nuts", errors.len());
+        assert!(heights.iter().any(|z| *z > 11.0), "{style}: stacked nuts among them: {heights:?}");
+        let mut abs: Vec<f64> = errors.iter().map(|e| e.abs()).collect();
+        abs.sort_by(f64::total_cmp);
+        assert!(abs[abs.len() / 2] < 1.5, "{style}: median height error over {abs:?}");
+        assert!(abs.iter().all(|e| *e < 4.0), "{style}: height errors {abs:?} mm");
+    }
+}

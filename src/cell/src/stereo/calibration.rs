@@ -143,23 +143,23 @@ impl Intrinsics {
 /// A 3×3 matrix, rows.
 pub type Mat3 = [[f64; 3]; 3];
 
-fn mul(m: &Mat3, v: [f64; 3]) -> [f64; 3] {
+pub(super) fn mul(m: &Mat3, v: [f64; 3]) -> [f64; 3] {
     std::array::from_fn(|r| m[r][0] * v[0] + m[r][1] * v[1] + m[r][2] * v[2])
 }
 
-fn transpose(m: &Mat3) -> Mat3 {
+pub(super) fn transpose(m: &Mat3) -> Mat3 {
     std::array::from_fn(|r| std::array::from_fn(|c| m[c][r]))
 }
 
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+pub(super) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
-fn norm(a: [f64; 3]) -> f64 {
+pub(super) fn norm(a: [f64; 3]) -> f64 {
     (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
 }
 
-fn unit(a: [f64; 3]) -> [f64; 3] {
+pub(super) fn unit(a: [f64; 3]) -> [f64; 3] {
     let n = norm(a);
     a.map(|v| v / n)
 }

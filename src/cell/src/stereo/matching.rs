@@ -113,6 +113,12 @@ pub enum DepthRefusal {
         /// How far off it lands, pixels.
         left_right_px: f64,
     },
+    /// The depth puts the point where no part can lie (under the table or
+    /// higher than a pile stands): a false match.
+    Implausible {
+        /// The height above the calibration plane it gives, mm.
+        height_mm: f64,
+    },
 }
 
 impl DepthRefusal {
@@ -124,6 +130,7 @@ impl DepthRefusal {
             DepthRefusal::NoMatch { .. } => "no match",
             DepthRefusal::Ambiguous { .. } => "ambiguous",
             DepthRefusal::Inconsistent { .. } => "left-right",
+            DepthRefusal::Implausible { .. } => "implausible height",
         }
     }
 }
@@ -139,6 +146,9 @@ impl std::fmt::Display for DepthRefusal {
             DepthRefusal::Ambiguous { uniqueness } => write!(f, "ambiguous match (margin {uniqueness:.3})"),
             DepthRefusal::Inconsistent { left_right_px } => {
                 write!(f, "left-right check off by {left_right_px:.1} px")
+            }
+            DepthRefusal::Implausible { height_mm } => {
+                write!(f, "a height of {height_mm:.1} mm, where no part can lie")
             }
         }
     }

@@ -8,13 +8,18 @@
 //!   full-frame depth map, with its confidence.
 //! - [`table`]: the table's plane from depths over the workspace, and a
 //!   point's height above it.
+//! - [`gauge`]: a grasp point's height above the hand-eye calibration's
+//!   markers' plane (found from the calibration itself), with the
+//!   disparity search bounded to the heights a part can have.
 //!
 //! The server never sees the right image: depth is the cell's.
 
 pub mod calibration;
+pub mod gauge;
 pub mod matching;
 pub mod table;
 
 pub use calibration::{Intrinsics, Rectified, StereoCalibration, StereoError};
+pub use gauge::{GraspHeight, HeightGauge, HeightLimits, MarkerPlane};
 pub use matching::{depth_at, DepthParams, DepthRefusal, GraspDepth};
 pub use table::TablePlane;

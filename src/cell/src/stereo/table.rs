@@ -123,6 +123,16 @@ impl TablePlane {
         Self::fit(&points)
     }
 
+    /// The point `height_mm` above the plane on the ray through normalised
+    /// image coordinates `ray` (left eye's coordinates, mm; not finite when
+    /// the ray runs along the plane).
+    pub fn along_ray(&self, ray: [f64; 2], height_mm: f64) -> [f64; 3] {
+        let r = [ray[0], ray[1], 1.0];
+        let along: f64 = self.normal.iter().zip(r).map(|(n, v)| n * v).sum();
+        let s = (self.offset_mm + height_mm) / along;
+        r.map(|v| v * s)
+    }
+
     /// How far `point` (left eye's coordinates, mm) lies above the plane,
     /// towards the camera (negative below it).
     pub fn height_mm(&self, point: [f64; 3]) -> f64 {

@@ -1,0 +1,232 @@
+//! A grasp point's height, from the stereo pair, above the plane the
+//! hand-eye calibration's markers lie in: what turns a depth into a pick Z.
+//!
+//! The markers' plane is found in the left eye's coordinates from the
+//! calibration itself: its pairs map marker pixels to robot XY on one
+//! plane, so the homography from robot XY to the left eye's undistorted
+//! image coordinates is `λ [r₁ r₂ t]`, the plane's axes and origin in
+//! the camera's frame ([`MarkerPlane::from_pairs`]). No second
+//! calibration is needed, and no texture on the table.
+//!
+//! Knowing that plane also bounds the search: a part lies between
+//! [`HeightLimits::lowest_mm`] and [`HeightLimits::highest_mm`] of it, so
+//! the disparity search covers only the depths along the pixel's ray that
+//! those heights give (a few tens of pixels, not the hundreds of the
+//! matcher's default range), and a depth outside them is refused as
+//! [`DepthRefusal::Implausible`].
+
+use image::GrayImage;
+
+use super::calibration::{cross, mul, norm, unit, Intrinsics, Rectified, StereoError};
+use super::matching::{depth_at, DepthParams, DepthRefusal, GraspDepth};
+use super::table::TablePlane;
+use crate::calibration::{fit_matrix, MapKind, PointPair};
+
+/// Largest relative difference between the lengths of the homography's two
+/// axis columns (equal for a true plane seen by this camera).
+const MAX_AXIS_MISMATCH: f64 = 0.05;
+
+/// The markers' plane in the left eye's coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkerPlane {
+    /// The plane (normal towards the camera).
+    pub plane: TablePlane,
+    /// Root-mean-square distance, mm on the plane, between where each
+    /// marker's pixel sees the plane and the plane point its robot XY gives.
+    pub rms_mm: f64,
+}
+
+impl MarkerPlane {
+    /// The plane from calibration `pairs` (pixels of the left eye's raw
+    /// frame, robot XY, mm) and the left eye's intrinsics.
+    pub fn from_pairs(pairs: &[PointPair], left: &Intrinsics) -> Result<Self, StereoError> {
+        let degenerate = |m: String| StereoError::Degenerate(format!("the calibration's markers: {m}"));
+        let swapped: Vec<PointPair> = pairs
+            .iter()
+            .map(|p| PointPair { pixel: p.robot_mm, robot_mm: left.from_pixel(p.pixel[0], p.pixel[1]) })
+            .collect();
+        let m = fit_matrix(MapKind::Homography, &swapped).map_err(|e| degenerate(e.to_string()))?;
+        let column = |c: usize| [m[0][c], m[1][c], m[2][c]];
+        let (n1, n2) = (norm(column(0)), norm(column(1)));
+        let mismatch = (n1 - n2).abs() / (0.5 * (n1 + n2));
+        if !(mismatch <= MAX_AXIS_MISMATCH) {
+            return Err(degenerate(format!(
+                "their axes differ by {:.0} % in this camera's view (at most {:.0} %): the stereo calibration is not this camera's, or the markers do not lie on one plane",
+                100.0 * mismatch,
+                100.0 * MAX_AXIS_MISMATCH
+            )));
+        }
+        // λ makes the axes unit length and puts the origin in front.
+        let mut lambda = 2.0 / (n1 + n2);
+        if m[2][2] * lambda < 0.0 {
+            lambda = -lambda;
+        }
+        let scaled = |c: usize| column(c).map(|v| v * lambda);
+        let (r1, r2, origin) = (scaled(0), scaled(1), scaled(2));
+        let mut normal = unit(cross(r1, r2));
+        let mut offset_mm = dot(normal, origin);
+        // Towards the camera (the origin): n · (0 − origin) > 0.
+        if offset_mm > 0.0 {
+            normal = normal.map(|v| -v);
+            offset_mm = -offset_mm;
+        }
+        let plane = TablePlane { normal, offset_mm, inliers: pairs.len(), rms_mm: 0.0 };
+        let mut ss = 0.0;
+        for p in pairs {
+            let seen = plane.along_ray(left.from_pixel(p.pixel[0], p.pixel[1]), 0.0);
+            let expected = [0, 1, 2].map(|i| r1[i] * p.robot_mm[0] + r2[i] * p.robot_mm[1] + origin[i]);
+            ss += (0..3).map(|i| (seen[i] - expected[i]).powi(2)).sum::<f64>();
+        }
+        let rms_mm = (ss / pairs.len().max(1) as f64).sqrt();
+        Ok(Self { plane: TablePlane { rms_mm, ..plane }, rms_mm })
+    }
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// The heights a grasp point may have above the markers' plane, mm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeightLimits {
+    /// Lowest (a flat part lies a little under the markers' plane when it
+    /// is thinner than the markers stand).
+    pub lowest_mm: f64,
+    /// Highest (the top of the tallest pile a bin holds).
+    pub highest_mm: f64,
+}
+
+impl Default for HeightLimits {
+    fn default() -> Self {
+        Self { lowest_mm: -10.0, highest_mm: 40.0 }
+    }
+}
+
+/// A grasp point's height.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspHeight {
+    /// Above the markers' plane, mm (robot z up, when the table is level).
+    pub height_mm: f64,
+    /// The depth it came from.
+    pub depth: GraspDepth,
+}
+
+/// Measures grasp points' heights on stereo pairs of one camera.
+#[derive(Debug, Clone)]
+pub struct HeightGauge {
+    rect: Rectified,
+    markers: MarkerPlane,
+    /// Where the workspace crop's pixel (0, 0) lies in the left eye's frame.
+    crop_origin: [f64; 2],
+    params: DepthParams,
+    limits: HeightLimits,
+}
+
+impl HeightGauge {
+    /// A gauge from the pair's rectification, the hand-eye calibration's
+    /// `pairs` (pixels of the workspace crop whose corner lies at
+    /// `crop_origin` in the left frame), the matcher's settings and the
+    /// plausible heights.
+    pub fn new(
+        rect: Rectified,
+        pairs: &[PointPair],
+        crop_origin: [f64; 2],
+        params: DepthParams,
+        limits: HeightLimits,
+    ) -> Result<Self, StereoError> {
+        let raw: Vec<PointPair> = pairs
+            .iter()
+            .map(|p| PointPair { pixel: [p.pixel[0] + crop_origin[0], p.pixel[1] + crop_origin[1]], ..*p })
+            .collect();
+        let markers = MarkerPlane::from_pairs(&raw, &rect.calibration.left)?;
+        Ok(Self { rect, markers, crop_origin, params, limits })
+    }
+
+    /// The markers' plane it measures from.
+    pub fn markers(&self) -> &MarkerPlane {
+        &self.markers
+    }
+
+    /// The height at `grasp_px` of the workspace crop, from the raw left
+    /// and right frames.
+    pub fn height_at(
+        &self,
+        left: &GrayImage,
+        right: &GrayImage,
+        grasp_px: [f32; 2],
+    ) -> Result<GraspHeight, DepthRefusal> {
+        let raw =
+            [f64::from(grasp_px[0]) + self.crop_origin[0], f64::from(grasp_px[1]) + self.crop_origin[1]];
+        let ray = self.rect.calibration.left.from_pixel(raw[0], raw[1]);
+        // The depths (along the rectified axis) of the lowest and highest
+        // plausible point on this pixel's ray, with a margin for the ring.
+        let depth = |h: f64| mul(&self.rect.rect, self.markers.plane.along_ray(ray, h))[2];
+        let (near, far) = (depth(self.limits.highest_mm), depth(self.limits.lowest_mm));
+        if !(near.is_finite() && far.is_finite() && near > 0.0) {
+            return Err(DepthRefusal::OutOfView);
+        }
+        let params = DepthParams {
+            min_depth_mm: near.min(far) - 2.0,
+            max_depth_mm: near.max(far) + 2.0,
+            ..self.params
+        };
+        let depth = depth_at(&self.rect, left, right, raw, &params)?;
+        let height_mm = self.markers.plane.height_mm(depth.point_mm);
+        if !(self.limits.lowest_mm..=self.limits.highest_mm).contains(&height_mm) {
+            return Err(DepthRefusal::Implausible { height_mm });
+        }
+        Ok(GraspHeight { height_mm, depth })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Markers on the plane 300 mm in front of a camera tilted 10° about
+    /// its x axis, robot XY turned 90° from the camera's.
+    fn markers(camera: &Intrinsics) -> (Vec<PointPair>, impl Fn([f64; 2]) -> [f64; 3]) {
+        let (s, c) = 10f64.to_radians().sin_cos();
+        let on_plane = move |[x, y]: [f64; 2]| {
+            // Robot (x, y) → plane axes (−y, x), the plane tilted about x.
+            let (px, py) = (-y, x);
+            [px, py * c, 300.0 + py * s]
+        };
+        let mut pairs = Vec::new();
+        for i in 0..4 {
+            for j in 0..4 {
+                let robot = [-60.0 + 40.0 * f64::from(i), -45.0 + 30.0 * f64::from(j)];
+                let p = on_plane(robot);
+                pairs.push(PointPair { pixel: camera.to_pixel(p[0] / p[2], p[1] / p[2]), robot_mm: robot });
+            }
+        }
+        (pairs, on_plane)
+    }
+
+    #[test]
+    fn the_markers_plane_comes_from_the_hand_eye_pairs() {
+        let camera = Intrinsics { k1: -0.05, ..Intrinsics::pinhole(1000.0, 320.0, 240.0) };
+        let (pairs, on_plane) = markers(&camera);
+        let found = MarkerPlane::from_pairs(&pairs, &camera).expect("fits");
+        assert!(found.rms_mm < 1e-6, "{found:?}");
+        let plane = found.plane;
+        assert!(plane.height_mm(on_plane([10.0, 5.0])).abs() < 1e-6);
+        // 12 mm up the normal, towards the camera.
+        let p = on_plane([10.0, 5.0]);
+        let lifted = [0, 1, 2].map(|i| p[i] + 12.0 * plane.normal[i]);
+        assert!((plane.height_mm(lifted) - 12.0).abs() < 1e-6);
+        assert!(plane.normal[2] < 0.0, "towards the camera: {plane:?}");
+        // The point 12 mm up on the ray through a pixel.
+        let ray = camera.from_pixel(300.0, 200.0);
+        assert!((plane.height_mm(plane.along_ray(ray, 12.0)) - 12.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn markers_seen_through_another_cameras_lens_are_refused() {
+        let camera = Intrinsics::pinhole(1000.0, 320.0, 240.0);
+        let (pairs, _) = markers(&camera);
+        let wrong = Intrinsics { fx: 700.0, ..camera };
+        let e = MarkerPlane::from_pairs(&pairs, &wrong).expect_err("axes stretched 30 %");
+        assert!(e.to_string().contains("not this camera's"), "{e}");
+    }
+}
