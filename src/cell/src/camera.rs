@@ -46,14 +46,29 @@ pub enum CameraError {
         /// Height.
         height: u32,
     },
+    /// Stereo depth was asked of a source with one eye.
+    #[error("camera {0} has no right eye: stereo needs a side-by-side source (camera.side_by_side) or the simulated bin's pinhole camera (a styled sim.bin.style)")]
+    NoRightEye(String),
 }
 
 /// A source of gray frames.
 pub trait Camera: Send {
-    /// The next frame.
+    /// The next frame (a stereo camera's left eye).
     fn capture(&mut self) -> Result<GrayImage, CameraError>;
     /// What the source is, for logs and status.
     fn describe(&self) -> String;
+    /// The next frame of both eyes, `(left, right)`, each whole (the
+    /// workspace crop applies to the left one afterwards). By default a
+    /// source has one eye.
+    fn capture_stereo(&mut self) -> Result<(GrayImage, GrayImage), CameraError> {
+        Err(CameraError::NoRightEye(self.describe()))
+    }
+}
+
+/// The two halves of a side-by-side stereo frame, `(left, right)`.
+pub fn split_side_by_side(frame: &GrayImage) -> Result<(GrayImage, GrayImage), CameraError> {
+    let (w, h) = (frame.width() / 2, frame.height());
+    Ok((crop(frame, [0, 0, w, h])?, crop(frame, [w, 0, w, h])?))
 }
 
 /// Cuts `[x, y, width, height]` out of `frame`.
@@ -103,9 +118,35 @@ pub struct ReplayCamera {
     files: Vec<PathBuf>,
     next: usize,
     repeat: bool,
+    side_by_side: bool,
 }
 
 impl ReplayCamera {
+    /// Reads each image as a side-by-side stereo pair (a ZED 2i
+    /// recording): [`Camera::capture`] gives its left half.
+    pub fn side_by_side(self, side_by_side: bool) -> Self {
+        Self { side_by_side, ..self }
+    }
+
+    fn next_image(&mut self) -> Result<GrayImage, CameraError> {
+        if self.next >= self.files.len() {
+            if !self.repeat {
+                return Err(CameraError::Exhausted(self.dir.display().to_string()));
+            }
+            self.next = 0;
+        }
+        let path = &self.files[self.next];
+        self.next += 1;
+        let device =
+            |message: String| CameraError::Device { source_name: path.display().to_string(), message };
+        let bytes = std::fs::read(path).map_err(|e| device(e.to_string()))?;
+        // A frame file cut short (a copy still being written, a full disk)
+        // decodes into a partly grey picture; refuse it instead.
+        api::encoded::check_complete(&bytes).map_err(|e| device(e.to_string()))?;
+        let image = image::load_from_memory(&bytes).map_err(|e| device(e.to_string()))?;
+        Ok(image.into_luma8())
+    }
+
     /// The PNG, JPEG and PGM files of `dir`; with `repeat`, starts over at the end.
     pub fn open(dir: &Path, repeat: bool) -> Result<Self, CameraError> {
         let device =
@@ -123,28 +164,24 @@ impl ReplayCamera {
         if files.is_empty() {
             return Err(device("no .png, .jpg or .pgm images".into()));
         }
-        Ok(Self { dir: dir.to_path_buf(), files, next: 0, repeat })
+        Ok(Self { dir: dir.to_path_buf(), files, next: 0, repeat, side_by_side: false })
     }
 }
 
 impl Camera for ReplayCamera {
     fn capture(&mut self) -> Result<GrayImage, CameraError> {
-        if self.next >= self.files.len() {
-            if !self.repeat {
-                return Err(CameraError::Exhausted(self.dir.display().to_string()));
-            }
-            self.next = 0;
+        let image = self.next_image()?;
+        if self.side_by_side {
+            return Ok(split_side_by_side(&image)?.0);
         }
-        let path = &self.files[self.next];
-        self.next += 1;
-        let device =
-            |message: String| CameraError::Device { source_name: path.display().to_string(), message };
-        let bytes = std::fs::read(path).map_err(|e| device(e.to_string()))?;
-        // A frame file cut short (a copy still being written, a full disk)
-        // decodes into a partly grey picture; refuse it instead.
-        api::encoded::check_complete(&bytes).map_err(|e| device(e.to_string()))?;
-        let image = image::load_from_memory(&bytes).map_err(|e| device(e.to_string()))?;
-        Ok(image.into_luma8())
+        Ok(image)
+    }
+
+    fn capture_stereo(&mut self) -> Result<(GrayImage, GrayImage), CameraError> {
+        if !self.side_by_side {
+            return Err(CameraError::NoRightEye(self.describe()));
+        }
+        split_side_by_side(&self.next_image()?)
     }
 
     fn describe(&self) -> String {
@@ -197,18 +234,32 @@ impl V4l2Camera {
     }
 }
 
-impl Camera for V4l2Camera {
-    fn capture(&mut self) -> Result<GrayImage, CameraError> {
-        let (w, h, stride, sbs) = (self.width, self.height, self.stride, self.side_by_side);
+impl V4l2Camera {
+    /// The next frame's luma, the left half only with `left_half`.
+    fn dequeue(&mut self, left_half: bool) -> Result<GrayImage, CameraError> {
+        let (w, h, stride) = (self.width, self.height, self.stride);
         let path = self.path.display().to_string();
         self.stream
             .dequeue(|buffer| {
                 if buffer.is_error() {
                     return Err(std::io::Error::other("the driver flagged the buffer as corrupt"));
                 }
-                yuyv_to_gray(&buffer, w, h, stride, sbs).map_err(std::io::Error::other)
+                yuyv_to_gray(&buffer, w, h, stride, left_half).map_err(std::io::Error::other)
             })
             .map_err(|e| CameraError::Device { source_name: path, message: e.to_string() })
+    }
+}
+
+impl Camera for V4l2Camera {
+    fn capture(&mut self) -> Result<GrayImage, CameraError> {
+        self.dequeue(self.side_by_side)
+    }
+
+    fn capture_stereo(&mut self) -> Result<(GrayImage, GrayImage), CameraError> {
+        if !self.side_by_side {
+            return Err(CameraError::NoRightEye(self.describe()));
+        }
+        split_side_by_side(&self.dequeue(false)?)
     }
 
     fn describe(&self) -> String {
@@ -244,6 +295,15 @@ impl Camera for SimCamera {
         Ok(bin.capture())
     }
 
+    fn capture_stereo(&mut self) -> Result<(GrayImage, GrayImage), CameraError> {
+        let mut bin = self.bin.lock().map_err(|_| CameraError::Device {
+            source_name: "sim".into(),
+            message: "the simulated bin's lock is poisoned".into(),
+        })?;
+        bin.capture_stereo()
+            .ok_or_else(|| CameraError::NoRightEye("sim (the paper style's overhead camera)".into()))
+    }
+
     fn describe(&self) -> String {
         "sim".into()
     }
@@ -256,6 +316,10 @@ impl<C: Camera + ?Sized> Camera for Box<C> {
 
     fn describe(&self) -> String {
         (**self).describe()
+    }
+
+    fn capture_stereo(&mut self) -> Result<(GrayImage, GrayImage), CameraError> {
+        (**self).capture_stereo()
     }
 }
 
@@ -276,6 +340,23 @@ mod tests {
         let left = yuyv_to_gray(&data, 4, 2, 12, true).expect("fits");
         assert_eq!((left.width(), left.into_raw()), (2, vec![10, 20, 50, 60]));
         assert!(matches!(yuyv_to_gray(&data[..10], 4, 2, 12, false), Err(CameraError::Format { .. })));
+    }
+
+    #[test]
+    fn a_side_by_side_replay_gives_both_eyes() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let pair = GrayImage::from_fn(8, 2, |x, _| image::Luma([if x < 4 { 10 } else { 200 }]));
+        pair.save(dir.path().join("a.png")).expect("save");
+        let mut mono = ReplayCamera::open(dir.path(), true).expect("opens");
+        assert!(matches!(mono.capture_stereo(), Err(CameraError::NoRightEye(_))));
+        let mut stereo = ReplayCamera::open(dir.path(), true).expect("opens").side_by_side(true);
+        let left = stereo.capture().expect("left");
+        assert_eq!((left.width(), left[(0, 0)].0[0]), (4, 10));
+        let (l, r) = stereo.capture_stereo().expect("both");
+        assert_eq!(
+            (l.dimensions(), r.dimensions(), l[(3, 1)].0[0], r[(0, 0)].0[0]),
+            ((4, 2), (4, 2), 10, 200)
+        );
     }
 
     #[test]

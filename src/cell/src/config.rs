@@ -35,6 +35,8 @@ pub struct CellConfig {
     pub sim: SimSection,
     /// How many trials to run.
     pub run: RunSection,
+    /// Pick heights from the stereo pair.
+    pub stereo: crate::stereo::StereoSection,
 }
 
 /// `[server]`.
@@ -328,6 +330,10 @@ impl CellConfig {
         }
         if !self.robot.place.iter().chain([&self.robot.pick_z_mm]).all(|v| v.is_finite()) {
             return bad("robot.place and robot.pick_z_mm must be finite".into());
+        }
+        self.stereo.validate().map_err(|e| anyhow::anyhow!(e))?;
+        if self.stereo.enabled && !self.simulated() && !self.camera.side_by_side {
+            return bad("stereo.enabled needs both eyes: set camera.side_by_side = true (the ZED 2i's side-by-side frames)".into());
         }
         let sources = ["sim", "replay:", "v4l2:"];
         if !sources

@@ -12,7 +12,7 @@ use crate::client::ServerClient;
 use crate::config::CellConfig;
 use crate::dobot::simulated::SimArmConfig;
 use crate::dobot::{DriverTimeouts, Magician};
-use crate::pick::{PickLoop, Trial, Unverified};
+use crate::pick::{Heights, PickLoop, Trial, Unverified};
 use crate::record::Recorder;
 use crate::robot::{MagicianArm, PickMotion};
 use crate::status::StatusBoard;
@@ -145,6 +145,7 @@ async fn run_trial(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Tr
         let r = &cell.calibration.residuals;
         tracing::info!(rms_mm = r.rms_mm, max_mm = r.max_mm, held_out_mm = ?r.held_out_max_mm, "simulated cell calibrated from 16 markers");
         let calibration = calibration_file.unwrap_or(cell.calibration);
+        let heights = sim_heights(config, &cell.bin, &calibration)?;
         let mut pick = PickLoop::new(
             loop_config,
             cell.camera,
@@ -156,13 +157,26 @@ async fn run_trial(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Tr
             board,
             trial,
         );
+        if let Some(h) = heights {
+            pick = pick.with_heights(h);
+        }
         return Ok(pick.run().await);
     }
     let calibration = calibration_file.context(
         "a real cell needs a calibration: run `latentpick-cell calibrate` and set calibration.file",
     )?;
+    let heights = if config.stereo.enabled {
+        let eye = [config.camera.width / 2, config.camera.height];
+        let gauge = config.stereo.gauge(eye, &calibration, config.camera.crop)?;
+        Some(Heights { gauge, policy: config.stereo.policy() })
+    } else {
+        None
+    };
     let camera: Box<dyn Camera> = if let Some(dir) = config.camera.source.strip_prefix("replay:") {
-        Box::new(ReplayCamera::open(std::path::Path::new(dir), config.camera.repeat)?)
+        Box::new(
+            ReplayCamera::open(std::path::Path::new(dir), config.camera.repeat)?
+                .side_by_side(config.camera.side_by_side),
+        )
     } else if let Some(device) = config.camera.source.strip_prefix("v4l2:") {
         Box::new(V4l2Camera::open(
             std::path::Path::new(device),
@@ -187,7 +201,36 @@ async fn run_trial(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Tr
         board,
         trial,
     );
+    if let Some(h) = heights {
+        pick = pick.with_heights(h);
+    }
     Ok(pick.run().await)
+}
+
+/// A simulated cell's heights when `stereo.enabled`: from `stereo.calibration`
+/// when set, else from its camera's exact stereo calibration.
+fn sim_heights(
+    config: &CellConfig,
+    bin: &std::sync::Mutex<crate::simbin::SimBin>,
+    calibration: &Calibration,
+) -> anyhow::Result<Option<Heights>> {
+    if !config.stereo.enabled {
+        return Ok(None);
+    }
+    let size = [config.sim.bin.width as u32, config.sim.bin.height as u32];
+    let gauge = match &config.stereo.calibration {
+        Some(_) => config.stereo.gauge(size, calibration, config.camera.crop)?,
+        None => {
+            let rig =
+                bin.lock().map_err(|_| anyhow::anyhow!("the simulated bin's lock is poisoned"))?.stereo_rig();
+            let rig = rig.context(
+                "stereo.enabled needs two eyes: the paper style's overhead camera has one (set sim.bin.style to randomized or held_out)",
+            )?;
+            let stereo = crate::simcell::stereo_calibration(&rig, size);
+            config.stereo.gauge_from(&stereo, calibration, config.camera.crop)?
+        }
+    };
+    Ok(Some(Heights { gauge, policy: config.stereo.policy() }))
 }
 
 /// Jog-to-marker calibration: for each marker pixel, `prompt` asks the

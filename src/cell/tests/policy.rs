@@ -355,3 +355,99 @@ async fn a_calibrated_hybrid_loop_asks_for_the_lowest_threshold_and_judges_boxes
     assert_eq!(p.accept_threshold, Some(0.3));
     assert!((r.trial.report.threshold.expect("reported") - 0.3).abs() < 1e-6);
 }
+
+/// A stacked simulated bin, its calibration from markers, and the loop's
+/// heights from its camera's stereo pair.
+fn stacked_bin(seed: u64) -> (Arc<Mutex<cell::simbin::SimBin>>, Calibration, cell::pick::Heights) {
+    use cell::simbin::{SimBin, SimBinConfig};
+    let config = SimBinConfig {
+        preset: "stacked".into(),
+        style: "randomized".into(),
+        seed,
+        ..SimBinConfig::default()
+    };
+    let bin = SimBin::new(config).expect("bin");
+    let pairs = bin.marker_pairs(4, 24.0, 0.3, 7);
+    let calibration = Calibration::fit(MapKind::Homography, &pairs, [640, 480], None, None, [-60.0, 120.0])
+        .expect("calibrates");
+    let stereo = cell::simcell::stereo_calibration(&bin.stereo_rig().expect("two eyes"), [640, 480]);
+    let section = cell::stereo::StereoSection::default();
+    let gauge = section.gauge_from(&stereo, &calibration, None).expect("gauge");
+    (Arc::new(Mutex::new(bin)), calibration, cell::pick::Heights { gauge, policy: section.policy() })
+}
+
+#[tokio::test]
+async fn with_stereo_the_top_most_of_near_equal_candidates_is_picked_at_its_own_height() {
+    let (bin, calibration, heights) = stacked_bin(21);
+    let truth = {
+        let bin = bin.lock().expect("bin");
+        sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()))
+    };
+    // Two nuts on the table and two on other nuts, all scoring alike, the
+    // stacked ones listed last.
+    let mut nuts: Vec<_> = truth.iter().filter(|t| t.graspable).collect();
+    nuts.sort_by(|a, b| a.grasp_mm[2].total_cmp(&b.grasp_mm[2]));
+    let chosen: Vec<_> = nuts.iter().take(2).chain(nuts.iter().rev().take(2)).collect();
+    assert!(chosen[3].grasp_mm[2] > chosen[0].grasp_mm[2] + 5.0, "a stacked nut: {chosen:?}");
+    let peaks: Vec<api::MatchPeak> =
+        chosen.iter().map(|t| peak([t.grasp_px[0] as f32, t.grasp_px[1] as f32], 0.9, 0.99)).collect();
+    let config = policy(|p| p.max_attempts = 1);
+    let arm = LoggingArm::default();
+    let pick_z = config.pick_z_mm;
+    let mut pick = PickLoop::new(
+        config,
+        cell::camera::SimCamera::new(Arc::clone(&bin)),
+        arm.clone(),
+        ScriptedDetector::new(vec![template(&peaks)]),
+        calibration.clone(),
+        Box::new(Outcomes(vec![])),
+        None,
+        StatusBoard::default(),
+        "t".into(),
+    )
+    .with_heights(heights);
+    let trial = pick.run().await;
+    assert_eq!((trial.report.attempts, trial.report.stereo_heights), (1, 1), "{:?}", trial.report);
+    let target = arm.picks()[0];
+    let top = chosen
+        .iter()
+        .min_by(|a, b| {
+            let d = |t: &&&sim::truth::PartTruth| {
+                let [x, y] = calibration.pixel_to_robot(t.grasp_px);
+                (x - target[0]).hypot(y - target[1])
+            };
+            d(a).total_cmp(&d(b))
+        })
+        .expect("a nut under the target");
+    let highest = chosen.iter().map(|t| t.grasp_mm[2]).fold(f64::MIN, f64::max);
+    assert!(
+        (top.grasp_mm[2] - highest).abs() < 2.0,
+        "picked a nut {:.1} mm up, the top one is {highest:.1}",
+        top.grasp_mm[2]
+    );
+    // pick_z_mm is where a nut lying flat on the table is picked: its
+    // height above the markers' plane is added.
+    let want = pick_z + (top.grasp_mm[2] - cell::simbin::MARKER_HEIGHT_MM);
+    assert!((target[2] - want).abs() < 1.5, "z {:.1}, want {want:.1}", target[2]);
+    assert!(trial.report.depth_ms > 0.0);
+}
+
+#[tokio::test]
+async fn with_stereo_a_one_eyed_camera_fails_the_trial_with_a_clear_error() {
+    let (_, _, heights) = stacked_bin(21);
+    let mut pick = PickLoop::new(
+        template_loop(),
+        Blank,
+        LoggingArm::default(),
+        ScriptedDetector::new(vec![]),
+        calibration(),
+        Box::new(Outcomes(vec![])),
+        None,
+        StatusBoard::default(),
+        "t".into(),
+    )
+    .with_heights(heights);
+    let trial = pick.run().await;
+    let e = trial.error.expect("no right eye").to_string();
+    assert!(e.contains("no right eye") && e.contains("side_by_side"), "{e}");
+}

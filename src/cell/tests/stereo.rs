@@ -116,3 +116,72 @@ fn the_gauge_gives_stacked_nuts_their_height_in_and_out_of_style() {
         assert!(abs.iter().all(|e| *e < 4.0), "{style}: height errors {abs:?} mm");
     }
 }
+
+/// A factory file listing HD (1280×720 per eye) only.
+const HD_CONF: &str = "\
+[LEFT_CAM_HD]
+fx = 530.2
+fy = 529.9
+cx = 641.1
+cy = 360.8
+
+[RIGHT_CAM_HD]
+fx = 530.6
+fy = 530.2
+cx = 637.6
+cy = 359.9
+
+[STEREO]
+Baseline = 119.93
+TY = 0.0
+TZ = 0.0
+CV_HD = 0.0
+RX_HD = 0.0
+RZ_HD = 0.0
+";
+
+#[tokio::test]
+async fn a_cell_with_stereo_refuses_to_start_without_a_calibration_for_its_frames() {
+    use cell::calibration::{Calibration, MapKind, PointPair};
+    use cell::stereo::StereoCalibration;
+    let dir = tempfile::tempdir().expect("tempdir");
+    // Markers on the table 330 mm under the HD left eye, as the HD file's
+    // left eye sees them.
+    let hd = StereoCalibration::from_zed_conf(HD_CONF, [1280, 720]).expect("reads");
+    let mut pairs = Vec::new();
+    for i in 0..4 {
+        for j in 0..4 {
+            let [x, y] = [-120.0 + 80.0 * f64::from(i), -60.0 + 40.0 * f64::from(j)];
+            pairs.push(PointPair { pixel: hd.left.to_pixel(x / 330.0, y / 330.0), robot_mm: [200.0 + y, x] });
+        }
+    }
+    let calibration = Calibration::fit(MapKind::Homography, &pairs, [1280, 720], None, None, [-60.0, 120.0])
+        .expect("calibrates");
+    calibration.save(&dir.path().join("calibration.json")).expect("save");
+    let start = |stereo: Option<&str>| {
+        let mut config = cell::config::CellConfig::default();
+        config.camera.source = format!("replay:{}", dir.path().join("no-frames").display());
+        config.robot.port = "/dev/no-such-arm".into();
+        config.status.addr = None;
+        config.calibration.file = Some(dir.path().join("calibration.json"));
+        config.stereo.enabled = true;
+        config.stereo.calibration = stereo.map(|name| dir.path().join(name));
+        async move { cell::daemon::run(&config, Default::default()).await.err().map(|e| format!("{e:#}")) }
+    };
+    let missing = start(None).await.expect("no stereo calibration");
+    assert!(missing.contains("stereo.calibration"), "{missing}");
+    let vga_only = HD_CONF.replace("_HD", "_VGA");
+    std::fs::write(dir.path().join("SN1.conf"), vga_only).expect("write");
+    let other_size = start(Some("SN1.conf")).await.expect("a file for another resolution");
+    assert!(other_size.contains("1280×720"), "{other_size}");
+    let vga_json = StereoCalibration { image_size: [672, 376], ..hd.clone() };
+    std::fs::write(dir.path().join("vga.json"), serde_json::to_string(&vga_json).expect("json"))
+        .expect("write");
+    let mismatched = start(Some("vga.json")).await.expect("a JSON for another size");
+    assert!(mismatched.contains("[672, 376]"), "{mismatched}");
+    // The right file passes the stereo checks; the missing replay
+    // directory is what stops this cell.
+    std::fs::write(dir.path().join("SN2.conf"), HD_CONF).expect("write");
+    let later = start(Some("SN2.conf")).await.expect("no frames");
+    assert!(!later.contains("stereo") && later.contains("no-frames"), "{later}");
+}

@@ -27,8 +27,10 @@
 
 mod ask;
 pub mod config;
+pub mod height;
 mod policy;
 pub mod report;
+mod sense;
 
 use std::time::Instant;
 
@@ -39,11 +41,12 @@ pub use config::{
     pixels_per_mm_to_send, LoopConfig, Mode, PickSettings, MIN_SEAL_SCORE, SCALE_SNAP, SWEEP_AIMS,
     SWEEP_HINT_SCORE, TEMPLATE_PIXELS_PER_MM,
 };
-pub use policy::{Answer, Candidate, SpotMemory};
+pub use height::{Heights, PickHeight};
+pub use policy::{Answer, Candidate, Chosen, SpotMemory};
 pub use report::{AttemptRecord, CellError, Outcome, Trial, TrialReport};
 
 use crate::calibration::Calibration;
-use crate::camera::{crop, Camera, CameraError};
+use crate::camera::Camera;
 use crate::client::ServerClient;
 use crate::detector::Detector;
 use crate::dobot::RobotError;
@@ -109,12 +112,16 @@ pub struct PickLoop<C, R, D = ServerClient> {
     sweeps: u64,
     counters: Counters,
     rng: rand_chacha::ChaCha8Rng,
+    /// Heights from the stereo pair, when the loop picks at them.
+    heights: Option<Heights>,
 }
 
 /// A captured workspace frame.
 struct Frame {
     seq: u64,
     image: GrayImage,
+    /// Both whole eyes, when the loop measures heights.
+    eyes: Option<(GrayImage, GrayImage)>,
     captured_at: Instant,
     motion_epoch: u64,
     t_sense: f64,
@@ -155,7 +162,13 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             sweeps: 0,
             counters: Counters::default(),
             rng,
+            heights: None,
         }
+    }
+
+    /// The loop picking each part at its height from the stereo pair.
+    pub fn with_heights(self, heights: Heights) -> Self {
+        Self { heights: Some(heights), ..self }
     }
 
     /// Gives back the camera, the arm and the detector.
@@ -167,53 +180,6 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         if let Ok(mut s) = self.status.lock() {
             f(&mut s);
         }
-    }
-
-    /// The next workspace frame, retrying a failing camera up to
-    /// `camera_retries` times.
-    async fn capture(&mut self) -> Result<Frame, CellError> {
-        let mut failures = 0;
-        loop {
-            let started = Instant::now();
-            let result = self.camera.capture().and_then(|f| match self.config.crop {
-                Some(rect) => crop(&f, rect),
-                None => Ok(f),
-            });
-            let e = match result {
-                Ok(image) => return self.frame(image, started),
-                Err(e) => e,
-            };
-            failures += 1;
-            let message = e.to_string();
-            self.update_status(|s| {
-                s.camera_errors += 1;
-                s.last_error = Some(message);
-            });
-            if failures > self.config.camera_retries || matches!(e, CameraError::Exhausted(_)) {
-                return Err(CellError::Camera { attempts: failures, last: e });
-            }
-            tracing::warn!("camera: {e}; retrying");
-            tokio::time::sleep(self.config.camera_retry_delay).await;
-        }
-    }
-
-    /// A captured image as the trial's next frame, if it is the size the
-    /// calibration was made for.
-    fn frame(&mut self, image: GrayImage, started: Instant) -> Result<Frame, CellError> {
-        let got = [image.width(), image.height()];
-        if got != self.calibration.image_size {
-            return Err(CellError::FrameSize { got, want: self.calibration.image_size });
-        }
-        self.seq += 1;
-        let seq = self.seq;
-        self.update_status(|s| s.frames = seq);
-        Ok(Frame {
-            seq,
-            image,
-            captured_at: Instant::now(),
-            motion_epoch: self.motion_epoch,
-            t_sense: started.elapsed().as_secs_f64(),
-        })
     }
 
     /// Prepares the arm and runs one trial until the halt rule, the attempt
@@ -272,10 +238,10 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             }
         };
         self.take_in(&answer);
-        let chosen = self.choose(&answer, report);
+        let chosen = self.choose(&answer, frame.eyes.as_ref(), report);
         let t_compute = compute_started.elapsed().as_secs_f64();
         report.t_compute_s += t_compute;
-        let Some((index, target)) = chosen else {
+        let Some(chosen) = chosen else {
             *below += 1;
             return self.nothing_to_pick(&frame, &answer, report, below).await;
         };
@@ -286,7 +252,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             self.discard_stale(report);
             return Ok(None);
         }
-        self.attempt(&frame, &answer, (index, target), t_compute, report).await?;
+        self.attempt(&frame, &answer, chosen, t_compute, report).await?;
         Ok(None)
     }
 
@@ -363,7 +329,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         &mut self,
         frame: &Frame,
         answer: &Answer,
-        (index, target): (usize, [f64; 3]),
+        Chosen { index, target, height }: Chosen,
         t_compute: f64,
         report: &mut TrialReport,
     ) -> Result<(), CellError> {
@@ -391,7 +357,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             target_mm: target,
             latent: self.latent,
             updated: answer.updated,
+            height,
         };
+        report.count_height(record.height.as_ref());
         self.record_attempt(frame, answer, index, &record, report)?;
         match moved {
             Ok(()) => Ok(()),

@@ -113,6 +113,17 @@ impl Candidate {
     }
 }
 
+/// The candidate the loop picks, where, and how its Z was had.
+#[derive(Debug, Clone)]
+pub struct Chosen {
+    /// Its index among the answer's candidates.
+    pub index: usize,
+    /// The robot target, mm.
+    pub target: [f64; 3],
+    /// Its height from the stereo pair (`None` without stereo).
+    pub height: Option<super::height::PickHeight>,
+}
+
 /// What the server said about one frame.
 #[derive(Debug, Clone, Serialize)]
 pub struct Answer {
@@ -172,28 +183,33 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// the next one first often frees it. Candidates whose seal score is
     /// below `min_seal_score` (another part over the grasp point) are passed
     /// over too. A frame whose only candidates are such spots counts as
-    /// below threshold.
-    pub(super) fn choose(&mut self, answer: &Answer, report: &mut TrialReport) -> Option<(usize, [f64; 3])> {
+    /// below threshold. With stereo `eyes`, near-best candidates go
+    /// top-most first, each at its own height ([`super::height`]).
+    pub(super) fn choose(
+        &mut self,
+        answer: &Answer,
+        eyes: Option<&(image::GrayImage, image::GrayImage)>,
+        report: &mut TrialReport,
+    ) -> Option<Chosen> {
         self.spots.forget_old(self.seq);
         let spots = &self.spots;
-        let near_miss = |c: &Candidate| spots.passes_over(c.center);
         let (threshold, floor) = (self.threshold(&answer.candidates), self.seal_floor(&answer.candidates));
-        let above: Vec<(usize, Candidate)> = answer
+        let eligible: Vec<(usize, Candidate)> = answer
             .candidates
             .iter()
             .copied()
             .enumerate()
-            .filter(|(_, c)| c.pickable(threshold, floor))
+            .filter(|(_, c)| c.pickable(threshold, floor) && !spots.passes_over(c.center))
             .collect();
+        let mut depth_ms = 0.0;
         let mut refused = 0;
         let mut pick = None;
-        for (i, c) in above.iter().filter(|(_, c)| !near_miss(c)) {
-            match self
-                .calibration
-                .target([f64::from(c.center[0]), f64::from(c.center[1])], self.config.pick_z_mm)
-            {
-                Ok(t) => {
-                    pick = Some((*i, t));
+        for mut r in self.pick_order(eligible, eyes, &mut depth_ms) {
+            let Some((z, height)) = self.pick_z(&mut r, eyes, &mut depth_ms) else { continue };
+            let c = r.candidate;
+            match self.calibration.target([f64::from(c.center[0]), f64::from(c.center[1])], z) {
+                Ok(target) => {
+                    pick = Some(Chosen { index: r.index, target, height });
                     break;
                 }
                 Err(e) => {
@@ -203,6 +219,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             }
         }
         report.refused_targets += refused;
+        report.depth_ms += depth_ms;
         self.update_status(|s| s.refused_targets += refused);
         pick
     }

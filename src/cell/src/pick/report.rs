@@ -33,6 +33,9 @@ pub enum CellError {
         /// The calibration's image size.
         want: [u32; 2],
     },
+    /// The stereo pair does not fit its calibration.
+    #[error("stereo: {0}")]
+    Stereo(crate::stereo::StereoError),
     /// Records could not be written.
     #[error("recording: {0}")]
     Record(#[from] std::io::Error),
@@ -95,6 +98,9 @@ pub struct AttemptRecord {
     pub latent: Option<api::Latent>,
     /// Whether this frame needed a template update.
     pub updated: bool,
+    /// How the target's Z was had from the stereo pair (absent without stereo).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height: Option<super::height::PickHeight>,
 }
 
 /// A trial's figures.
@@ -140,6 +146,15 @@ pub struct TrialReport {
     /// seal scores, when the floor is calibrated.
     #[serde(default)]
     pub seal_reference: Option<f32>,
+    /// Attempts picked at a height from the stereo pair.
+    #[serde(default)]
+    pub stereo_heights: u64,
+    /// Attempts picked at the fallback Z (no height could be had).
+    #[serde(default)]
+    pub height_fallbacks: u64,
+    /// Milliseconds spent measuring heights, all frames together.
+    #[serde(default)]
+    pub depth_ms: f64,
     /// Total sensing seconds.
     pub t_sense_s: f64,
     /// Total computation seconds.
@@ -154,6 +169,15 @@ impl TrialReport {
     /// An empty report of trial `trial` in `mode`.
     pub fn new(trial: String, mode: &str) -> Self {
         Self { trial, mode: mode.into(), ..Self::default() }
+    }
+
+    /// Counts how an attempt's Z was had (nothing without stereo).
+    pub fn count_height(&mut self, height: Option<&super::height::PickHeight>) {
+        match height {
+            Some(h) if h.height_mm.is_some() => self.stereo_heights += 1,
+            Some(_) => self.height_fallbacks += 1,
+            None => {}
+        }
     }
 
     /// Counts an attempt on frame `seq` that went `outcome` and took `t_robot` seconds.

@@ -58,6 +58,18 @@ pub enum StereoError {
         /// Height asked for.
         height: u32,
     },
+    /// The factory file lists no calibration for the frames' resolution.
+    #[error("stereo calibration: the file has no {name} section for {width}×{height} frames per eye (it lists: {listed}); set the camera to a resolution it has")]
+    NoSection {
+        /// The resolution's name in the file.
+        name: String,
+        /// Frame width per eye.
+        width: u32,
+        /// Frame height.
+        height: u32,
+        /// The resolutions it does list.
+        listed: String,
+    },
     /// The frames are not the size the calibration was made for.
     #[error("the stereo calibration is for {want:?} frames, the camera gives {got:?}: recalibrate or fix the crop")]
     FrameSize {
@@ -224,6 +236,19 @@ impl StereoCalibration {
             .find(|(_, size)| *size == image_size)
             .ok_or(StereoError::Resolution { width: image_size[0], height: image_size[1] })?;
         let ini = parse_ini(text);
+        if !ini.keys().any(|(section, _)| *section == format!("LEFT_CAM_{res}")) {
+            let listed: Vec<&str> = ZED_RESOLUTIONS
+                .iter()
+                .map(|(name, _)| *name)
+                .filter(|name| ini.keys().any(|(section, _)| *section == format!("LEFT_CAM_{name}")))
+                .collect();
+            return Err(StereoError::NoSection {
+                name: res.to_string(),
+                width: image_size[0],
+                height: image_size[1],
+                listed: if listed.is_empty() { "none".into() } else { listed.join(", ") },
+            });
+        }
         let get = |section: &str, key: &str| -> Result<f64, StereoError> {
             let field =
                 |problem: String| StereoError::Field { section: section.into(), key: key.into(), problem };
@@ -486,11 +511,13 @@ RZ_HD = 0.0007
         let e = StereoCalibration::from_zed_conf(CONF, [672, 376]).expect_err("VGA not in the file");
         assert_eq!(
             e,
-            StereoError::Field {
-                section: "LEFT_CAM_VGA".into(),
-                key: "fx".into(),
-                problem: "missing".into()
-            }
+            StereoError::NoSection { name: "VGA".into(), width: 672, height: 376, listed: "FHD, HD".into() }
+        );
+        let no_fx = CONF.replace("fx = 530.2\n", "");
+        let e = StereoCalibration::from_zed_conf(&no_fx, [1280, 720]).expect_err("no fx");
+        assert_eq!(
+            e,
+            StereoError::Field { section: "LEFT_CAM_HD".into(), key: "fx".into(), problem: "missing".into() }
         );
         let broken = CONF.replace("TY = 0.21", "TY = zero");
         let e = StereoCalibration::from_zed_conf(&broken, [1920, 1080]).expect_err("not a number");

@@ -49,7 +49,7 @@ impl MarkerPlane {
         let column = |c: usize| [m[0][c], m[1][c], m[2][c]];
         let (n1, n2) = (norm(column(0)), norm(column(1)));
         let mismatch = (n1 - n2).abs() / (0.5 * (n1 + n2));
-        if !(mismatch <= MAX_AXIS_MISMATCH) {
+        if mismatch.is_nan() || mismatch > MAX_AXIS_MISMATCH {
             return Err(degenerate(format!(
                 "their axes differ by {:.0} % in this camera's view (at most {:.0} %): the stereo calibration is not this camera's, or the markers do not lie on one plane",
                 100.0 * mismatch,
@@ -140,6 +140,11 @@ impl HeightGauge {
             .collect();
         let markers = MarkerPlane::from_pairs(&raw, &rect.calibration.left)?;
         Ok(Self { rect, markers, crop_origin, params, limits })
+    }
+
+    /// Refuses an eye's frame of another size than the stereo calibration's.
+    pub fn check_size(&self, got: [u32; 2]) -> Result<(), StereoError> {
+        self.rect.calibration.check_size(got)
     }
 
     /// The markers' plane it measures from.

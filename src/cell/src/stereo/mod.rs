@@ -8,6 +8,7 @@
 //!   full-frame depth map, with its confidence.
 //! - [`table`]: the table's plane from depths over the workspace, and a
 //!   point's height above it.
+//! - [`settings`]: the `[stereo]` section and the gauge it builds.
 //! - [`gauge`]: a grasp point's height above the hand-eye calibration's
 //!   markers' plane (found from the calibration itself), with the
 //!   disparity search bounded to the heights a part can have.
@@ -17,9 +18,11 @@
 pub mod calibration;
 pub mod gauge;
 pub mod matching;
+pub mod settings;
 pub mod table;
 
 pub use calibration::{Intrinsics, Rectified, StereoCalibration, StereoError};
 pub use gauge::{GraspHeight, HeightGauge, HeightLimits, MarkerPlane};
 pub use matching::{depth_at, DepthParams, DepthRefusal, GraspDepth};
+pub use settings::{HeightFallback, HeightPolicy, StereoSection};
 pub use table::TablePlane;

@@ -62,6 +62,10 @@ pub struct PickingArgs {
     /// compensator, the default) or 4 (the Magician's stock bellows cup).
     #[arg(long, default_value_t = cell::simbin::SPRING_TRAVEL_MM)]
     pub cup_travel_mm: f64,
+    /// Pick each nut at its height from the simulated stereo pair (a
+    /// styled bin only) instead of at the fixed table-plane Z.
+    #[arg(long)]
+    pub stereo: bool,
     /// Run no trials: redraw the score-per-cycle plot from the picking.json
     /// already in `--out`.
     #[arg(long)]
@@ -130,6 +134,10 @@ struct PickTrial {
     first_attempt_frame: Option<u64>,
     /// The match threshold in force at the end of the trial.
     threshold: Option<f32>,
+    /// Attempts picked at a height from the stereo pair, and at the fallback Z.
+    heights: (u64, u64),
+    /// Milliseconds measuring heights per attempt.
+    depth_ms_per_attempt: Option<f64>,
     /// (score of the chosen candidate, whether that frame was updated) per attempt.
     cycles: Vec<(f64, bool)>,
 }
@@ -164,6 +172,7 @@ fn trial_config(
     config.sim.bin.preset = condition.to_string();
     config.sim.bin.style = args.style.name().to_string();
     config.sim.bin.cup_travel_mm = args.cup_travel_mm;
+    config.stereo.enabled = args.stereo;
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
     config.record.dir = Some(records.join(condition).join(strategy.to_string().replace(':', "-")));
@@ -201,7 +210,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     let addr = crate::demo::start_server(args.common.models.clone()).await?;
     let url = format!("http://{addr}");
     let mut table = format!(
-        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) | Z from stereo / fallback (all trials) | depth ms per attempt (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     let mut plotted = Vec::new();
@@ -242,6 +251,8 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                     updates: r.template_updates,
                     first_attempt_frame: r.first_attempt_frame,
                     threshold: r.threshold,
+                    heights: (r.stereo_heights, r.height_fallbacks),
+                    depth_ms_per_attempt: (r.attempts > 0).then(|| r.depth_ms / r.attempts as f64),
                     cycles,
                 });
             }
@@ -266,8 +277,13 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 (Some(lo), Some(hi)) => format!("{lo:.2}–{hi:.2}"),
                 _ => "–".to_string(),
             };
+            let (stereo, fallback) =
+                results.iter().fold((0, 0), |(s, f), t| (s + t.heights.0, f + t.heights.1));
+            let heights = if args.stereo { format!("{stereo} / {fallback}") } else { "–".to_string() };
+            let (depth_ms, _) = stat(&|t| t.depth_ms_per_attempt);
+            let depth_ms = if args.stereo { format!("{depth_ms:.1}") } else { "–".to_string() };
             table.push_str(&format!(
-                "| {condition} | {style} | {strategy} | {sr:.1} ± {sr_sd:.1} % | {cl:.1} ± {cl_sd:.1} % | {pph:.0} ± {pph_sd:.0} | {att:.1} | {upd:.1} | {first} | {span} |\n"
+                "| {condition} | {style} | {strategy} | {sr:.1} ± {sr_sd:.1} % | {cl:.1} ± {cl_sd:.1} % | {pph:.0} ± {pph_sd:.0} | {att:.1} | {upd:.1} | {first} | {span} | {heights} | {depth_ms} |\n"
             ));
             rows.push(json!({
                 "condition": condition, "strategy": strategy,
@@ -278,6 +294,9 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 "template_updates": results.iter().map(|t| t.updates).collect::<Vec<_>>(),
                 "first_attempt_frame": results.iter().map(|t| t.first_attempt_frame).collect::<Vec<_>>(),
                 "threshold": results.iter().map(|t| t.threshold).collect::<Vec<_>>(),
+                "z_from_stereo": results.iter().map(|t| t.heights.0).collect::<Vec<_>>(),
+                "z_fallback": results.iter().map(|t| t.heights.1).collect::<Vec<_>>(),
+                "depth_ms_per_attempt": results.iter().map(|t| t.depth_ms_per_attempt).collect::<Vec<_>>(),
                 "score_per_cycle_first_trial": results.first().map(|t| t.cycles.clone()),
             }));
             if let Some(first) = results.first() {
@@ -302,8 +321,12 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
             if args.calibrates_threshold() { "a calibrated threshold" } else { "the mode's fixed threshold" };
         format!("our loop (retry memory, stuck spots, {seal}, {threshold} and pile sweeps on)")
     };
-    let cup =
-        format!("a suction cup that gives {} mm, picking at the fixed table-plane Z", args.cup_travel_mm);
+    let z = if args.stereo {
+        "picking each nut at its height from the stereo pair (the fixed Z where no height is had)"
+    } else {
+        "picking at the fixed table-plane Z"
+    };
+    let cup = format!("a suction cup that gives {} mm, {z}", args.cup_travel_mm);
     let md = format!(
         "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, {mode_text}, {loop_kind}, {cup}; \
          mean ± sd over trials. Picks per hour: sensing + computation as measured + robot time from the simulated arm's motion model.\n\n{table}"
@@ -316,6 +339,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
         "cup_travel_mm": args.cup_travel_mm,
+        "stereo": args.stereo,
         "rows": rows, "plot": plot,
     });
     write(&args.common.out, "picking.json", &serde_json::to_string_pretty(&doc)?)?;

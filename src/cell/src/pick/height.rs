@@ -1,0 +1,133 @@
+//! Pick heights from the stereo pair: which candidate goes first among
+//! near-equal scores (the top-most), and the Z each is picked at.
+//!
+//! With a [`HeightGauge`], the candidates scoring within
+//! `prefer_top_within` of the best (at most [`MAX_GAUGED`] of them) are
+//! measured and taken highest first; a later candidate is measured only
+//! when the loop reaches it. A candidate is picked at `robot.pick_z_mm`
+//! plus its height above the calibration markers' plane; one without a
+//! height falls back as [`HeightFallback`] says.
+
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::policy::Candidate;
+use super::PickLoop;
+use crate::camera::Camera;
+use crate::detector::Detector;
+use crate::robot::Robot;
+use crate::stereo::{DepthRefusal, GraspHeight, HeightFallback, HeightGauge, HeightPolicy};
+
+/// Most candidates measured before one is chosen (each costs a disparity
+/// search of a few milliseconds).
+pub const MAX_GAUGED: usize = 4;
+
+/// How a pick's Z was had, as the data engine records it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PickHeight {
+    /// The grasp point's height above the markers' plane, mm (`None`:
+    /// refused, picked at the fallback Z).
+    pub height_mm: Option<f64>,
+    /// The depth match's normalised cross-correlation: its confidence.
+    pub depth_score: Option<f32>,
+    /// Its margin over the best match more than 2 px away.
+    pub uniqueness: Option<f32>,
+    /// Why no height was given.
+    pub refused: Option<String>,
+    /// Milliseconds spent measuring heights on this frame.
+    pub depth_ms: f64,
+}
+
+/// The stereo side of a loop: the gauge and how its heights are used.
+#[derive(Debug, Clone)]
+pub struct Heights {
+    /// Measures heights.
+    pub gauge: HeightGauge,
+    /// Uses them.
+    pub policy: HeightPolicy,
+}
+
+/// A candidate in the order it is tried, with its height once measured.
+pub(super) struct Ranked {
+    pub index: usize,
+    pub candidate: Candidate,
+    pub height: Option<Result<GraspHeight, DepthRefusal>>,
+}
+
+impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
+    /// The order in which `eligible` candidates (best score first) are
+    /// tried: with heights, the near-best ones measured and highest first.
+    pub(super) fn pick_order(
+        &self,
+        eligible: Vec<(usize, Candidate)>,
+        eyes: Option<&(image::GrayImage, image::GrayImage)>,
+        depth_ms: &mut f64,
+    ) -> Vec<Ranked> {
+        let mut ranked: Vec<Ranked> = eligible
+            .into_iter()
+            .map(|(index, candidate)| Ranked { index, candidate, height: None })
+            .collect();
+        let (Some(heights), Some(eyes)) = (self.heights.as_ref(), eyes) else { return ranked };
+        let Some(best) = ranked.first().map(|r| r.candidate.score) else { return ranked };
+        let band = ranked
+            .iter()
+            .take(MAX_GAUGED)
+            .take_while(|r| r.candidate.score >= best - heights.policy.prefer_top_within)
+            .count();
+        for r in &mut ranked[..band.max(1)] {
+            r.height = Some(measure(&heights.gauge, eyes, r.candidate.center, depth_ms));
+        }
+        let top = |r: &Ranked| match &r.height {
+            Some(Ok(h)) => h.height_mm,
+            _ => f64::NEG_INFINITY,
+        };
+        // Stable: equal heights (and refusals) keep their score order.
+        ranked[..band.max(1)].sort_by(|a, b| top(b).total_cmp(&top(a)));
+        ranked
+    }
+
+    /// The Z to pick `r` at, measuring it first if it was not, and what
+    /// the records say of it; `None` when it is to be passed over.
+    pub(super) fn pick_z(
+        &self,
+        r: &mut Ranked,
+        eyes: Option<&(image::GrayImage, image::GrayImage)>,
+        depth_ms: &mut f64,
+    ) -> Option<(f64, Option<PickHeight>)> {
+        let fixed = self.config.pick_z_mm;
+        let (Some(heights), Some(eyes)) = (self.heights.as_ref(), eyes) else { return Some((fixed, None)) };
+        let height =
+            r.height.get_or_insert_with(|| measure(&heights.gauge, eyes, r.candidate.center, depth_ms));
+        let record = |height_mm, refused: Option<String>, d: Option<&GraspHeight>| PickHeight {
+            height_mm,
+            depth_score: d.map(|h| h.depth.score),
+            uniqueness: d.map(|h| h.depth.uniqueness),
+            refused,
+            depth_ms: *depth_ms,
+        };
+        match height {
+            Ok(h) => Some((fixed + h.height_mm, Some(record(Some(h.height_mm), None, Some(h))))),
+            Err(e) => match heights.policy.fallback {
+                HeightFallback::FixedZ => Some((fixed, Some(record(None, Some(e.to_string()), None)))),
+                HeightFallback::Skip => {
+                    tracing::info!("no height at {:?}: {e}; passed over", r.candidate.center);
+                    None
+                }
+            },
+        }
+    }
+}
+
+/// One candidate's height, timed into `depth_ms`.
+fn measure(
+    gauge: &HeightGauge,
+    (left, right): &(image::GrayImage, image::GrayImage),
+    at: [f32; 2],
+    depth_ms: &mut f64,
+) -> Result<GraspHeight, DepthRefusal> {
+    let started = Instant::now();
+    let height = gauge.height_at(left, right, at);
+    *depth_ms += started.elapsed().as_secs_f64() * 1e3;
+    height
+}

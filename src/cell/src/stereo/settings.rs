@@ -1,0 +1,135 @@
+//! `[stereo]`: picking each part at the height its stereo depth gives, and
+//! the start-up that builds the [`HeightGauge`] from the camera's stereo
+//! calibration and the hand-eye calibration.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use super::calibration::StereoCalibration;
+use super::gauge::{HeightGauge, HeightLimits};
+use super::matching::DepthParams;
+use crate::calibration::Calibration;
+
+/// What the loop does with a candidate whose height cannot be measured.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeightFallback {
+    /// Pick it at `robot.pick_z_mm`, as without stereo.
+    #[default]
+    FixedZ,
+    /// Pass it over for the next candidate.
+    Skip,
+}
+
+/// `[stereo]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StereoSection {
+    /// Pick each part at `robot.pick_z_mm` plus its grasp point's height
+    /// above the calibration markers' plane, measured on the stereo pair
+    /// (off: every pick at `robot.pick_z_mm`).
+    pub enabled: bool,
+    /// The camera's stereo calibration: the ZED's factory file
+    /// `SN<serial>.conf` or our JSON, for one eye's frame size (half a
+    /// side-by-side frame). A simulated cell uses its camera's exact one
+    /// when unset.
+    pub calibration: Option<PathBuf>,
+    /// A candidate without a height: `fixed_z` (picked at
+    /// `robot.pick_z_mm`) or `skip` (the next candidate is tried).
+    pub fallback: HeightFallback,
+    /// Candidates scoring within this much of the best are taken top-most
+    /// first (the pile's top layer comes off first); 0: by score only.
+    pub prefer_top_within: f32,
+    /// Lowest plausible height above the markers' plane, mm.
+    pub lowest_mm: f64,
+    /// Highest plausible height (the tallest pile), mm.
+    pub highest_mm: f64,
+}
+
+impl Default for StereoSection {
+    fn default() -> Self {
+        let limits = HeightLimits::default();
+        Self {
+            enabled: false,
+            calibration: None,
+            fallback: HeightFallback::FixedZ,
+            prefer_top_within: 0.05,
+            lowest_mm: limits.lowest_mm,
+            highest_mm: limits.highest_mm,
+        }
+    }
+}
+
+/// How the loop uses heights.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeightPolicy {
+    /// A candidate without a height.
+    pub fallback: HeightFallback,
+    /// The score band taken top-most first.
+    pub prefer_top_within: f32,
+}
+
+impl StereoSection {
+    /// Checks values that parse but cannot work.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.prefer_top_within.is_finite() && (0.0..=1.0).contains(&self.prefer_top_within)) {
+            return Err(format!("stereo.prefer_top_within {} must lie in 0..=1", self.prefer_top_within));
+        }
+        if !(self.lowest_mm.is_finite() && self.highest_mm.is_finite() && self.lowest_mm < self.highest_mm) {
+            return Err(format!(
+                "stereo.lowest_mm {} must be finite and below stereo.highest_mm {}",
+                self.lowest_mm, self.highest_mm
+            ));
+        }
+        Ok(())
+    }
+
+    /// The plausible heights.
+    pub fn limits(&self) -> HeightLimits {
+        HeightLimits { lowest_mm: self.lowest_mm, highest_mm: self.highest_mm }
+    }
+
+    /// How the loop uses heights.
+    pub fn policy(&self) -> HeightPolicy {
+        HeightPolicy { fallback: self.fallback, prefer_top_within: self.prefer_top_within }
+    }
+
+    /// The gauge of a camera whose eyes give frames of `eye_size`, from
+    /// the calibration file and the hand-eye `calibration` (its pairs lie
+    /// in the workspace crop `crop`): a clear error when the file is
+    /// missing, unreadable, for another frame size, or not this camera's.
+    pub fn gauge(
+        &self,
+        eye_size: [u32; 2],
+        calibration: &Calibration,
+        crop: Option<[u32; 4]>,
+    ) -> anyhow::Result<HeightGauge> {
+        let path = self.calibration.as_ref().ok_or_else(|| {
+            anyhow::anyhow!("stereo.enabled needs stereo.calibration: the ZED's SN<serial>.conf or a stereo calibration JSON")
+        })?;
+        let stereo = StereoCalibration::load(path, eye_size)?;
+        self.gauge_from(&stereo, calibration, crop)
+    }
+
+    /// The gauge from a stereo calibration already read.
+    pub fn gauge_from(
+        &self,
+        stereo: &StereoCalibration,
+        calibration: &Calibration,
+        crop: Option<[u32; 4]>,
+    ) -> anyhow::Result<HeightGauge> {
+        let rect = stereo.rectify()?;
+        let params = DepthParams { pixels_per_mm: calibration.pixels_per_mm(), ..DepthParams::default() };
+        let origin = crop.map_or([0.0, 0.0], |[x, y, _, _]| [f64::from(x), f64::from(y)]);
+        let gauge = HeightGauge::new(rect, &calibration.pairs, origin, params, self.limits())?;
+        let m = gauge.markers();
+        tracing::info!(
+            normal = ?m.plane.normal,
+            distance_mm = -m.plane.offset_mm,
+            rms_mm = m.rms_mm,
+            "stereo heights measured from the calibration markers' plane"
+        );
+        Ok(gauge)
+    }
+}
