@@ -266,6 +266,14 @@ impl SimBin {
         workspace_to_robot(self.scene.bin_mm, self.pixel_to_workspace(pixel))
     }
 
+    /// The bin's floor in robot XY, mm (corners in order): the workspace
+    /// an integrator gives the calibration, reaching past the markers,
+    /// which sit inset from the bin's walls.
+    pub fn floor_polygon(&self) -> Vec<[f64; 2]> {
+        let (w, h) = self.scene.bin_mm;
+        [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]].map(|c| workspace_to_robot(self.scene.bin_mm, c)).to_vec()
+    }
+
     /// Calibration markers on a `grid`×`grid` lattice inset `inset_px` from
     /// the edges, with the robot XY read off a jogged arm (`noise_mm`
     /// standard deviation per axis).

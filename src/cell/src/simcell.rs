@@ -74,16 +74,12 @@ pub fn build(
     motion: PickMotion,
     timeouts: DriverTimeouts,
 ) -> Result<SimCell, String> {
-    let (width, height) = (bin.width as u32, bin.height as u32);
     let bin = Arc::new(Mutex::new(SimBin::new(bin)?));
     let world: Arc<Mutex<dyn Workcell>> = bin.clone();
     let magician = SimulatedMagician::new(arm, Some(world));
     let (faults, counters) = (magician.faults(), magician.counters());
     let (pipe, _task) = magician.spawn();
-    let pairs = bin.lock().map_err(|_| "bin lock poisoned".to_string())?.marker_pairs(4, 24.0, 0.3, 7);
-    let calibration =
-        Calibration::fit(MapKind::Homography, &pairs, [width, height], None, None, SIM_Z_LIMITS_MM)
-            .map_err(|e: CalibrationError| e.to_string())?;
+    let calibration = calibrate(&*bin.lock().map_err(|_| "bin lock poisoned".to_string())?)?;
     Ok(SimCell {
         camera: SimCamera::new(Arc::clone(&bin)),
         arm: MagicianArm::new(Magician::new(pipe, timeouts), motion),
@@ -93,6 +89,15 @@ pub fn build(
         counters,
         calibration,
     })
+}
+
+/// The calibration an integrator would measure on `bin`: 16 markers
+/// jogged to (0.3 mm reading noise), the workspace the bin's floor.
+pub fn calibrate(bin: &SimBin) -> Result<Calibration, String> {
+    let size = [bin.scene().config.width as u32, bin.scene().config.height as u32];
+    let pairs = bin.marker_pairs(4, 24.0, 0.3, 7);
+    Calibration::fit(MapKind::Homography, &pairs, size, None, Some(bin.floor_polygon()), SIM_Z_LIMITS_MM)
+        .map_err(|e: CalibrationError| e.to_string())
 }
 
 /// The exact stereo calibration of a simulated ZED 2i (both eyes' crops of
@@ -113,20 +118,14 @@ pub fn stereo_calibration(rig: &sim::stereo::StereoRig, size: [u32; 2]) -> crate
     }
 }
 
-/// The height gauge of a simulated bin's stereo camera: its exact stereo
-/// calibration, and `calibration`'s markers for the plane heights are
-/// measured from. `None` for the paper style's overhead camera.
+/// The height gauge of a simulated bin's stereo camera with the default
+/// `[stereo]` settings: its exact stereo calibration, and `calibration`'s
+/// markers for the plane heights are measured from. `None` for the paper
+/// style's overhead camera.
 pub fn height_gauge(
     bin: &SimBin,
     calibration: &Calibration,
-    limits: crate::stereo::HeightLimits,
-) -> Option<Result<crate::stereo::HeightGauge, crate::stereo::StereoError>> {
-    let rig = bin.stereo_rig()?;
-    let size = calibration.image_size;
-    let gauge = stereo_calibration(&rig, size).rectify().and_then(|rect| {
-        let params =
-            crate::stereo::DepthParams { pixels_per_mm: calibration.pixels_per_mm(), ..Default::default() };
-        crate::stereo::HeightGauge::new(rect, &calibration.pairs, [0.0, 0.0], params, limits)
-    });
-    Some(gauge)
+) -> Option<anyhow::Result<crate::stereo::HeightGauge>> {
+    let stereo = stereo_calibration(&bin.stereo_rig()?, calibration.image_size);
+    Some(crate::stereo::StereoSection::default().gauge_from(&stereo, calibration, None))
 }

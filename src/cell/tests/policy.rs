@@ -367,13 +367,10 @@ fn stacked_bin(seed: u64) -> (Arc<Mutex<cell::simbin::SimBin>>, Calibration, cel
         ..SimBinConfig::default()
     };
     let bin = SimBin::new(config).expect("bin");
-    let pairs = bin.marker_pairs(4, 24.0, 0.3, 7);
-    let calibration = Calibration::fit(MapKind::Homography, &pairs, [640, 480], None, None, [-60.0, 120.0])
-        .expect("calibrates");
-    let stereo = cell::simcell::stereo_calibration(&bin.stereo_rig().expect("two eyes"), [640, 480]);
-    let section = cell::stereo::StereoSection::default();
-    let gauge = section.gauge_from(&stereo, &calibration, None).expect("gauge");
-    (Arc::new(Mutex::new(bin)), calibration, cell::pick::Heights { gauge, policy: section.policy() })
+    let calibration = cell::simcell::calibrate(&bin).expect("calibrates");
+    let gauge = cell::simcell::height_gauge(&bin, &calibration).expect("two eyes").expect("gauge");
+    let policy = cell::stereo::StereoSection::default().policy();
+    (Arc::new(Mutex::new(bin)), calibration, cell::pick::Heights { gauge, policy })
 }
 
 #[tokio::test]

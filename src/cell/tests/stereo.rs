@@ -86,7 +86,7 @@ fn stacked_height_errors(style: &str, seeds: [u64; 2]) -> (Vec<f64>, usize, Vec<
         let calibration =
             Calibration::fit(MapKind::Homography, &pairs, [640, 480], None, None, [-60.0, 120.0])
                 .expect("calibrates");
-        let gauge = cell::simcell::height_gauge(&bin, &calibration, Default::default())
+        let gauge = cell::simcell::height_gauge(&bin, &calibration)
             .expect("a styled bin has two eyes")
             .expect("the markers fit the camera");
         assert!(gauge.markers().rms_mm < 1.0, "{:?}", gauge.markers());

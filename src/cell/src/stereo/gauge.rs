@@ -142,6 +142,16 @@ impl HeightGauge {
         Ok(Self { rect, markers, crop_origin, params, limits })
     }
 
+    /// The matcher's settings (its depth range is set per grasp point).
+    pub fn params(&self) -> &DepthParams {
+        &self.params
+    }
+
+    /// The same gauge with the matcher's settings `params`.
+    pub fn with_params(self, params: DepthParams) -> Self {
+        Self { params, ..self }
+    }
+
     /// Refuses an eye's frame of another size than the stereo calibration's.
     pub fn check_size(&self, got: [u32; 2]) -> Result<(), StereoError> {
         self.rect.calibration.check_size(got)

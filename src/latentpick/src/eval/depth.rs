@@ -2,14 +2,18 @@
 //! the graspable nuts, against the simulator's truth (issue: pick height
 //! from the stereo pair).
 //!
-//! Each scene is rendered from both eyes ([`sim::stereo`]); each graspable
-//! nut's grasp point (its truth, moved by a random detection error of
-//! `--grasp-jitter-px`) goes through the cell's disparity search
-//! ([`cell::stereo::depth_at`]) with the rig's exact calibration. The error
-//! is the measured depth along the left eye's optical axis minus the true
-//! depth of the nut's top-face centre. In style (`randomized`, the training
-//! style) and out of style (`held_out`, never trained or tuned on); the
-//! stereo settings were chosen on randomized scenes of other seeds.
+//! Each scene is a simulated cell's bin seen by both eyes ([`sim::stereo`]),
+//! calibrated from markers as the cell is ([`cell::simcell::calibrate`]);
+//! each graspable nut's grasp point (its truth, moved by a random
+//! detection error of `--grasp-jitter-px`) goes through the cell's height
+//! gauge ([`cell::stereo::HeightGauge`]: the disparity search bounded to the
+//! heights a part can have above the markers' plane) with the rig's exact
+//! stereo calibration. Two errors: the measured depth along the left eye's
+//! optical axis minus the true depth of the nut's top-face centre, and the
+//! measured height above the markers' plane minus the true one (what the
+//! pick's Z is made of). In style (`randomized`, the training style) and
+//! out of style (`held_out`, never trained or tuned on); the stereo
+//! settings were chosen on randomized scenes of other seeds.
 
 use std::time::Instant;
 
@@ -19,7 +23,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use serde_json::json;
 use sim::look::Style;
-use sim::scene::{Preset, Scene, SceneConfig};
+use sim::scene::Preset;
 
 use super::{command_line, write, CommonArgs};
 
@@ -31,8 +35,9 @@ pub struct DepthArgs {
     /// Styles (those with a pinhole camera: randomized, held_out).
     #[arg(long, value_delimiter = ',', default_value = "randomized,held_out")]
     pub styles: Vec<String>,
-    /// Bin presets (`overlap` piles nuts on each other).
-    #[arg(long, value_delimiter = ',', default_value = "overlap,poses")]
+    /// Bin presets (`overlap` piles nuts on each other, `stacked` puts them
+    /// two and three high).
+    #[arg(long, value_delimiter = ',', default_value = "overlap,poses,stacked")]
     pub conditions: Vec<String>,
     /// Standard deviation of the grasp point's detection error, pixels.
     #[arg(long, default_value_t = 1.0)]
@@ -47,6 +52,7 @@ pub struct DepthArgs {
 struct Tally {
     nuts: usize,
     errors: Vec<f64>,
+    height_errors: Vec<f64>,
     refusals: std::collections::BTreeMap<&'static str, usize>,
     /// Each refusal as the cell would log it.
     refused: Vec<String>,
@@ -61,23 +67,25 @@ fn quantile(v: &[f64], q: f64) -> f64 {
     v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
 }
 
-/// Measures one scene into `tally`.
+/// Measures one bin into `tally`.
 fn measure(
-    scene: &Scene,
+    bin: &cell::simbin::SimBin,
     args: &DepthArgs,
     jitter: &Normal<f64>,
     rng: &mut rand_chacha::ChaCha8Rng,
     tally: &mut Tally,
 ) -> anyhow::Result<()> {
-    let rig = sim::stereo::rig(scene).context("the style has no pinhole camera")?;
+    let scene = bin.scene();
+    let rig = bin.stereo_rig().context("the style has no pinhole camera")?;
+    let calibration = cell::simcell::calibrate(bin).map_err(|e| anyhow::anyhow!(e))?;
+    let gauge = cell::simcell::height_gauge(bin, &calibration).context("no right eye")??;
+    let params = cell::stereo::DepthParams {
+        min_score: args.min_score.unwrap_or(gauge.params().min_score),
+        ..*gauge.params()
+    };
+    let gauge = gauge.with_params(params);
     let left = sim::render::render(scene);
     let right = sim::stereo::render_right(scene).context("no right eye")?;
-    let size = [left.width as u32, left.height as u32];
-    let rect = cell::simcell::stereo_calibration(&rig, size).rectify()?;
-    let ppm = scene.camera().pixels_per_mm_at(f64::from(size[0]) / 2.0, f64::from(size[1]) / 2.0, 0.0);
-    let defaults = cell::stereo::DepthParams::default();
-    let min_score = args.min_score.unwrap_or(defaults.min_score);
-    let params = cell::stereo::DepthParams { pixels_per_mm: ppm, min_score, ..defaults };
     let (l, r) = (cell::simbin::gray_frame(&left), cell::simbin::gray_frame(&right));
     for nut in sim::truth::ground_truth(scene, &left)
         .iter()
@@ -88,10 +96,13 @@ fn measure(
         let truth = rig.depth_mm(sim::geometry::Vec3::new(x, y, z));
         let at = [nut.grasp_px[0] + jitter.sample(rng), nut.grasp_px[1] + jitter.sample(rng)];
         let started = Instant::now();
-        let got = cell::stereo::depth_at(&rect, &l, &r, at, &params);
+        let got = gauge.height_at(&l, &r, [at[0] as f32, at[1] as f32]);
         tally.millis.push(started.elapsed().as_secs_f64() * 1e3);
         match got {
-            Ok(d) => tally.errors.push(d.depth_mm - truth),
+            Ok(h) => {
+                tally.errors.push(h.depth.depth_mm - truth);
+                tally.height_errors.push(h.height_mm - (z - cell::simbin::MARKER_HEIGHT_MM));
+            }
             Err(e) => {
                 *tally.refusals.entry(e.kind()).or_default() += 1;
                 tally.refused.push(e.to_string());
@@ -106,7 +117,7 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
     let scenes = args.common.trials(10, 2);
     let jitter = Normal::new(0.0, args.grasp_jitter_px.max(0.0)).context("--grasp-jitter-px")?;
     let mut table = String::from(
-        "| style | in style? | condition | scenes | graspable nuts | depth given | median abs error | 95th percentile | worst | mean error (bias) | refused (why) | ms per depth (median, one core) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| style | in style? | condition | scenes | graspable nuts | depth given | median abs error | 95th percentile | worst | mean error (bias) | height: median abs error | height: 95th percentile | height: worst | refused (why) | ms per depth (median, one core) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     for style_name in &args.styles {
@@ -117,8 +128,14 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
             let mut tally = Tally::default();
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.common.seed ^ 0xde97);
             for t in 0..scenes {
-                let scene = Scene::generate(SceneConfig::styled(preset, style, args.common.seed + t as u64));
-                measure(&scene, args, &jitter, &mut rng, &mut tally)?;
+                let config = cell::simbin::SimBinConfig {
+                    preset: preset.name().into(),
+                    style: style.name().into(),
+                    seed: args.common.seed + t as u64,
+                    ..Default::default()
+                };
+                let bin = cell::simbin::SimBin::new(config).map_err(|e| anyhow::anyhow!(e))?;
+                measure(&bin, args, &jitter, &mut rng, &mut tally)?;
             }
             let mut abs: Vec<f64> = tally.errors.iter().map(|e| e.abs()).collect();
             abs.sort_by(f64::total_cmp);
@@ -127,18 +144,22 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
             let bias = tally.errors.iter().sum::<f64>() / tally.errors.len().max(1) as f64;
             let (median, p95, ms_median) = (quantile(&abs, 0.5), quantile(&abs, 0.95), quantile(&ms, 0.5));
             let worst = abs.last().copied().unwrap_or(f64::NAN);
+            let mut height_abs: Vec<f64> = tally.height_errors.iter().map(|e| e.abs()).collect();
+            height_abs.sort_by(f64::total_cmp);
+            let (h_median, h_p95) = (quantile(&height_abs, 0.5), quantile(&height_abs, 0.95));
+            let h_worst = height_abs.last().copied().unwrap_or(f64::NAN);
             let refused: Vec<String> = tally.refusals.iter().map(|(k, n)| format!("{n} {k}")).collect();
             let given = tally.errors.len();
             let in_style = if style == Style::HeldOut { "no" } else { "yes" };
             table.push_str(&format!(
-                "| {style_name} | {in_style} | {condition} | {scenes} | {} | {given} ({:.0} %) | {median:.2} mm | {p95:.2} mm | {worst:.1} mm | {bias:+.2} mm | {} | {ms_median:.1} |\n",
+                "| {style_name} | {in_style} | {condition} | {scenes} | {} | {given} ({:.0} %) | {median:.2} mm | {p95:.2} mm | {worst:.1} mm | {bias:+.2} mm | {h_median:.2} mm | {h_p95:.2} mm | {h_worst:.1} mm | {} | {ms_median:.1} |\n",
                 tally.nuts,
                 100.0 * given as f64 / tally.nuts.max(1) as f64,
                 if refused.is_empty() { "none".to_string() } else { refused.join(", ") },
             ));
             rows.push(json!({
                 "style": style_name, "condition": condition, "scenes": scenes, "nuts": tally.nuts,
-                "errors_mm": tally.errors, "refusals": tally.refusals, "refused": tally.refused, "median_abs_mm": median, "p95_abs_mm": p95,
+                "errors_mm": tally.errors, "height_errors_mm": tally.height_errors, "height_median_abs_mm": h_median, "height_p95_abs_mm": h_p95, "refusals": tally.refusals, "refused": tally.refused, "median_abs_mm": median, "p95_abs_mm": p95,
                 "bias_mm": bias, "ms_per_depth": tally.millis,
             }));
         }
@@ -146,7 +167,8 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
     let command = command_line();
     let md = format!(
         "# Depth at graspable nuts from the stereo pair\n\n`{command}`\n\nThe simulated ZED 2i (120 mm baseline; 640×480 crops of each eye, about 1100 px focal length), \
-         each graspable nut's grasp point moved by a detection error of σ = {} px; error = measured − true depth of the nut's top-face centre along the left eye's axis.\n\n{table}",
+         each graspable nut's grasp point moved by a detection error of σ = {} px, measured by the cell's height gauge (the disparity search bounded to heights of −10 to 40 mm above the calibration markers' plane, the plane found from the cell's own hand-eye calibration); \
+         depth error = measured − true depth of the nut's top-face centre along the left eye's axis; height error = measured − true height of that point above the markers' plane, what the pick's Z is made of.\n\n{table}",
         args.grasp_jitter_px
     );
     print!("{md}");
