@@ -384,6 +384,23 @@ mod tests {
     }
 
     #[test]
+    fn stereo_settings_are_checked() {
+        let c = CellConfig::parse("[stereo]\nenabled = true\nfallback = \"skip\"\n").expect("parses");
+        assert_eq!(c.stereo.fallback, crate::stereo::HeightFallback::Skip);
+        c.validate().expect("a simulated cell has its own stereo calibration");
+        assert!(CellConfig::parse("[stereo]\nfallback = \"guess\"\n").is_err());
+        let upside_down = CellConfig::parse("[stereo]\nlowest_mm = 50.0\n").expect("parses");
+        let e = upside_down.validate().expect_err("lowest above highest").to_string();
+        assert!(e.contains("stereo.lowest_mm"), "{e}");
+        let one_eye = CellConfig::parse(
+            "[camera]\nsource = \"v4l2:/dev/video0\"\nside_by_side = false\n[robot]\nport = \"/dev/ttyUSB0\"\n[stereo]\nenabled = true\n",
+        )
+        .expect("parses");
+        let e = one_eye.validate().expect_err("one eye").to_string();
+        assert!(e.contains("camera.side_by_side"), "{e}");
+    }
+
+    #[test]
     fn defaults_are_the_papers_and_unknown_keys_are_refused() {
         let c = CellConfig::parse("").expect("empty is all defaults");
         assert_eq!(c.loop_config().threshold(), 0.68);
