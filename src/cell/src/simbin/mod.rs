@@ -9,86 +9,19 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use sim::look::Style;
 use sim::occlusion::Occluders;
 use sim::render::{render, Rendered, NO_PART};
-use sim::scene::{Preset, Scene, SceneConfig};
+use sim::scene::{Scene, SceneConfig};
 use sim::truth::ground_truth;
 
 use crate::calibration::PointPair;
 use crate::dobot::simulated::Workcell;
 
+mod config;
+pub use config::{SimBinConfig, BELLOWS_TRAVEL_MM, SPRING_TRAVEL_MM};
+
 /// Height of the table (the bin's floor) in robot z, mm.
 pub const TABLE_Z_MM: f64 = -55.0;
-
-/// How the simulated bin is set up.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SimBinConfig {
-    /// The scene preset (`poses`, `overlap`, `lighting`, `coins`, `washers`,
-    /// `stacked`).
-    pub preset: String,
-    /// How the camera sees it: `paper` (the presets' overhead camera, the
-    /// default), `randomized` or `held_out` (a pinhole camera and a look
-    /// drawn from the seed; see the `sim` crate's `look`).
-    pub style: String,
-    /// Seed of the scene and of grasp outcomes.
-    pub seed: u64,
-    /// Nuts in the bin.
-    pub nuts: usize,
-    /// Frame size.
-    pub width: usize,
-    /// Frame height.
-    pub height: usize,
-    /// Largest distance from a nut's grasp point that still grasps it, mm.
-    pub grasp_tolerance_mm: f64,
-    /// Chance that a grasp on a graspable nut fails anyway.
-    pub slip_probability: f64,
-    /// How far the suction cup gives when pressed onto a part, mm: a pick
-    /// aimed lower than the part's top by more fails and shoves the part.
-    /// [`SPRING_TRAVEL_MM`] (the default) for a spring-loaded level
-    /// compensator, [`BELLOWS_TRAVEL_MM`] for the Magician's stock cup.
-    pub cup_travel_mm: f64,
-}
-
-/// Travel of a spring-loaded level compensator under the cup, mm (what the
-/// simulated cell has always had).
-pub const SPRING_TRAVEL_MM: f64 = 25.0;
-
-/// Travel of the Magician's stock suction cup, a small bellows, mm (an
-/// assumption: a few millimetres; we take 4).
-pub const BELLOWS_TRAVEL_MM: f64 = 4.0;
-
-impl Default for SimBinConfig {
-    fn default() -> Self {
-        Self {
-            preset: String::new(),
-            style: String::new(),
-            seed: 1,
-            nuts: 25,
-            width: 640,
-            height: 480,
-            grasp_tolerance_mm: 4.0,
-            slip_probability: 0.02,
-            cup_travel_mm: SPRING_TRAVEL_MM,
-        }
-    }
-}
-
-impl SimBinConfig {
-    /// The preset, `lighting` (nuts scattered, an extra coloured light) when unset.
-    pub fn preset(&self) -> Result<Preset, String> {
-        let name = if self.preset.is_empty() { "lighting" } else { self.preset.as_str() };
-        Preset::from_name(name).ok_or_else(|| format!("unknown preset {name:?}"))
-    }
-
-    /// The style, `paper` when unset.
-    pub fn style(&self) -> Result<Style, String> {
-        let name = if self.style.is_empty() { "paper" } else { self.style.as_str() };
-        Style::from_name(name)
-            .ok_or_else(|| format!("unknown style {name:?}: use paper, randomized or held_out"))
-    }
-}
 
 /// A rendered frame as the simulated camera delivers it: BT.601 gray.
 pub fn gray_frame(r: &Rendered) -> GrayImage {
@@ -529,7 +462,7 @@ mod tests {
 
     #[test]
     fn the_true_map_round_trips_and_stays_in_reach() {
-        let config = SceneConfig::new(Preset::Overlap, 1);
+        let config = SceneConfig::new(sim::scene::Preset::Overlap, 1);
         for p in [[0.0, 0.0], [188.0, 141.0], [50.0, 100.0]] {
             let back = robot_to_workspace(config.size_mm(), workspace_to_robot(config.size_mm(), p));
             assert!((back[0] - p[0]).abs() < 1e-9 && (back[1] - p[1]).abs() < 1e-9);
