@@ -373,6 +373,23 @@ fn stacked_bin(seed: u64) -> (Arc<Mutex<cell::simbin::SimBin>>, Calibration, cel
     (Arc::new(Mutex::new(bin)), calibration, cell::pick::Heights { gauge, policy })
 }
 
+/// One trial of a loop over `camera` that measures heights, every pick a success.
+async fn stereo_trial(
+    config: LoopConfig,
+    camera: impl Camera,
+    arm: LoggingArm,
+    script: Vec<Scripted>,
+    calibration: Calibration,
+    heights: cell::pick::Heights,
+) -> Trial {
+    let detector = ScriptedDetector::new(script);
+    let judge = Box::new(Outcomes(vec![]));
+    let board = StatusBoard::default();
+    let mut pick = PickLoop::new(config, camera, arm, detector, calibration, judge, None, board, "t".into())
+        .with_heights(heights);
+    pick.run().await
+}
+
 #[tokio::test]
 async fn with_stereo_the_top_most_of_near_equal_candidates_is_picked_at_its_own_height() {
     let (bin, calibration, heights) = stacked_bin(21);
@@ -391,19 +408,9 @@ async fn with_stereo_the_top_most_of_near_equal_candidates_is_picked_at_its_own_
     let config = policy(|p| p.max_attempts = 1);
     let arm = LoggingArm::default();
     let pick_z = config.pick_z_mm;
-    let mut pick = PickLoop::new(
-        config,
-        cell::camera::SimCamera::new(Arc::clone(&bin)),
-        arm.clone(),
-        ScriptedDetector::new(vec![template(&peaks)]),
-        calibration.clone(),
-        Box::new(Outcomes(vec![])),
-        None,
-        StatusBoard::default(),
-        "t".into(),
-    )
-    .with_heights(heights);
-    let trial = pick.run().await;
+    let camera = cell::camera::SimCamera::new(Arc::clone(&bin));
+    let script = vec![template(&peaks)];
+    let trial = stereo_trial(config, camera, arm.clone(), script, calibration.clone(), heights).await;
     assert_eq!((trial.report.attempts, trial.report.stereo_heights), (1, 1), "{:?}", trial.report);
     let target = arm.picks()[0];
     let top = chosen
@@ -432,19 +439,8 @@ async fn with_stereo_the_top_most_of_near_equal_candidates_is_picked_at_its_own_
 #[tokio::test]
 async fn with_stereo_a_one_eyed_camera_fails_the_trial_with_a_clear_error() {
     let (_, _, heights) = stacked_bin(21);
-    let mut pick = PickLoop::new(
-        template_loop(),
-        Blank,
-        LoggingArm::default(),
-        ScriptedDetector::new(vec![]),
-        calibration(),
-        Box::new(Outcomes(vec![])),
-        None,
-        StatusBoard::default(),
-        "t".into(),
-    )
-    .with_heights(heights);
-    let trial = pick.run().await;
+    let trial =
+        stereo_trial(template_loop(), Blank, LoggingArm::default(), vec![], calibration(), heights).await;
     let e = trial.error.expect("no right eye").to_string();
     assert!(e.contains("no right eye") && e.contains("side_by_side"), "{e}");
 }

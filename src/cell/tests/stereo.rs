@@ -117,28 +117,8 @@ fn the_gauge_gives_stacked_nuts_their_height_in_and_out_of_style() {
     }
 }
 
-/// A factory file listing HD (1280×720 per eye) only.
-const HD_CONF: &str = "\
-[LEFT_CAM_HD]
-fx = 530.2
-fy = 529.9
-cx = 641.1
-cy = 360.8
-
-[RIGHT_CAM_HD]
-fx = 530.6
-fy = 530.2
-cx = 637.6
-cy = 359.9
-
-[STEREO]
-Baseline = 119.93
-TY = 0.0
-TZ = 0.0
-CV_HD = 0.0
-RX_HD = 0.0
-RZ_HD = 0.0
-";
+/// A hand-made factory file listing FHD and HD.
+const CONF: &str = include_str!("data/zed_hand_made.conf");
 
 #[tokio::test]
 async fn a_cell_with_stereo_refuses_to_start_without_a_calibration_for_its_frames() {
@@ -147,7 +127,7 @@ async fn a_cell_with_stereo_refuses_to_start_without_a_calibration_for_its_frame
     let dir = tempfile::tempdir().expect("tempdir");
     // Markers on the table 330 mm under the HD left eye, as the HD file's
     // left eye sees them.
-    let hd = StereoCalibration::from_zed_conf(HD_CONF, [1280, 720]).expect("reads");
+    let hd = StereoCalibration::from_zed_conf(CONF, [1280, 720]).expect("reads");
     let mut pairs = Vec::new();
     for i in 0..4 {
         for j in 0..4 {
@@ -170,8 +150,8 @@ async fn a_cell_with_stereo_refuses_to_start_without_a_calibration_for_its_frame
     };
     let missing = start(None).await.expect("no stereo calibration");
     assert!(missing.contains("stereo.calibration"), "{missing}");
-    let vga_only = HD_CONF.replace("_HD", "_VGA");
-    std::fs::write(dir.path().join("SN1.conf"), vga_only).expect("write");
+    let no_hd = CONF.replace("_HD", "_VGA");
+    std::fs::write(dir.path().join("SN1.conf"), no_hd).expect("write");
     let other_size = start(Some("SN1.conf")).await.expect("a file for another resolution");
     assert!(other_size.contains("1280×720"), "{other_size}");
     let vga_json = StereoCalibration { image_size: [672, 376], ..hd.clone() };
@@ -181,7 +161,7 @@ async fn a_cell_with_stereo_refuses_to_start_without_a_calibration_for_its_frame
     assert!(mismatched.contains("[672, 376]"), "{mismatched}");
     // The right file passes the stereo checks; the missing replay
     // directory is what stops this cell.
-    std::fs::write(dir.path().join("SN2.conf"), HD_CONF).expect("write");
+    std::fs::write(dir.path().join("SN2.conf"), CONF).expect("write");
     let later = start(Some("SN2.conf")).await.expect("no frames");
     assert!(!later.contains("stereo") && later.contains("no-frames"), "{later}");
 }

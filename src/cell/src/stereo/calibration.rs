@@ -434,52 +434,7 @@ mod tests {
 
     /// A hand-made factory file: FHD values as a ZED 2i lists them, with a
     /// small rotation, and HD values that differ.
-    pub(crate) const CONF: &str = "\
-[LEFT_CAM_FHD]
-fx = 1060.5
-fy = 1059.8
-cx = 962.3
-cy = 541.7
-k1 = -0.041
-k2 = 0.012
-p1 = 0.0002
-p2 = -0.0001
-k3 = -0.004
-
-[RIGHT_CAM_FHD]
-fx = 1061.2
-fy = 1060.4
-cx = 955.1
-cy = 539.9
-k1 = -0.039
-k2 = 0.011
-p1 = 0.0001
-p2 = 0.0001
-k3 = -0.005
-
-[LEFT_CAM_HD]
-fx = 530.2
-fy = 529.9
-cx = 641.1
-cy = 360.8
-
-[RIGHT_CAM_HD]
-fx = 530.6
-fy = 530.2
-cx = 637.6
-cy = 359.9
-
-[STEREO]
-Baseline = 119.93
-TY = 0.21
-TZ = -0.35
-CV_FHD = 0.0031
-RX_FHD = -0.0012
-RZ_FHD = 0.0007
-CV_HD = 0.0031
-RX_HD = -0.0012
-RZ_HD = 0.0007
-";
+    pub(crate) const CONF: &str = include_str!("../../tests/data/zed_hand_made.conf");
 
     #[test]
     fn the_factory_file_is_read_for_the_frames_resolution() {
