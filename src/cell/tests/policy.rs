@@ -444,3 +444,30 @@ async fn with_stereo_a_one_eyed_camera_fails_the_trial_with_a_clear_error() {
     let e = trial.error.expect("no right eye").to_string();
     assert!(e.contains("no right eye") && e.contains("side_by_side"), "{e}");
 }
+
+#[tokio::test]
+async fn with_stereo_a_candidate_without_a_height_waits_for_those_with_one_then_gets_the_fixed_z() {
+    let (bin, calibration, heights) = stacked_bin(21);
+    let nut = {
+        let bin = bin.lock().expect("bin");
+        let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+        truth.into_iter().find(|t| t.graspable).expect("a graspable nut")
+    };
+    let nut_px = [nut.grasp_px[0] as f32, nut.grasp_px[1] as f32];
+    // In the frame's corner the ring leaves the frame: no height there.
+    let corner = peak([3.0, 3.0], 0.99, 0.99);
+    let config = || policy(|p| p.max_attempts = 1);
+    let camera = || cell::camera::SimCamera::new(Arc::clone(&bin));
+    let arm = LoggingArm::default();
+    let script = vec![template(&[corner, peak(nut_px, 0.8, 0.99)])];
+    let trial =
+        stereo_trial(config(), camera(), arm.clone(), script, calibration.clone(), heights.clone()).await;
+    assert_eq!((trial.report.stereo_heights, trial.report.height_fallbacks), (1, 0), "{:?}", trial.report);
+    let [x, y] = calibration.pixel_to_robot(nut.grasp_px);
+    assert!((arm.picks()[0][0] - x).hypot(arm.picks()[0][1] - y) < 0.01, "the nut with a height went first");
+    let alone = LoggingArm::default();
+    let script = vec![template(&[corner])];
+    let trial = stereo_trial(config(), camera(), alone.clone(), script, calibration.clone(), heights).await;
+    assert_eq!((trial.report.stereo_heights, trial.report.height_fallbacks), (0, 1), "{:?}", trial.report);
+    assert_eq!(alone.picks()[0][2], template_loop().pick_z_mm, "alone, it is picked at the fixed Z");
+}

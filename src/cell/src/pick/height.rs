@@ -5,8 +5,11 @@
 //! `prefer_top_within` of the best (at most [`MAX_GAUGED`] of them) are
 //! measured and taken highest first; a later candidate is measured only
 //! when the loop reaches it. A candidate is picked at `robot.pick_z_mm`
-//! plus its height above the calibration markers' plane; one without a
-//! height falls back as [`HeightFallback`] says.
+//! plus its height above the calibration markers' plane. One without a
+//! height falls back as [`HeightFallback`] says: `fixed_z` picks it at
+//! `robot.pick_z_mm`, but only once no candidate of the frame with a
+//! height can be picked (at a fixed Z a stock cup presses a stacked nut
+//! past its travel); `skip` never picks it.
 
 use std::time::Instant;
 
@@ -88,35 +91,55 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     }
 
     /// The Z to pick `r` at, measuring it first if it was not, and what
-    /// the records say of it; `None` when it is to be passed over.
+    /// the records say of it.
     pub(super) fn pick_z(
         &self,
         r: &mut Ranked,
         eyes: Option<&(image::GrayImage, image::GrayImage)>,
         depth_ms: &mut f64,
-    ) -> Option<(f64, Option<PickHeight>)> {
-        let fixed = self.config.pick_z_mm;
-        let (Some(heights), Some(eyes)) = (self.heights.as_ref(), eyes) else { return Some((fixed, None)) };
+    ) -> ZChoice {
+        let (Some(heights), Some(eyes)) = (self.heights.as_ref(), eyes) else {
+            return ZChoice::At(self.config.pick_z_mm, None);
+        };
         let height =
             r.height.get_or_insert_with(|| measure(&heights.gauge, eyes, r.candidate.center, depth_ms));
-        let record = |height_mm, refused: Option<String>, d: Option<&GraspHeight>| PickHeight {
-            height_mm,
-            depth_score: d.map(|h| h.depth.score),
-            uniqueness: d.map(|h| h.depth.uniqueness),
-            refused,
-            depth_ms: *depth_ms,
-        };
         match height {
-            Ok(h) => Some((fixed + h.height_mm, Some(record(Some(h.height_mm), None, Some(h))))),
-            Err(e) => match heights.policy.fallback {
-                HeightFallback::FixedZ => Some((fixed, Some(record(None, Some(e.to_string()), None)))),
-                HeightFallback::Skip => {
-                    tracing::info!("no height at {:?}: {e}; passed over", r.candidate.center);
-                    None
+            Ok(h) => ZChoice::At(
+                self.config.pick_z_mm + h.height_mm,
+                Some(PickHeight {
+                    height_mm: Some(h.height_mm),
+                    depth_score: Some(h.depth.score),
+                    uniqueness: Some(h.depth.uniqueness),
+                    refused: None,
+                    depth_ms: *depth_ms,
+                }),
+            ),
+            Err(e) => {
+                tracing::info!("no height at {:?}: {e}", r.candidate.center);
+                match heights.policy.fallback {
+                    HeightFallback::FixedZ => ZChoice::Fallback(PickHeight {
+                        height_mm: None,
+                        depth_score: None,
+                        uniqueness: None,
+                        refused: Some(e.to_string()),
+                        depth_ms: *depth_ms,
+                    }),
+                    HeightFallback::Skip => ZChoice::Skip,
                 }
-            },
+            }
         }
     }
+}
+
+/// Where a candidate is to be picked.
+pub(super) enum ZChoice {
+    /// At this Z (its height's, or the fixed Z without stereo).
+    At(f64, Option<PickHeight>),
+    /// At the fixed Z, once no candidate of the frame with a height can be
+    /// picked.
+    Fallback(PickHeight),
+    /// Not at all.
+    Skip,
 }
 
 /// One candidate's height, timed into `depth_ms`.

@@ -6,6 +6,7 @@
 use serde::Serialize;
 
 use super::config::{PickSettings, SWEEP_AIMS};
+use super::height::{PickHeight, ZChoice};
 use super::report::{Outcome, TrialReport};
 use super::PickLoop;
 use crate::camera::Camera;
@@ -121,7 +122,7 @@ pub struct Chosen {
     /// The robot target, mm.
     pub target: [f64; 3],
     /// Its height from the stereo pair (`None` without stereo).
-    pub height: Option<super::height::PickHeight>,
+    pub height: Option<PickHeight>,
 }
 
 /// What the server said about one frame.
@@ -204,24 +205,51 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let mut depth_ms = 0.0;
         let mut refused = 0;
         let mut pick = None;
+        let mut fallbacks = Vec::new();
         for mut r in self.pick_order(eligible, eyes, &mut depth_ms) {
-            let Some((z, height)) = self.pick_z(&mut r, eyes, &mut depth_ms) else { continue };
-            let c = r.candidate;
-            match self.calibration.target([f64::from(c.center[0]), f64::from(c.center[1])], z) {
-                Ok(target) => {
-                    pick = Some(Chosen { index: r.index, target, height });
-                    break;
+            let (z, height) = match self.pick_z(&mut r, eyes, &mut depth_ms) {
+                ZChoice::At(z, height) => (z, height),
+                ZChoice::Fallback(height) => {
+                    fallbacks.push((r.index, r.candidate, height));
+                    continue;
                 }
-                Err(e) => {
-                    refused += 1;
-                    tracing::info!("target refused: {e}");
-                }
+                ZChoice::Skip => continue,
+            };
+            pick = self.target_of(r.index, r.candidate, z, height, &mut refused);
+            if pick.is_some() {
+                break;
             }
+        }
+        for (index, candidate, height) in fallbacks {
+            if pick.is_some() {
+                break;
+            }
+            pick = self.target_of(index, candidate, self.config.pick_z_mm, Some(height), &mut refused);
         }
         report.refused_targets += refused;
         report.depth_ms += depth_ms;
         self.update_status(|s| s.refused_targets += refused);
         pick
+    }
+
+    /// Candidate `index` picked at `z`, if the calibration accepts the
+    /// target (a refusal is counted in `refused`).
+    fn target_of(
+        &self,
+        index: usize,
+        c: Candidate,
+        z: f64,
+        height: Option<PickHeight>,
+        refused: &mut u64,
+    ) -> Option<Chosen> {
+        match self.calibration.target([f64::from(c.center[0]), f64::from(c.center[1])], z) {
+            Ok(target) => Some(Chosen { index, target, height }),
+            Err(e) => {
+                *refused += 1;
+                tracing::info!("target refused: {e}");
+                None
+            }
+        }
     }
 
     /// A sweep stroke through one of the [`SWEEP_AIMS`] strongest weak

@@ -15,7 +15,8 @@ use crate::calibration::Calibration;
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum HeightFallback {
-    /// Pick it at `robot.pick_z_mm`, as without stereo.
+    /// Pick it at `robot.pick_z_mm`, as without stereo, once no candidate
+    /// of the frame with a height can be picked.
     #[default]
     FixedZ,
     /// Pass it over for the next candidate.
@@ -36,7 +37,8 @@ pub struct StereoSection {
     /// when unset.
     pub calibration: Option<PathBuf>,
     /// A candidate without a height: `fixed_z` (picked at
-    /// `robot.pick_z_mm`) or `skip` (the next candidate is tried).
+    /// `robot.pick_z_mm` once no candidate with a height can be) or `skip`
+    /// (never picked).
     pub fallback: HeightFallback,
     /// Candidates scoring within this much of the best are taken top-most
     /// first (the pile's top layer comes off first); 0: by score only.
