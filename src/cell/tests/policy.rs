@@ -448,10 +448,10 @@ async fn with_stereo_a_one_eyed_camera_fails_the_trial_with_a_clear_error() {
 #[tokio::test]
 async fn with_stereo_a_candidate_without_a_height_waits_for_those_with_one_then_gets_the_fixed_z() {
     let (bin, calibration, heights) = stacked_bin(21);
-    let nut = {
+    let (nut, bin_mm) = {
         let bin = bin.lock().expect("bin");
         let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
-        truth.into_iter().find(|t| t.graspable).expect("a graspable nut")
+        (truth.into_iter().find(|t| t.graspable).expect("a graspable nut"), bin.scene().bin_mm)
     };
     let nut_px = [nut.grasp_px[0] as f32, nut.grasp_px[1] as f32];
     // In the frame's corner the ring leaves the frame: no height there.
@@ -463,8 +463,10 @@ async fn with_stereo_a_candidate_without_a_height_waits_for_those_with_one_then_
     let trial =
         stereo_trial(config(), camera(), arm.clone(), script, calibration.clone(), heights.clone()).await;
     assert_eq!((trial.report.stereo_heights, trial.report.height_fallbacks), (1, 0), "{:?}", trial.report);
-    let [x, y] = calibration.pixel_to_robot(nut.grasp_px);
-    assert!((arm.picks()[0][0] - x).hypot(arm.picks()[0][1] - y) < 0.01, "the nut with a height went first");
+    // At the nut's true robot XY, from its 3-D point.
+    let [x, y] = cell::simbin::workspace_to_robot(bin_mm, [nut.grasp_mm[0], nut.grasp_mm[1]]);
+    let off = (arm.picks()[0][0] - x).hypot(arm.picks()[0][1] - y);
+    assert!(off < 1.5, "the nut with a height went first: {off:.2} mm off");
     let alone = LoggingArm::default();
     let script = vec![template(&[corner])];
     let trial = stereo_trial(config(), camera(), alone.clone(), script, calibration.clone(), heights).await;

@@ -98,6 +98,11 @@ fn stacked_height_errors(style: &str, seeds: [u64; 2]) -> (Vec<f64>, usize, Vec<
             if let Ok(h) = gauge.height_at(&left, &right, at) {
                 errors.push(h.height_mm - (nut.grasp_mm[2] - MARKER_HEIGHT_MM));
                 heights.push(nut.grasp_mm[2]);
+                // Its robot XY from the 3-D point, against the truth.
+                let [x, y] =
+                    cell::simbin::workspace_to_robot(bin.scene().bin_mm, [nut.grasp_mm[0], nut.grasp_mm[1]]);
+                let off = (h.robot_xy[0] - x).hypot(h.robot_xy[1] - y);
+                assert!(off < 1.5, "{style}: robot XY {off:.2} mm off at a nut {:.1} mm up", nut.grasp_mm[2]);
             }
         }
     }

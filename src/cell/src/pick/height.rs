@@ -38,6 +38,10 @@ pub struct PickHeight {
     pub uniqueness: Option<f32>,
     /// Why no height was given.
     pub refused: Option<String>,
+    /// The grasp point's robot XY from its 3-D point, mm, which the target
+    /// takes instead of the pixel map's (right only on the markers' plane).
+    #[serde(default)]
+    pub robot_xy_mm: Option<[f64; 2]>,
     /// Milliseconds spent measuring heights on this frame.
     pub depth_ms: f64,
 }
@@ -99,18 +103,20 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         depth_ms: &mut f64,
     ) -> ZChoice {
         let (Some(heights), Some(eyes)) = (self.heights.as_ref(), eyes) else {
-            return ZChoice::At(self.config.pick_z_mm, None);
+            return ZChoice::At(self.config.pick_z_mm, None, None);
         };
         let height =
             r.height.get_or_insert_with(|| measure(&heights.gauge, eyes, r.candidate.center, depth_ms));
         match height {
             Ok(h) => ZChoice::At(
                 self.config.pick_z_mm + h.height_mm,
+                Some(h.robot_xy),
                 Some(PickHeight {
                     height_mm: Some(h.height_mm),
                     depth_score: Some(h.depth.score),
                     uniqueness: Some(h.depth.uniqueness),
                     refused: None,
+                    robot_xy_mm: Some(h.robot_xy),
                     depth_ms: *depth_ms,
                 }),
             ),
@@ -122,6 +128,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                         depth_score: None,
                         uniqueness: None,
                         refused: Some(e.to_string()),
+                        robot_xy_mm: None,
                         depth_ms: *depth_ms,
                     }),
                     HeightFallback::Skip => ZChoice::Skip,
@@ -133,8 +140,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
 
 /// Where a candidate is to be picked.
 pub(super) enum ZChoice {
-    /// At this Z (its height's, or the fixed Z without stereo).
-    At(f64, Option<PickHeight>),
+    /// At this Z (its height's, or the fixed Z without stereo), at the
+    /// robot XY its 3-D point gives when measured (else the pixel map's).
+    At(f64, Option<[f64; 2]>, Option<PickHeight>),
     /// At the fixed Z, once no candidate of the frame with a height can be
     /// picked.
     Fallback(PickHeight),

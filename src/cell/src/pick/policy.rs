@@ -207,15 +207,15 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let mut pick = None;
         let mut fallbacks = Vec::new();
         for mut r in self.pick_order(eligible, eyes, &mut depth_ms) {
-            let (z, height) = match self.pick_z(&mut r, eyes, &mut depth_ms) {
-                ZChoice::At(z, height) => (z, height),
+            let (z, xy, height) = match self.pick_z(&mut r, eyes, &mut depth_ms) {
+                ZChoice::At(z, xy, height) => (z, xy, height),
                 ZChoice::Fallback(height) => {
                     fallbacks.push((r.index, r.candidate, height));
                     continue;
                 }
                 ZChoice::Skip => continue,
             };
-            pick = self.target_of(r.index, r.candidate, z, height, &mut refused);
+            pick = self.target_of((r.index, r.candidate), xy, z, height, &mut refused);
             if pick.is_some() {
                 break;
             }
@@ -224,7 +224,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             if pick.is_some() {
                 break;
             }
-            pick = self.target_of(index, candidate, self.config.pick_z_mm, Some(height), &mut refused);
+            pick =
+                self.target_of((index, candidate), None, self.config.pick_z_mm, Some(height), &mut refused);
         }
         report.refused_targets += refused;
         report.depth_ms += depth_ms;
@@ -232,17 +233,22 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         pick
     }
 
-    /// Candidate `index` picked at `z`, if the calibration accepts the
-    /// target (a refusal is counted in `refused`).
+    /// Candidate `index` picked at `z` and robot `xy` (when its 3-D point
+    /// gives one; else the calibration's map of its pixel), if the
+    /// calibration accepts the target (a refusal is counted in `refused`).
     fn target_of(
         &self,
-        index: usize,
-        c: Candidate,
+        (index, c): (usize, Candidate),
+        xy: Option<[f64; 2]>,
         z: f64,
         height: Option<PickHeight>,
         refused: &mut u64,
     ) -> Option<Chosen> {
-        match self.calibration.target([f64::from(c.center[0]), f64::from(c.center[1])], z) {
+        let target = match xy {
+            Some([x, y]) => self.calibration.check(x, y, z).map(|()| [x, y, z]),
+            None => self.calibration.target([f64::from(c.center[0]), f64::from(c.center[1])], z),
+        };
+        match target {
             Ok(target) => Some(Chosen { index, target, height }),
             Err(e) => {
                 *refused += 1;

@@ -31,6 +31,10 @@ const MAX_AXIS_MISMATCH: f64 = 0.05;
 pub struct MarkerPlane {
     /// The plane (normal towards the camera).
     pub plane: TablePlane,
+    /// The robot's x and y axes on the plane, in the left eye's coordinates.
+    pub axes: [[f64; 3]; 2],
+    /// Where the robot's XY origin lies on the plane, left eye's coordinates, mm.
+    pub origin: [f64; 3],
     /// Root-mean-square distance, mm on the plane, between where each
     /// marker's pixel sees the plane and the plane point its robot XY gives.
     pub rms_mm: f64,
@@ -78,7 +82,17 @@ impl MarkerPlane {
             ss += (0..3).map(|i| (seen[i] - expected[i]).powi(2)).sum::<f64>();
         }
         let rms_mm = (ss / pairs.len().max(1) as f64).sqrt();
-        Ok(Self { plane: TablePlane { rms_mm, ..plane }, rms_mm })
+        Ok(Self { plane: TablePlane { rms_mm, ..plane }, axes: [r1, r2], origin, rms_mm })
+    }
+
+    /// The robot XY of `point` (left eye's coordinates, mm): its foot on
+    /// the plane in the robot's axes. For a point above the plane this is
+    /// where it truly lies, not where its pixel's ray meets the plane (the
+    /// pixel map's answer, off by perspective: about 2 mm at 7 mm up and
+    /// 100 mm from the image centre of a camera 330 mm up).
+    pub fn robot_xy(&self, point: [f64; 3]) -> [f64; 2] {
+        let d = [0, 1, 2].map(|i| point[i] - self.origin[i]);
+        self.axes.map(|axis| dot(axis, d) / dot(axis, axis))
     }
 }
 
@@ -107,6 +121,8 @@ impl Default for HeightLimits {
 pub struct GraspHeight {
     /// Above the markers' plane, mm (robot z up, when the table is level).
     pub height_mm: f64,
+    /// The point's robot XY, mm ([`MarkerPlane::robot_xy`]).
+    pub robot_xy: [f64; 2],
     /// The depth it came from.
     pub depth: GraspDepth,
 }
@@ -190,7 +206,7 @@ impl HeightGauge {
         if !(self.limits.lowest_mm..=self.limits.highest_mm).contains(&height_mm) {
             return Err(DepthRefusal::Implausible { height_mm });
         }
-        Ok(GraspHeight { height_mm, depth })
+        Ok(GraspHeight { height_mm, robot_xy: self.markers.robot_xy(depth.point_mm), depth })
     }
 }
 
@@ -231,6 +247,9 @@ mod tests {
         let lifted = [0, 1, 2].map(|i| p[i] + 12.0 * plane.normal[i]);
         assert!((plane.height_mm(lifted) - 12.0).abs() < 1e-6);
         assert!(plane.normal[2] < 0.0, "towards the camera: {plane:?}");
+        // A point 12 mm up keeps the robot XY of its foot.
+        let xy = found.robot_xy(lifted);
+        assert!((xy[0] - 10.0).abs() < 1e-6 && (xy[1] - 5.0).abs() < 1e-6, "{xy:?}");
         // The point 12 mm up on the ray through a pixel.
         let ray = camera.from_pixel(300.0, 200.0);
         assert!((plane.height_mm(plane.along_ray(ray, 12.0)) - 12.0).abs() < 1e-6);
