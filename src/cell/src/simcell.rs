@@ -100,8 +100,9 @@ pub fn calibrate(bin: &SimBin) -> Result<Calibration, String> {
         .map_err(|e: CalibrationError| e.to_string())
 }
 
-/// The exact stereo calibration of a simulated ZED 2i (both eyes' crops of
-/// `size`): what a factory file would hold for the simulator's camera.
+/// The exact stereo calibration of a simulated ZED 2i (the left eye's crop
+/// of `size`, the right eye's frame wider by the rig's margin): what a
+/// factory file would hold for the simulator's camera.
 pub fn stereo_calibration(rig: &sim::stereo::StereoRig, size: [u32; 2]) -> crate::stereo::StereoCalibration {
     let eye = |p: &sim::camera::Pinhole| crate::stereo::Intrinsics {
         fy: p.fy,
@@ -115,6 +116,7 @@ pub fn stereo_calibration(rig: &sim::stereo::StereoRig, size: [u32; 2]) -> crate
         right: eye(&rig.right),
         rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
         translation_mm: [rig.baseline_mm, 0.0, 0.0],
+        right_image_size: Some([size[0] + rig.right_margin_px as u32, size[1]]),
     }
 }
 

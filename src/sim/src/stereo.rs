@@ -19,6 +19,12 @@ use crate::look::Look;
 use crate::render::Rendered;
 use crate::scene::Scene;
 
+/// How far the right eye's frame reaches beyond the left crop, on the side
+/// where nearer points move (pixels): the camera delivers the whole right
+/// eye, so a part at the left crop's edge, lying above the table, is still
+/// in it.
+pub const RIGHT_MARGIN_PX: usize = 96;
+
 /// Mixed into the look's seed for the right eye's sensor noise.
 const RIGHT_EYE_NOISE: u64 = 0x0052_4947_4854_0001;
 
@@ -32,6 +38,8 @@ pub struct StereoRig {
     pub right: Pinhole,
     /// Distance between the centres of projection, mm.
     pub baseline_mm: f64,
+    /// The right frame is this much wider than the left, on its left side.
+    pub right_margin_px: usize,
 }
 
 impl StereoRig {
@@ -50,7 +58,8 @@ impl StereoRig {
             let table_depth = left.position.z / -axis.z;
             right.cx += (left.fx * baseline_mm / table_depth).round();
         }
-        Self { left, right, baseline_mm }
+        right.cx += RIGHT_MARGIN_PX as f64;
+        Self { left, right, baseline_mm, right_margin_px: RIGHT_MARGIN_PX }
     }
 
     /// Where the right crop starts in the right eye's frame, relative to
@@ -75,12 +84,14 @@ pub fn rig(scene: &Scene) -> Option<StereoRig> {
 
 /// Renders the right eye of a styled scene's ZED 2i (`None` for an
 /// unstyled scene): the left eye's look from [`StereoRig::right`], its
-/// noise drawn afresh.
+/// noise drawn afresh, [`RIGHT_MARGIN_PX`] wider than the left frame.
 pub fn render_right(scene: &Scene) -> Option<Rendered> {
     let (look, rig) = (scene.look.as_ref()?, rig(scene)?);
     let right = Look { camera: rig.right, ..look.clone() };
-    let (linear, ids) = crate::shade::render_linear(scene, &right);
-    let (w, h) = (scene.config.width, scene.config.height);
+    let mut wide = scene.clone();
+    wide.config.width += rig.right_margin_px;
+    let (linear, ids) = crate::shade::render_linear(&wide, &right);
+    let (w, h) = (wide.config.width, wide.config.height);
     let rgb = crate::photo::develop(&linear, w, h, &look.effects, look.seed ^ RIGHT_EYE_NOISE);
     Some(Rendered { width: w, height: h, rgb, part_ids: ids })
 }
@@ -112,7 +123,10 @@ mod tests {
         assert!((vl - vr).abs() < 1e-9, "a parallel pair: same row");
         let d = ul - ur + pinhole.crop_offset_px();
         assert!((d - rig.left.fx * rig.baseline_mm / rig.depth_mm(p)).abs() < 1e-9);
-        assert!(d > 300.0 && (ul - ur).abs() < 60.0, "the crops overlap: {d} {ul} {ur}");
+        assert!(
+            d > 300.0 && (ul - ur + RIGHT_MARGIN_PX as f64).abs() < 60.0,
+            "the crops overlap: {d} {ul} {ur}"
+        );
         let [ul, vl] = rig.left.project(p).expect("in front");
         let [ur, vr] = rig.right.project(p).expect("in front");
         // The part seen there in the left eye is the one seen at its

@@ -68,9 +68,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             return Err(CellError::FrameSize { got, want: self.calibration.image_size });
         }
         if let (Some(h), Some((left, right))) = (&self.heights, &eyes) {
-            for eye in [left, right] {
-                h.gauge.check_size([eye.width(), eye.height()]).map_err(CellError::Stereo)?;
-            }
+            let size = |eye: &GrayImage| [eye.width(), eye.height()];
+            h.gauge.check_sizes(size(left), size(right)).map_err(CellError::Stereo)?;
         }
         self.seq += 1;
         let seq = self.seq;

@@ -206,6 +206,10 @@ pub struct StereoCalibration {
     pub rotation: Mat3,
     /// The right eye's centre in the left eye's coordinates, mm.
     pub translation_mm: [f64; 3],
+    /// The right eye's frame size when it differs from `image_size` (a
+    /// left crop beside a wider right frame); unset, the same.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub right_image_size: Option<[u32; 2]>,
 }
 
 /// The ZED's resolutions per eye and their names in its file.
@@ -279,7 +283,7 @@ impl StereoCalibration {
             get("STEREO", &format!("RZ_{res}"))?,
         ]);
         let translation_mm = [get("STEREO", "Baseline")?, get("STEREO", "TY")?, get("STEREO", "TZ")?];
-        let c = Self { image_size, left, right, rotation, translation_mm };
+        let c = Self { image_size, left, right, rotation, translation_mm, right_image_size: None };
         c.check()?;
         Ok(c)
     }
@@ -307,16 +311,30 @@ impl StereoCalibration {
             image_size: size,
             left: shift(&self.left, left_origin),
             right: shift(&self.right, right_origin),
+            right_image_size: None,
             ..self.clone()
         }
     }
 
-    /// Refuses frames of another size than the calibration's.
+    /// Refuses frames of another size than the calibration's (the left
+    /// eye's, and the right's where it differs).
     pub fn check_size(&self, got: [u32; 2]) -> Result<(), StereoError> {
         if got == self.image_size {
             Ok(())
         } else {
             Err(StereoError::FrameSize { want: self.image_size, got })
+        }
+    }
+
+    /// Refuses a pair whose left or right frame is of another size than
+    /// the calibration's.
+    pub fn check_sizes(&self, left: [u32; 2], right: [u32; 2]) -> Result<(), StereoError> {
+        self.check_size(left)?;
+        let want = self.right_image_size.unwrap_or(self.image_size);
+        if right == want {
+            Ok(())
+        } else {
+            Err(StereoError::FrameSize { want, got: right })
         }
     }
 

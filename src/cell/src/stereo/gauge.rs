@@ -168,9 +168,10 @@ impl HeightGauge {
         Self { params, ..self }
     }
 
-    /// Refuses an eye's frame of another size than the stereo calibration's.
-    pub fn check_size(&self, got: [u32; 2]) -> Result<(), StereoError> {
-        self.rect.calibration.check_size(got)
+    /// Refuses a pair whose frames are of other sizes than the stereo
+    /// calibration's.
+    pub fn check_sizes(&self, left: [u32; 2], right: [u32; 2]) -> Result<(), StereoError> {
+        self.rect.calibration.check_sizes(left, right)
     }
 
     /// The markers' plane it measures from.
