@@ -13,8 +13,10 @@
 //! centre's. The best disparity is refined by a parabola through its
 //! neighbours' scores.
 //!
-//! The answer is refused ([`DepthRefusal`]) when the ring leaves either
-//! frame, when it has too little texture to match (gray-level spread under
+//! A ring cut by the left frame's edge is matched on its part in view
+//! when that is most of it. The answer is refused ([`DepthRefusal`]) when
+//! less of the ring is in the left frame, when it leaves the right frame
+//! at the best disparity, when it has too little texture to match (gray-level spread under
 //! `min_texture`), when the best score is under `min_score`, when a
 //! second, distant disparity scores nearly as well (`min_uniqueness`), or
 //! when matching the right ring back along the left row does not land
@@ -225,6 +227,10 @@ impl Strip {
     }
 }
 
+/// Least share of the ring that must lie in the left frame: a nut cut by
+/// the frame's edge is matched on what of its ring is in view.
+const MIN_RING_IN_VIEW: f64 = 0.6;
+
 /// The matched ring: its pixels' offsets `(dx, dy)` from its centre, and
 /// its half-width `r` (a strip has `2r + 1` rows, its centre on the middle one).
 struct Ring {
@@ -250,6 +256,21 @@ impl Ring {
     /// The ring's values in `strip` with its centre on column `centre`.
     fn values<'a>(&'a self, strip: &'a Strip, centre: i64) -> impl Iterator<Item = f32> + Clone + 'a {
         self.offsets.iter().map(move |&(dx, dy)| strip.at((dy + self.r) as usize, (centre + dx) as usize))
+    }
+
+    /// The ring cut to its pixels inside the frame of `strip` (centred on
+    /// column `r`), with their values; `None` when under
+    /// [`MIN_RING_IN_VIEW`] of it is.
+    fn in_view(&self, strip: &Strip) -> Option<(Ring, Vec<f32>)> {
+        let (offsets, values): (Vec<(i64, i64)>, Vec<f32>) = self
+            .offsets
+            .iter()
+            .zip(self.values(strip, self.r))
+            .filter(|(_, v)| !v.is_nan())
+            .map(|(o, v)| (*o, v))
+            .unzip();
+        let enough = offsets.len() as f64 >= MIN_RING_IN_VIEW * self.offsets.len() as f64;
+        (enough && !offsets.is_empty()).then(|| (Ring { offsets, r: self.r }, values))
     }
 
     /// Its width in strip columns, beyond the shifts searched.
@@ -368,21 +389,21 @@ pub fn depth_at(
     params: &DepthParams,
 ) -> Result<GraspDepth, DepthRefusal> {
     let [ul, vl] = rect.left_rectified(grasp_px[0], grasp_px[1]);
+    let full = Ring::new(params);
+    let r = full.r;
+    // The left ring: the part of it in the frame, when that is most of it
+    // (a nut at the frame's edge).
+    let left_strip =
+        Strip::sample(left, |u, v| rect.left_raw(u, v), (ul - r as f64, vl), full.width() + 1, r);
+    let (ring, raw) = full.in_view(&left_strip).ok_or(DepthRefusal::OutOfView)?;
     let search = Search {
         rect,
-        ring: Ring::new(params),
+        ring,
         d_lo: rect.disparity_at(params.max_depth_mm).floor() as i64,
         d_hi: rect.disparity_at(params.min_depth_mm).ceil() as i64,
         params,
     };
-    let (ring, r, d_hi, span) = (&search.ring, search.ring.r, search.d_hi, search.span());
-    // The left ring.
-    let left_strip =
-        Strip::sample(left, |u, v| rect.left_raw(u, v), (ul - r as f64, vl), ring.width() + 1, r);
-    let raw: Vec<f32> = ring.values(&left_strip, r).collect();
-    if raw.iter().any(|v| v.is_nan()) {
-        return Err(DepthRefusal::OutOfView);
-    }
+    let (ring, d_hi, span) = (&search.ring, search.d_hi, search.span());
     let (mean, texture) = mean_sd(&raw);
     if texture < params.min_texture {
         return Err(DepthRefusal::LowTexture { texture });
