@@ -270,7 +270,7 @@ impl Ring {
             .map(|(o, v)| (*o, v))
             .unzip();
         let enough = offsets.len() as f64 >= MIN_RING_IN_VIEW * self.offsets.len() as f64;
-        (enough && !offsets.is_empty()).then(|| (Ring { offsets, r: self.r }, values))
+        (enough && !offsets.is_empty()).then_some((Ring { offsets, r: self.r }, values))
     }
 
     /// Its width in strip columns, beyond the shifts searched.
