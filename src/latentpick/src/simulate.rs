@@ -55,7 +55,7 @@ pub struct ExportArgs {
 /// Arguments of `latentpick sim render`.
 #[derive(Debug, Args)]
 pub struct RenderArgs {
-    /// Condition: poses, overlap, lighting, coins or washers.
+    /// Condition: poses, overlap, lighting, coins, washers or stacked.
     #[arg(long, default_value = "poses", value_parser = parse_preset)]
     preset: Preset,
     /// Seed of the scene.

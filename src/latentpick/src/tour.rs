@@ -23,7 +23,7 @@ use vision::{Models, SessionOptions};
 /// Arguments of `latentpick tour`.
 #[derive(Debug, Args)]
 pub struct TourArgs {
-    /// Scene condition: poses, overlap, lighting, coins or washers.
+    /// Scene condition: poses, overlap, lighting, coins, washers or stacked.
     #[arg(long, default_value = "coins", value_parser = crate::simulate::parse_preset)]
     preset: Preset,
     /// Seed of the scene and of the searches.

@@ -39,4 +39,5 @@ pub mod render;
 pub mod scene;
 pub mod shade;
 pub mod stereo;
+mod surface;
 pub mod truth;
