@@ -13,7 +13,8 @@
 //! - [`reference`], [`seal`], [`threshold`]: the seal floor and the match
 //!   threshold, calibrated from each trial's first frames.
 //! - [`status`]: `/status` and `/metrics` of the cell.
-//! - [`stereo`]: depth at a grasp point from the camera's two images.
+//! - [`stereo`]: a grasp point's height from the camera's two images, and the
+//!   `[stereo]` settings the loop picks at those heights with.
 //! - [`simbin`]: the simulated bin that the simulated camera and arm share.
 //! - [`config`]: the TOML configuration.
 //! - [`simcell`]: a whole simulated cell wired together.

@@ -19,9 +19,11 @@
 //! retried with backoff and jitter, on a fresh frame once the old one is
 //! stale. Every attempt is logged with t_sense, t_compute and t_robot.
 //!
-//! The module's parts: [`config`] the settings, `ask` what is sent and how
-//! answers become candidates, `policy` which candidate is picked and where
-//! a sweep goes, [`report`] the records and figures. The loop reaches the
+//! The module's parts: [`config`] the settings, `sense` the frames (both
+//! eyes when heights are measured), `ask` what is sent and how answers
+//! become candidates, `policy` which candidate is picked and where a sweep
+//! goes, [`height`] the order and Z of candidates from the stereo pair,
+//! [`report`] the records and figures. The loop reaches the
 //! server through [`Detector`], so the policy can be tested against a
 //! [`crate::detector::ScriptedDetector`] without a server or models.
 
