@@ -10,7 +10,7 @@
 //! - [`detector`]: what the loop asks of the server, as a trait; a scripted fake for tests.
 //! - [`pick`]: the pick loop (template and hybrid modes) and trial figures.
 //! - [`record`]: the data engine's records.
-//! - [`reference`], [`seal`], [`threshold`]: the seal floor and the match
+//! - [`reference`](mod@reference), [`seal`], [`threshold`]: the seal floor and the match
 //!   threshold, calibrated from each trial's first frames.
 //! - [`status`]: `/status` and `/metrics` of the cell.
 //! - [`stereo`]: a grasp point's height from the camera's two images, and the
