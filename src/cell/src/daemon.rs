@@ -221,13 +221,10 @@ fn sim_heights(
     let gauge = match &config.stereo.calibration {
         Some(_) => config.stereo.gauge(size, calibration, config.camera.crop)?,
         None => {
-            let rig =
-                bin.lock().map_err(|_| anyhow::anyhow!("the simulated bin's lock is poisoned"))?.stereo_rig();
-            let rig = rig.context(
+            let bin = bin.lock().map_err(|_| anyhow::anyhow!("the simulated bin's lock is poisoned"))?;
+            crate::simcell::height_gauge(&bin, calibration, &config.stereo, config.camera.crop).context(
                 "stereo.enabled needs two eyes: the paper style's overhead camera has one (set sim.bin.style to randomized or held_out)",
-            )?;
-            let stereo = crate::simcell::stereo_calibration(&rig, size);
-            config.stereo.gauge_from(&stereo, calibration, config.camera.crop)?
+            )??
         }
     };
     Ok(Some(Heights { gauge, policy: config.stereo.policy() }))

@@ -120,14 +120,17 @@ pub fn stereo_calibration(rig: &sim::stereo::StereoRig, size: [u32; 2]) -> crate
     }
 }
 
-/// The height gauge of a simulated bin's stereo camera with the default
-/// `[stereo]` settings: its exact stereo calibration, and `calibration`'s
-/// markers for the plane heights are measured from. `None` for the paper
-/// style's overhead camera.
+/// The height gauge of a simulated bin's stereo camera with the `[stereo]`
+/// settings `section`: its exact stereo calibration, and `calibration`'s
+/// markers (in the crop `crop` of the left eye) for the plane heights are
+/// measured from. `None` for the paper style's overhead camera.
 pub fn height_gauge(
     bin: &SimBin,
     calibration: &Calibration,
+    section: &crate::stereo::StereoSection,
+    crop: Option<[u32; 4]>,
 ) -> Option<anyhow::Result<crate::stereo::HeightGauge>> {
-    let stereo = stereo_calibration(&bin.stereo_rig()?, calibration.image_size);
-    Some(crate::stereo::StereoSection::default().gauge_from(&stereo, calibration, None))
+    let eye = [bin.scene().config.width as u32, bin.scene().config.height as u32];
+    let stereo = stereo_calibration(&bin.stereo_rig()?, eye);
+    Some(section.gauge_from(&stereo, calibration, crop))
 }

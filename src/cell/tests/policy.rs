@@ -368,7 +368,9 @@ fn stacked_bin(seed: u64) -> (Arc<Mutex<cell::simbin::SimBin>>, Calibration, cel
     };
     let bin = SimBin::new(config).expect("bin");
     let calibration = cell::simcell::calibrate(&bin).expect("calibrates");
-    let gauge = cell::simcell::height_gauge(&bin, &calibration).expect("two eyes").expect("gauge");
+    let gauge = cell::simcell::height_gauge(&bin, &calibration, &Default::default(), None)
+        .expect("two eyes")
+        .expect("gauge");
     let policy = cell::stereo::StereoSection::default().policy();
     (Arc::new(Mutex::new(bin)), calibration, cell::pick::Heights { gauge, policy })
 }

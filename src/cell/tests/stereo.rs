@@ -86,10 +86,10 @@ fn stacked_height_errors(style: &str, seeds: [u64; 2]) -> (Vec<f64>, usize, Vec<
         let calibration =
             Calibration::fit(MapKind::Homography, &pairs, [640, 480], None, None, [-60.0, 120.0])
                 .expect("calibrates");
-        let gauge = cell::simcell::height_gauge(&bin, &calibration)
+        let gauge = cell::simcell::height_gauge(&bin, &calibration, &Default::default(), None)
             .expect("a styled bin has two eyes")
             .expect("the markers fit the camera");
-        assert!(gauge.markers().rms_mm < 1.0, "{:?}", gauge.markers());
+        assert!(gauge.markers().plane.rms_mm < 1.0, "{:?}", gauge.markers());
         let (left, right) = bin.capture_stereo().expect("two eyes");
         let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
         for nut in truth.iter().filter(|t| t.graspable) {

@@ -42,17 +42,20 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// measures heights.
     #[allow(clippy::type_complexity)]
     fn grab(&mut self) -> Result<(GrayImage, Option<(GrayImage, GrayImage)>), CameraError> {
-        let (left, eyes) = if self.heights.is_some() {
-            let (left, right) = self.camera.capture_stereo()?;
-            (left.clone(), Some((left, right)))
-        } else {
-            (self.camera.capture()?, None)
-        };
+        if self.heights.is_none() {
+            let frame = self.camera.capture()?;
+            let image = match self.config.crop {
+                Some(rect) => crop(&frame, rect)?,
+                None => frame,
+            };
+            return Ok((image, None));
+        }
+        let eyes = self.camera.capture_stereo()?;
         let image = match self.config.crop {
-            Some(rect) => crop(&left, rect)?,
-            None => left,
+            Some(rect) => crop(&eyes.0, rect)?,
+            None => eyes.0.clone(),
         };
-        Ok((image, eyes))
+        Ok((image, Some(eyes)))
     }
 
     /// A captured image as the trial's next frame, if it is the size the

@@ -17,7 +17,7 @@
 
 use image::GrayImage;
 
-use super::calibration::{cross, mul, norm, unit, Intrinsics, Rectified, StereoError};
+use super::calibration::{cross, dot, mul, norm, unit, Intrinsics, Rectified, StereoError};
 use super::matching::{depth_at, DepthParams, DepthRefusal, GraspDepth};
 use super::table::TablePlane;
 use crate::calibration::{fit_matrix, MapKind, PointPair};
@@ -29,15 +29,14 @@ const MAX_AXIS_MISMATCH: f64 = 0.05;
 /// The markers' plane in the left eye's coordinates.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MarkerPlane {
-    /// The plane (normal towards the camera).
+    /// The plane (normal towards the camera; its `inliers` are the markers,
+    /// its `rms_mm` the root-mean-square distance, mm, between where each
+    /// marker's pixel sees the plane and the plane point its robot XY gives).
     pub plane: TablePlane,
     /// The robot's x and y axes on the plane, in the left eye's coordinates.
     pub axes: [[f64; 3]; 2],
     /// Where the robot's XY origin lies on the plane, left eye's coordinates, mm.
     pub origin: [f64; 3],
-    /// Root-mean-square distance, mm on the plane, between where each
-    /// marker's pixel sees the plane and the plane point its robot XY gives.
-    pub rms_mm: f64,
 }
 
 impl MarkerPlane {
@@ -82,7 +81,7 @@ impl MarkerPlane {
             ss += (0..3).map(|i| (seen[i] - expected[i]).powi(2)).sum::<f64>();
         }
         let rms_mm = (ss / pairs.len().max(1) as f64).sqrt();
-        Ok(Self { plane: TablePlane { rms_mm, ..plane }, axes: [r1, r2], origin, rms_mm })
+        Ok(Self { plane: TablePlane { rms_mm, ..plane }, axes: [r1, r2], origin })
     }
 
     /// The robot XY of `point` (left eye's coordinates, mm): its foot on
@@ -94,10 +93,6 @@ impl MarkerPlane {
         let d = [0, 1, 2].map(|i| point[i] - self.origin[i]);
         self.axes.map(|axis| dot(axis, d) / dot(axis, axis))
     }
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 /// The heights a grasp point may have above the markers' plane, mm.
@@ -240,7 +235,7 @@ mod tests {
         let camera = Intrinsics { k1: -0.05, ..Intrinsics::pinhole(1000.0, 320.0, 240.0) };
         let (pairs, on_plane) = markers(&camera);
         let found = MarkerPlane::from_pairs(&pairs, &camera).expect("fits");
-        assert!(found.rms_mm < 1e-6, "{found:?}");
+        assert!(found.plane.rms_mm < 1e-6, "{found:?}");
         let plane = found.plane;
         assert!(plane.height_mm(on_plane([10.0, 5.0])).abs() < 1e-6);
         // 12 mm up the normal, towards the camera.

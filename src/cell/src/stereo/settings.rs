@@ -129,7 +129,7 @@ impl StereoSection {
         tracing::info!(
             normal = ?m.plane.normal,
             distance_mm = -m.plane.offset_mm,
-            rms_mm = m.rms_mm,
+            rms_mm = m.plane.rms_mm,
             "stereo heights measured from the calibration markers' plane"
         );
         Ok(gauge)

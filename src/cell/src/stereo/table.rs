@@ -9,7 +9,7 @@
 
 use image::GrayImage;
 
-use super::calibration::Rectified;
+use super::calibration::{dot, Rectified};
 use super::matching::{depth_at, DepthParams};
 
 /// Points farther than this from a plane are not the table, mm.
@@ -128,15 +128,14 @@ impl TablePlane {
     /// the ray runs along the plane).
     pub fn along_ray(&self, ray: [f64; 2], height_mm: f64) -> [f64; 3] {
         let r = [ray[0], ray[1], 1.0];
-        let along: f64 = self.normal.iter().zip(r).map(|(n, v)| n * v).sum();
-        let s = (self.offset_mm + height_mm) / along;
+        let s = (self.offset_mm + height_mm) / dot(self.normal, r);
         r.map(|v| v * s)
     }
 
     /// How far `point` (left eye's coordinates, mm) lies above the plane,
     /// towards the camera (negative below it).
     pub fn height_mm(&self, point: [f64; 3]) -> f64 {
-        self.normal.iter().zip(point).map(|(n, p)| n * p).sum::<f64>() - self.offset_mm
+        dot(self.normal, point) - self.offset_mm
     }
 }
 

@@ -78,7 +78,8 @@ fn measure(
     let scene = bin.scene();
     let rig = bin.stereo_rig().context("the style has no pinhole camera")?;
     let calibration = cell::simcell::calibrate(bin).map_err(|e| anyhow::anyhow!(e))?;
-    let gauge = cell::simcell::height_gauge(bin, &calibration).context("no right eye")??;
+    let gauge = cell::simcell::height_gauge(bin, &calibration, &Default::default(), None)
+        .context("no right eye")??;
     let params = cell::stereo::DepthParams {
         min_score: args.min_score.unwrap_or(gauge.params().min_score),
         ..*gauge.params()
