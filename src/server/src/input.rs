@@ -288,7 +288,7 @@ pub async fn decode_request<P: DeserializeOwned + Serialize + Default>(
     decode_request_with(content_type, query, Map::new(), body, limits).await
 }
 
-/// [`decode_request`] with parameters given beside the query (the gRPC front's `params_json`);
+/// [`decode_request`] with parameters given beside the query (the gRPC front's typed fields);
 /// they win over the query, and a multipart `params` part wins over both.
 pub async fn decode_request_with<P: DeserializeOwned + Serialize + Default>(
     content_type: Option<&str>,

@@ -32,12 +32,13 @@ pub(crate) fn engine_of(state: &AppState) -> Result<(Arc<engine::Engine>, api::M
 }
 
 /// The raw parts of a frame request, from either front.
+#[derive(Debug)]
 pub struct FrameInput {
     /// The media type of the body.
     pub content_type: Option<String>,
     /// The query string (HTTP only).
     pub query: Option<String>,
-    /// Parameters given outside the query (gRPC's `params_json`).
+    /// Parameters given outside the query (the gRPC request's typed fields).
     pub extra: serde_json::Map<String, serde_json::Value>,
     /// The body.
     pub body: bytes::Bytes,

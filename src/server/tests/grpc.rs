@@ -3,7 +3,10 @@
 use std::sync::{Arc, LazyLock};
 
 use server::grpc::pb::latentpick_client::LatentpickClient;
-use server::grpc::pb::{FrameRequest, RenderTemplateRequest};
+use server::grpc::pb::{
+    DetectRequest, Frame, MatchRequest, RefineRequest, RefineStrategy, RenderTemplateRequest,
+    TemplateRequest, UpdateStrategy,
+};
 use server::input::Limits;
 use server::state::{model_versions, ApiKeys, AppState};
 use server::workers::WorkerPool;
@@ -40,18 +43,23 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
         let _ = stopped.await;
     }));
     let mut client = LatentpickClient::connect(format!("http://{addr}")).await.expect("connect");
-    let frame = |params: &str| FrameRequest {
-        image: PNG.clone(),
-        media_type: "image/png".into(),
-        params_json: params.into(),
-    };
+    let frame = || Some(Frame { image: PNG.clone(), media_type: "image/png".into(), ..Frame::default() });
 
-    let detect = client.detect(frame("")).await.expect("detect").into_inner();
+    let detect = client
+        .detect(DetectRequest { frame: frame(), confidence: Some(0.25), ..DetectRequest::default() })
+        .await
+        .expect("detect")
+        .into_inner();
     assert!(detect.detections.len() >= 5 && detect.detections[0].r#box.len() == 4);
     assert_eq!(detect.image.expect("size").width, 640);
 
     let update = client
-        .update_template(frame(r#"{"strategy": "cem", "return_template": true}"#))
+        .update_template(TemplateRequest {
+            frame: frame(),
+            strategy: UpdateStrategy::Cem as i32,
+            return_template: Some(true),
+            ..TemplateRequest::default()
+        })
         .await
         .expect("update")
         .into_inner();
@@ -59,15 +67,27 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
     assert!(update.best_score >= 0.68 && !update.template_png.is_empty());
     assert_eq!(update.search.expect("search").strategy, "cem");
 
-    let z = update.latent.iter().map(f32::to_string).collect::<Vec<_>>().join(",");
-    let matched =
-        client.r#match(frame(&format!(r#"{{"latent": "{z}"}}"#))).await.expect("match").into_inner();
+    let matched = client
+        .r#match(MatchRequest { frame: frame(), latent: update.latent.clone(), ..MatchRequest::default() })
+        .await
+        .expect("match")
+        .into_inner();
     assert!((matched.best_score - update.best_score).abs() < 1e-3);
 
-    let refine =
-        client.refine(frame(r#"{"strategy": "reconstruction"}"#)).await.expect("refine").into_inner();
-    assert!(refine.detections.iter().all(|d| d.match_score.is_some()));
-    assert!(refine.models.expect("models").decoder.len() == 12);
+    // A region: every box lies inside it, in frame pixels.
+    let roi = Some(Frame { roi: vec![320.0, 0.0, 640.0, 480.0], ..frame().expect("frame") });
+    let right = client
+        .refine(RefineRequest {
+            frame: roi,
+            strategy: RefineStrategy::Reconstruction as i32,
+            ..RefineRequest::default()
+        })
+        .await
+        .expect("refine")
+        .into_inner();
+    assert!(!right.detections.is_empty());
+    assert!(right.detections.iter().all(|d| d.match_score.is_some() && d.r#box[0] >= 320.0));
+    assert!(right.models.expect("models").decoder.len() == 12);
 
     let png = client
         .render_template(RenderTemplateRequest { latent: vec![0.0, 0.5, -0.5, 1.0] })
@@ -76,16 +96,44 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
         .into_inner();
     assert_eq!(image::load_from_memory(&png.png).expect("png").width(), 64);
 
+    let refine = |r: RefineRequest| RefineRequest { frame: r.frame.or_else(frame), ..r };
     for (request, code, needle) in [
-        (frame(r#"{"strategy": "magic"}"#), tonic::Code::InvalidArgument, "invalid_params"),
-        (frame("not json"), tonic::Code::InvalidArgument, "invalid_json"),
         (
-            FrameRequest { media_type: "image/gif".into(), ..frame("") },
+            refine(RefineRequest { strategy: 17, ..RefineRequest::default() }),
+            tonic::Code::InvalidArgument,
+            "invalid_params: strategy 17",
+        ),
+        (
+            refine(RefineRequest { accept_threshold: Some(3.0), ..RefineRequest::default() }),
+            tonic::Code::InvalidArgument,
+            "invalid_params: accept_threshold",
+        ),
+        (
+            refine(RefineRequest { proposal_threshold: Some(f32::NAN), ..RefineRequest::default() }),
+            tonic::Code::InvalidArgument,
+            "invalid_params: proposal_threshold",
+        ),
+        (
+            refine(RefineRequest {
+                frame: Some(Frame { roi: vec![1.0, 2.0], ..frame().expect("frame") }),
+                ..RefineRequest::default()
+            }),
+            tonic::Code::InvalidArgument,
+            "invalid_params",
+        ),
+        (
+            refine(RefineRequest {
+                frame: Some(Frame { media_type: "image/gif".into(), ..frame().expect("frame") }),
+                ..RefineRequest::default()
+            }),
             tonic::Code::InvalidArgument,
             "unsupported_media_type",
         ),
         (
-            FrameRequest { image: b"junk".to_vec(), ..frame("") },
+            refine(RefineRequest {
+                frame: Some(Frame { image: b"junk".to_vec(), ..frame().expect("frame") }),
+                ..RefineRequest::default()
+            }),
             tonic::Code::InvalidArgument,
             "invalid_image",
         ),
@@ -94,6 +142,12 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
         assert_eq!(status.code(), code, "{status:?}");
         assert!(status.message().starts_with(needle), "{status:?}");
     }
+    let no_latent = client
+        .r#match(MatchRequest { frame: frame(), ..MatchRequest::default() })
+        .await
+        .expect_err("no latent");
+    assert_eq!(no_latent.code(), tonic::Code::InvalidArgument);
+    assert!(no_latent.message().contains("give latent"), "{no_latent:?}");
     let bad_latent =
         client.render_template(RenderTemplateRequest { latent: vec![1.0, 2.0] }).await.expect_err("short");
     assert_eq!(bad_latent.code(), tonic::Code::InvalidArgument);

@@ -1,4 +1,8 @@
-//! The gRPC front (tonic): the same operations as `/v1`, from `api/latentpick.proto`.
+//! The gRPC front (tonic): the same operations as `/v1`, from
+//! `api/latentpick.proto`, each with its own typed request ([`params`] reads
+//! it as the HTTP API's parameters).
+
+mod params;
 
 use std::sync::Arc;
 
@@ -62,26 +66,14 @@ impl Service {
         }
     }
 
-    fn input(&self, frame: pb::FrameRequest) -> Result<FrameInput, Status> {
-        let extra = if frame.params_json.trim().is_empty() {
-            serde_json::Map::new()
-        } else {
-            match serde_json::from_str::<serde_json::Value>(&frame.params_json) {
-                Ok(serde_json::Value::Object(map)) => map,
-                Ok(_) => {
-                    return Err(Status::invalid_argument("invalid_json: params_json must be a JSON object"))
-                }
-                Err(e) => return Err(Status::invalid_argument(format!("invalid_json: params_json: {e}"))),
-            }
-        };
-        Ok(FrameInput { content_type: Some(frame.media_type), query: None, extra, body: frame.image.into() })
-    }
-
-    /// Runs one call, recording it in the metrics under `route`.
-    async fn call<T, F, Fut>(
+    /// Runs one call, recording it in the metrics under `route`: the
+    /// request is read by `input` (its typed fields as the HTTP API's
+    /// parameters), then handed to `work`.
+    async fn call<R, T, F, Fut>(
         &self,
         route: &str,
-        request: Request<pb::FrameRequest>,
+        request: Request<R>,
+        input: fn(R) -> Result<FrameInput, Status>,
         work: F,
     ) -> Result<Response<T>, Status>
     where
@@ -91,7 +83,7 @@ impl Service {
         let started = std::time::Instant::now();
         let _in_flight = self.state.metrics.enter();
         let result = match self.authorize(&request) {
-            Ok(()) => match self.input(request.into_inner()) {
+            Ok(()) => match input(request.into_inner()) {
                 Ok(input) => work(Arc::clone(&self.state), input).await.map_err(|e| status_of(&e)),
                 Err(status) => Err(status),
             },
@@ -154,9 +146,9 @@ fn png_bytes(b64: Option<&String>) -> Vec<u8> {
 impl Latentpick for Service {
     async fn refine(
         &self,
-        request: Request<pb::FrameRequest>,
+        request: Request<pb::RefineRequest>,
     ) -> Result<Response<pb::RefineResponse>, Status> {
-        self.call("grpc Refine", request, |state, input| async move {
+        self.call("grpc Refine", request, params::refine, |state, input| async move {
             let r = ops::refine_core(&state, input).await?;
             Ok(pb::RefineResponse {
                 image: Some(size(r.image)),
@@ -187,9 +179,9 @@ impl Latentpick for Service {
 
     async fn update_template(
         &self,
-        request: Request<pb::FrameRequest>,
+        request: Request<pb::TemplateRequest>,
     ) -> Result<Response<pb::TemplateResponse>, Status> {
-        self.call("grpc UpdateTemplate", request, |state, input| async move {
+        self.call("grpc UpdateTemplate", request, params::template, |state, input| async move {
             let t = ops::template_core(&state, input).await?;
             Ok(pb::TemplateResponse {
                 image: Some(size(t.image)),
@@ -225,9 +217,9 @@ impl Latentpick for Service {
 
     async fn r#match(
         &self,
-        request: Request<pb::FrameRequest>,
+        request: Request<pb::MatchRequest>,
     ) -> Result<Response<pb::MatchResponse>, Status> {
-        self.call("grpc Match", request, |state, input| async move {
+        self.call("grpc Match", request, params::matching, |state, input| async move {
             let m = ops::match_core(&state, input).await?;
             Ok(pb::MatchResponse {
                 image: Some(size(m.image)),
@@ -242,9 +234,9 @@ impl Latentpick for Service {
 
     async fn detect(
         &self,
-        request: Request<pb::FrameRequest>,
+        request: Request<pb::DetectRequest>,
     ) -> Result<Response<pb::DetectResponse>, Status> {
-        self.call("grpc Detect", request, |state, input| async move {
+        self.call("grpc Detect", request, params::detect, |state, input| async move {
             let d = ops::detect_core(&state, input).await?;
             Ok(pb::DetectResponse {
                 image: Some(size(d.image)),
