@@ -1,6 +1,7 @@
 //! `latentpick-cell`: the cell daemon. `run` (the default) runs one trial
 //! against the server; `calibrate` fits the camera-to-robot map from point
-//! pairs in a file or by jogging the arm to markers.
+//! pairs in a file or by jogging the arm to markers; `sim-arm` serves the
+//! simulated Magician on a pseudo-terminal.
 
 use std::io::BufRead;
 use std::path::PathBuf;
@@ -29,6 +30,25 @@ enum Command {
     Run(RunArgs),
     /// Fit and save a camera-to-robot calibration.
     Calibrate(CalibrateArgs),
+    /// Serve the simulated Magician on a pseudo-terminal, for a cell or any
+    /// other Dobot client to open as the arm's serial port.
+    SimArm(SimArmArgs),
+}
+
+#[derive(Debug, Args)]
+struct SimArmArgs {
+    /// A link to create at this path, pointing at the pty's device (which is printed).
+    #[arg(long)]
+    pty: PathBuf,
+    /// Run this many times faster than the motion-time model.
+    #[arg(long, default_value_t = 1.0)]
+    speedup: f64,
+    /// Value of the queue counter at power-on (e.g. 4294967290 to cross 2^32).
+    #[arg(long, default_value_t = 0)]
+    first_index: u64,
+    /// Append each grasp and release (robot mm) to this JSON-lines file.
+    #[arg(long)]
+    log: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Args, Default)]
@@ -264,12 +284,48 @@ async fn calibrate(a: CalibrateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+#[cfg(unix)]
+async fn sim_arm(a: SimArmArgs) -> anyhow::Result<()> {
+    use cell::dobot::pty::{link_device, serve_on_pty, EffectorLog};
+    use cell::dobot::simulated::{SimArmConfig, SimulatedMagician, Workcell};
+    if !(a.speedup.is_finite() && a.speedup > 0.0) {
+        anyhow::bail!("--speedup {} must be a positive number", a.speedup);
+    }
+    let world = match &a.log {
+        Some(path) => {
+            let log =
+                EffectorLog::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+            let world: Arc<std::sync::Mutex<dyn Workcell>> = Arc::new(std::sync::Mutex::new(log));
+            Some(world)
+        }
+        None => None,
+    };
+    let config = SimArmConfig { speedup: a.speedup, first_index: a.first_index, ..SimArmConfig::default() };
+    let arm = serve_on_pty(SimulatedMagician::new(config, world))?;
+    link_device(&arm.device, &a.pty).with_context(|| format!("cannot link {}", a.pty.display()))?;
+    println!("{}", arm.device.display());
+    tracing::info!(device = %arm.device.display(), link = %a.pty.display(), "simulated Magician on a pty");
+    let ended = tokio::select! {
+        _ = shutdown_signal() => Ok(()),
+        t = arm.task => t.map_err(|e| anyhow::anyhow!("the simulated arm failed: {e}")),
+    };
+    if let Err(e) = std::fs::remove_file(&a.pty) {
+        tracing::warn!("cannot remove {}: {e}", a.pty.display());
+    }
+    ended
+}
+
+#[cfg(not(unix))]
+async fn sim_arm(_: SimArmArgs) -> anyhow::Result<()> {
+    anyhow::bail!("sim-arm needs a Unix pseudo-terminal")
+}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     let command = cli.command.unwrap_or(Command::Run(cli.run));
     let log_format = match &command {
         Command::Run(a) => a.log_format.clone(),
-        Command::Calibrate(_) => "text".into(),
+        Command::Calibrate(_) | Command::SimArm(_) => "text".into(),
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
@@ -280,6 +336,7 @@ fn main() -> anyhow::Result<()> {
         match command {
             Command::Run(a) => run(a).await,
             Command::Calibrate(a) => calibrate(a).await,
+            Command::SimArm(a) => sim_arm(a).await,
         }
     })
 }

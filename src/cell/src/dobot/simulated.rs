@@ -40,7 +40,16 @@ pub struct Faults {
     pub raise_alarm: AtomicU32,
     /// Hand-guide the arm: its tip is at this x, y, z (mm) from the next request on.
     pub jog: Mutex<Option<[f32; 3]>>,
+    /// Replies to precede by line noise ([`LINE_NOISE`]), which the driver
+    /// must skip.
+    pub noise_before_reply: AtomicU32,
+    /// Close the link at the next request, unanswered (a cable pulled).
+    pub hang_up: AtomicBool,
 }
+
+/// Bytes written before a reply by [`Faults::noise_before_reply`]: a lone
+/// header byte, zeros and a frame start cut short.
+pub const LINE_NOISE: [u8; 7] = [0x00, 0xAA, 0x13, 0xFF, 0x00, 0xAA, 0x55];
 
 /// Counters the simulated arm keeps.
 #[derive(Debug, Default)]
@@ -207,6 +216,9 @@ impl SimulatedMagician {
             while let Some(frame) = decoder.next_packet() {
                 let Ok(packet) = frame else { continue };
                 self.counters.frames.fetch_add(1, Ordering::Relaxed);
+                if self.faults.hang_up.load(Ordering::Relaxed) {
+                    return Ok(());
+                }
                 if self.faults.silent.load(Ordering::Relaxed) {
                     continue;
                 }
@@ -228,6 +240,14 @@ impl SimulatedMagician {
                 self.advance(Instant::now());
                 if let Some(reply) = self.handle(&packet) {
                     if let Ok(bytes) = reply.encode() {
+                        let noisy = self
+                            .faults
+                            .noise_before_reply
+                            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1))
+                            .is_ok();
+                        if noisy {
+                            io.write_all(&LINE_NOISE).await?;
+                        }
                         io.write_all(&bytes).await?;
                     }
                 }
