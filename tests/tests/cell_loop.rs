@@ -304,7 +304,7 @@ async fn a_daemon_runs_trials_back_to_back_on_fresh_piles() {
     config.run.trials = 2;
     config.run.pause_s = 0;
     let mut seen = Vec::new();
-    let trials = cell::daemon::run_trials(&config, StatusBoard::default(), |i, t| {
+    let trials = cell::daemon::run_trials(&config, StatusBoard::default(), Default::default(), |i, t| {
         seen.push((i, t.report.trial.clone()))
     })
     .await

@@ -5,6 +5,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
+use tokio_util::sync::CancellationToken;
 
 use crate::calibration::Calibration;
 use crate::camera::{Camera, ReplayCamera, V4l2Camera};
@@ -66,7 +67,7 @@ pub async fn serve_status(
 /// `status.addr` when set).
 pub async fn run(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Trial> {
     start(config, &board).await?;
-    run_trial(config, board).await
+    run_trial(config, board, CancellationToken::new()).await
 }
 
 /// Validates `config` and serves status on `status.addr` when set.
@@ -85,9 +86,15 @@ async fn start(config: &CellConfig, board: &StatusBoard) -> anyhow::Result<()> {
 /// trial that ends in an error (the server away past its patience, say)
 /// does not stop a daemon that runs until stopped; with a set number of
 /// trials the first error ends the run.
+///
+/// Cancelling `stop` ends the trial under way with
+/// [`crate::pick::CellError::Interrupted`] (the arm stopped where it is, the
+/// report and records written), or the pause between trials; no trial
+/// starts after it.
 pub async fn run_trials(
     config: &CellConfig,
     board: StatusBoard,
+    stop: CancellationToken,
     mut on_trial: impl FnMut(u32, &Trial),
 ) -> anyhow::Result<Vec<Trial>> {
     start(config, &board).await?;
@@ -98,13 +105,19 @@ pub async fn run_trials(
             break;
         }
         if i > 0 {
-            tokio::time::sleep(Duration::from_secs(config.run.pause_s)).await;
+            tokio::select! {
+                () = tokio::time::sleep(Duration::from_secs(config.run.pause_s)) => {}
+                () = stop.cancelled() => break,
+            }
+        }
+        if stop.is_cancelled() {
+            break;
         }
         let mut this = config.clone();
         this.sim.bin.seed = config.sim.bin.seed.wrapping_add(u64::from(i));
-        let trial = run_trial(&this, Arc::clone(&board)).await?;
+        let trial = run_trial(&this, Arc::clone(&board), stop.clone()).await?;
         on_trial(i, &trial);
-        let failed = trial.error.is_some();
+        let failed = trial.error.is_some() && !stop.is_cancelled();
         if forever {
             // Keep only the last: a daemon that runs for months must not grow.
             trials.clear();
@@ -118,7 +131,11 @@ pub async fn run_trials(
 }
 
 /// One trial, without the status endpoint.
-async fn run_trial(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Trial> {
+async fn run_trial(
+    config: &CellConfig,
+    board: StatusBoard,
+    stop: CancellationToken,
+) -> anyhow::Result<Trial> {
     let api_key = config.server.resolve_api_key()?;
     let server = ServerClient::new(
         &config.server.url,
@@ -160,7 +177,7 @@ async fn run_trial(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Tr
         if let Some(h) = heights {
             pick = pick.with_heights(h);
         }
-        return Ok(pick.run().await);
+        return Ok(pick.with_stop(stop).run().await);
     }
     let calibration = calibration_file.context(
         "a real cell needs a calibration: run `latentpick-cell calibrate` and set calibration.file",
@@ -204,7 +221,7 @@ async fn run_trial(config: &CellConfig, board: StatusBoard) -> anyhow::Result<Tr
     if let Some(h) = heights {
         pick = pick.with_heights(h);
     }
-    Ok(pick.run().await)
+    Ok(pick.with_stop(stop).run().await)
 }
 
 /// A simulated cell's heights when `stereo.enabled`: from `stereo.calibration`

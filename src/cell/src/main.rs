@@ -208,11 +208,18 @@ async fn run(a: RunArgs) -> anyhow::Result<()> {
             tracing::error!(trial = i, "trial ended early: {e}");
         }
     };
-    let mut trials = tokio::select! {
-        t = cell::daemon::run_trials(&config, board, print_report) => t?,
-        _ = shutdown_signal() => anyhow::bail!("interrupted: the arm finishes its queued motion and stops"),
-    };
+    // SIGTERM or Ctrl-C: the trial under way stops the arm where it is,
+    // writes its report and records, and the daemon exits 0.
+    let stop = tokio_util::sync::CancellationToken::new();
+    let on_signal = stop.clone();
+    tokio::spawn(async move {
+        shutdown_signal().await;
+        tracing::warn!("stop signal: ending the trial");
+        on_signal.cancel();
+    });
+    let mut trials = cell::daemon::run_trials(&config, board, stop, print_report).await?;
     match trials.pop().and_then(|t| t.error) {
+        Some(cell::pick::CellError::Interrupted { arm: Ok(()) }) => Ok(()),
         Some(e) => Err(e.into()),
         None => Ok(()),
     }

@@ -12,8 +12,10 @@
 //! - `data.yaml`: an ultralytics dataset over `images/` and `labels/`;
 //! - `trial.json`: the trial's report, written at the end.
 //!
-//! Files of a frame are written before its JSONL line, and each line is
-//! flushed whole, so a crash loses at most the frame in flight.
+//! Files of a frame are written and synced before its JSONL line (each file
+//! through a synced temporary renamed into place), and each line is synced
+//! whole, so a crash loses at most the frame in flight and never leaves a
+//! line naming a missing or half-written file.
 
 use std::fs::{File, OpenOptions};
 use std::io::Write;
@@ -37,6 +39,25 @@ pub struct LabelBox {
     pub bbox: [f32; 4],
     /// The score it was accepted with.
     pub score: f32,
+}
+
+/// Writes `bytes` to `path` durably: a temporary file beside it, synced,
+/// renamed over `path`, then the folder synced; a crash leaves the old file
+/// or the new one, never part of one.
+fn write_durable(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    {
+        let mut file = File::create(&tmp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    if let Some(dir) = path.parent() {
+        File::open(dir)?.sync_all()?;
+    }
+    Ok(())
 }
 
 fn open_append(path: &Path) -> std::io::Result<File> {
@@ -66,7 +87,8 @@ impl Recorder {
         &self.dir
     }
 
-    /// Writes a frame's image and labels, then its JSONL line.
+    /// Writes a frame's image and labels, each synced to disk, then its
+    /// JSONL line (synced too), so a line never names a file a crash lost.
     pub fn frame(
         &mut self,
         seq: u64,
@@ -75,7 +97,11 @@ impl Recorder {
         line: &serde_json::Value,
     ) -> std::io::Result<()> {
         let stem = format!("{seq:06}");
-        image.save(self.dir.join("images").join(format!("{stem}.png"))).map_err(std::io::Error::other)?;
+        let mut png = Vec::new();
+        image
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .map_err(std::io::Error::other)?;
+        write_durable(&self.dir.join("images").join(format!("{stem}.png")), &png)?;
         let (w, h) = (image.width() as f32, image.height() as f32);
         let labels: String = accepted
             .iter()
@@ -91,7 +117,7 @@ impl Recorder {
                 )
             })
             .collect();
-        std::fs::write(self.dir.join("labels").join(format!("{stem}.txt")), labels)?;
+        write_durable(&self.dir.join("labels").join(format!("{stem}.txt")), labels.as_bytes())?;
         Self::append(&mut self.frames, line)
     }
 
@@ -101,10 +127,10 @@ impl Recorder {
         Self::append(&mut self.attempts, &value)
     }
 
-    /// Writes the trial's report.
+    /// Writes the trial's report (whole or not at all).
     pub fn finish(&mut self, report: &impl Serialize) -> std::io::Result<()> {
         let text = serde_json::to_string_pretty(report).map_err(std::io::Error::other)?;
-        std::fs::write(self.dir.join("trial.json"), text)
+        write_durable(&self.dir.join("trial.json"), text.as_bytes())
     }
 
     fn append(file: &mut File, value: &serde_json::Value) -> std::io::Result<()> {
@@ -148,5 +174,21 @@ mod tests {
         let mut again = Recorder::create(root.path(), "trial-1").expect("reopen");
         again.attempt(&serde_json::json!({"seq": 4})).expect("attempt");
         assert_eq!(read_jsonl(&dir.join("attempts.jsonl")).expect("read").len(), 2);
+    }
+
+    #[test]
+    fn durable_writes_replace_whole_files_and_leave_no_temporaries() {
+        let root = tempfile::tempdir().expect("tempdir");
+        let path = root.path().join("trial.json");
+        write_durable(&path, b"{\"attempts\": 1}").expect("write");
+        write_durable(&path, b"{\"attempts\": 2}").expect("rewrite");
+        assert_eq!(std::fs::read(&path).expect("read"), b"{\"attempts\": 2}");
+        let names: Vec<_> = std::fs::read_dir(root.path())
+            .expect("list")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, vec!["trial.json".to_string()]);
+        let missing = root.path().join("no-such-folder").join("x.png");
+        assert!(write_durable(&missing, b"x").is_err(), "an error, not a panic");
     }
 }

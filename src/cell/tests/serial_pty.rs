@@ -15,14 +15,17 @@ use cell::detector::{Scripted, ScriptedDetector};
 use cell::dobot::pty::{link_device, serve_on_pty, PtyArm};
 use cell::dobot::simulated::{ArmCounters, Faults, SimArmConfig, SimulatedMagician, Workcell, HOME_POSE};
 use cell::dobot::{DriverTimeouts, Effector, Magician, MotionParams, PtpMode, RobotError};
-use cell::pick::{CellError, LoopConfig, Mode, PickLoop, Unverified};
+use cell::pick::{CellError, LoopConfig, Mode, PickLoop, Trial, Unverified};
 use cell::robot::{MagicianArm, PickMotion, Robot};
 use tokio_serial::SerialStream;
 
 #[derive(Default)]
-struct Log(Vec<(bool, [f32; 3])>);
+struct Log(Vec<(bool, [f32; 3])>, Vec<usize>);
 
 impl Workcell for Log {
+    fn stopped(&mut self, _at: [f32; 3], pending: usize) {
+        self.1.push(pending);
+    }
     fn grasp(&mut self, at: [f32; 3]) {
         self.0.push((true, at));
     }
@@ -143,10 +146,11 @@ impl Camera for Blank {
     }
 }
 
-#[tokio::test]
-async fn the_port_closing_mid_motion_stops_the_trial_with_a_clear_error() {
-    // Real-time motion (speedup 1): a pick's moves take seconds.
-    let arm = arm_on_pty(SimArmConfig { speedup: 1.0, home_s: 0.1, ..SimArmConfig::default() });
+/// A template-mode loop over `arm` that sees one nut at the centre, and the
+/// frames' 640×480 pixels → robot (150 + v/4, −80 + u/4) mm.
+fn one_nut_loop(
+    driver: Magician<SerialStream>,
+) -> PickLoop<Blank, MagicianArm<SerialStream>, ScriptedDetector> {
     let pair = |u: f64, v: f64| PointPair { pixel: [u, v], robot_mm: [150.0 + v / 4.0, -80.0 + u / 4.0] };
     let pairs = [pair(0.0, 0.0), pair(640.0, 0.0), pair(640.0, 480.0), pair(0.0, 480.0), pair(320.0, 240.0)];
     let calibration = Calibration::fit(MapKind::Affine, &pairs, [640, 480], None, None, [-100.0, 100.0])
@@ -166,29 +170,46 @@ async fn the_port_closing_mid_motion_stops_the_trial_with_a_clear_error() {
     let mut config = LoopConfig::new(Mode::Template).paper_loop();
     config.pick.max_attempts = 3;
     config.pick.max_frame_age_ms = 60_000;
-    let mut pick = PickLoop::new(
+    PickLoop::new(
         config,
         Blank,
-        MagicianArm::new(arm.driver, motion()),
+        MagicianArm::new(driver, motion()),
         ScriptedDetector::new(script),
         calibration,
         Box::new(Unverified),
         None,
         Default::default(),
         "t".into(),
-    );
+    )
+}
+
+/// Real-time motion (speedup 1): a pick's moves take seconds.
+fn real_time() -> SimArmConfig {
+    SimArmConfig { speedup: 1.0, home_s: 0.1, ..SimArmConfig::default() }
+}
+
+/// Waits until the arm has run its first command (the home), then `wait` more.
+async fn mid_motion(counters: &ArmCounters, wait: Duration) -> u64 {
+    while counters.executed.load(Ordering::Relaxed) == 0 {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    tokio::time::sleep(wait).await;
+    counters.executed.load(Ordering::Relaxed)
+}
+
+#[tokio::test]
+async fn the_port_closing_mid_motion_stops_the_trial_with_a_clear_error() {
+    let arm = arm_on_pty(real_time());
+    let mut pick = one_nut_loop(arm.driver);
     // Pull the cable once the first move of the pick is under way.
     let (faults, counters) = (Arc::clone(&arm.faults), Arc::clone(&arm.counters));
     let cable = tokio::spawn(async move {
-        while counters.executed.load(Ordering::Relaxed) == 0 {
-            tokio::time::sleep(Duration::from_millis(5)).await;
-        }
-        tokio::time::sleep(Duration::from_millis(200)).await;
+        let executed = mid_motion(&counters, Duration::from_millis(200)).await;
         faults.hang_up.store(true, Ordering::Relaxed);
-        counters.executed.load(Ordering::Relaxed)
+        executed
     });
     let started = Instant::now();
-    let trial = pick.run().await;
+    let trial: Trial = pick.run().await;
     let executed_at_hang_up = cable.await.expect("cable");
     match &trial.error {
         Some(CellError::Robot(e @ (RobotError::Io(_) | RobotError::Closed))) => {
@@ -207,4 +228,35 @@ async fn the_port_closing_mid_motion_stops_the_trial_with_a_clear_error() {
     assert!(executed_at_hang_up >= 1, "the link went mid-motion, after the home");
     assert_eq!(trial.report.successes, 0);
     assert!(arm.pty.task.is_finished(), "the arm's side closed");
+}
+
+#[tokio::test]
+async fn a_stop_request_mid_motion_stops_the_arm_where_it_is() {
+    let arm = arm_on_pty(real_time());
+    let stop = tokio_util::sync::CancellationToken::new();
+    let mut pick = one_nut_loop(arm.driver).with_stop(stop.clone());
+    let counters = Arc::clone(&arm.counters);
+    let signal = tokio::spawn(async move {
+        let executed = mid_motion(&counters, Duration::from_millis(200)).await;
+        stop.cancel();
+        executed
+    });
+    let trial = pick.run().await;
+    let executed_at_stop = signal.await.expect("signal");
+    match &trial.error {
+        Some(e @ CellError::Interrupted { arm: Ok(()) }) => {
+            assert!(e.to_string().contains("the arm was stopped"), "{e}");
+        }
+        other => panic!("expected an interrupted trial with the arm stopped, got {other:?}"),
+    }
+    assert!(trial.report.stopped.starts_with("interrupted"), "{}", trial.report.stopped);
+    let pending = arm.log.lock().expect("log").1.clone();
+    assert_eq!(pending.len(), 1, "one force stop: {pending:?}");
+    assert!(pending[0] >= 1, "the pick's later commands were still queued: {pending:?}");
+    // Nothing more runs: the queue was stopped and cleared.
+    let executed = arm.counters.executed.load(Ordering::Relaxed);
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    assert_eq!(arm.counters.executed.load(Ordering::Relaxed), executed, "the arm stays stopped");
+    assert!(executed <= executed_at_stop + 1, "at most the move under way finished");
+    assert!(arm.log.lock().expect("log").0.is_empty(), "never grasped");
 }

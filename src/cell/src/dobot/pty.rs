@@ -66,8 +66,9 @@ pub fn link_device(device: &Path, link: &Path) -> std::io::Result<()> {
     std::os::unix::fs::symlink(device, link)
 }
 
-/// A [`super::simulated::Workcell`] that appends each grasp and release to a
-/// JSON-lines file (`{"event": "grasp", "at": [x, y, z]}`, robot mm), one
+/// A [`super::simulated::Workcell`] that appends each grasp, release and
+/// queue stop to a JSON-lines file (`{"event": "grasp", "at": [x, y, z]}`,
+/// robot mm; a stop also gives the commands it left `pending`), one
 /// flushed line each, so a test outside the process can compare the arm's
 /// targets with what the cell meant to send.
 #[derive(Debug)]
@@ -82,8 +83,11 @@ impl EffectorLog {
     }
 
     fn write(&mut self, event: &str, at: [f32; 3]) {
+        self.write_line(serde_json::json!({ "event": event, "at": at }));
+    }
+
+    fn write_line(&mut self, line: serde_json::Value) {
         use std::io::Write as _;
-        let line = serde_json::json!({ "event": event, "at": at });
         if let Err(e) = writeln!(self.file, "{line}").and_then(|()| self.file.flush()) {
             tracing::error!("cannot write the effector log: {e}");
         }
@@ -96,5 +100,8 @@ impl super::simulated::Workcell for EffectorLog {
     }
     fn release(&mut self, at: [f32; 3]) {
         self.write("release", at);
+    }
+    fn stopped(&mut self, at: [f32; 3], pending: usize) {
+        self.write_line(serde_json::json!({ "event": "stop", "at": at, "pending": pending }));
     }
 }

@@ -21,6 +21,9 @@ pub trait Workcell: Send {
     /// The tip moved in a straight line from `from` to `to` (a MOVJ or MOVL
     /// move; JUMP moves lift clear). Low moves push what they meet.
     fn swept(&mut self, _from: [f32; 3], _to: [f32; 3]) {}
+    /// The queue was stopped (StopExec or ForceStopExec) with the tip at `at`
+    /// and `pending` commands not yet run.
+    fn stopped(&mut self, _at: [f32; 3], _pending: usize) {}
 }
 
 /// Alarm bit raised for a target outside the arm's reach.
@@ -389,6 +392,11 @@ impl SimulatedMagician {
             }
             (id::QUEUE_STOP, true) | (id::QUEUE_FORCE_STOP, true) => {
                 self.running = false;
+                if let Some(world) = &self.world {
+                    if let Ok(mut w) = world.lock() {
+                        w.stopped([self.pose.x, self.pose.y, self.pose.z], self.queue.len());
+                    }
+                }
                 reply(vec![])
             }
             (id::QUEUE_CLEAR, true) => {

@@ -38,6 +38,7 @@ use std::time::Instant;
 
 use image::GrayImage;
 use rand::SeedableRng;
+use tokio_util::sync::CancellationToken;
 
 pub use config::{
     pixels_per_mm_to_send, LoopConfig, Mode, PickSettings, MIN_SEAL_SCORE, SCALE_SNAP, SWEEP_AIMS,
@@ -116,6 +117,8 @@ pub struct PickLoop<C, R, D = ServerClient> {
     rng: rand_chacha::ChaCha8Rng,
     /// Heights from the stereo pair, when the loop picks at them.
     heights: Option<Heights>,
+    /// Cancelled to stop the trial (SIGTERM): the arm is stopped where it is.
+    stop: CancellationToken,
 }
 
 /// A captured workspace frame.
@@ -165,7 +168,16 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             counters: Counters::default(),
             rng,
             heights: None,
+            stop: CancellationToken::new(),
         }
+    }
+
+    /// The loop ending its trial when `stop` is cancelled: whatever it was
+    /// doing (a motion, a request) is dropped, the arm is stopped where it
+    /// is, and the trial ends with [`CellError::Interrupted`], its report
+    /// and records written.
+    pub fn with_stop(self, stop: CancellationToken) -> Self {
+        Self { stop, ..self }
     }
 
     /// The loop picking each part at its height from the stereo pair.
@@ -197,14 +209,36 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             s.mode = self.config.pick.mode.name().into();
             s.trial = self.trial.clone();
         });
-        let prepared = self.robot.prepare().await.map_err(CellError::Robot);
-        self.update_status(|s| s.state = CellState::Running);
         let mut report = TrialReport::new(self.trial.clone(), self.config.pick.mode.name());
-        let result = match prepared {
-            Ok(()) => self.pick_until_done(&mut report).await,
-            Err(e) => Err(e),
+        let stop = self.stop.clone();
+        let result = {
+            let work = self.prepare_and_pick(&mut report);
+            tokio::select! {
+                result = work => Some(result),
+                () = stop.cancelled() => None,
+            }
+        };
+        let result = match result {
+            Some(result) => result,
+            None => Err(self.interrupted().await),
         };
         self.finish(report, result, started)
+    }
+
+    async fn prepare_and_pick(&mut self, report: &mut TrialReport) -> Result<String, CellError> {
+        self.robot.prepare().await.map_err(CellError::Robot)?;
+        self.update_status(|s| s.state = CellState::Running);
+        self.pick_until_done(report).await
+    }
+
+    /// Stops the arm after the trial was cancelled mid-step.
+    async fn interrupted(&mut self) -> CellError {
+        tracing::warn!("stop requested: stopping the arm where it is");
+        let arm = self.robot.stop().await.map_err(|e| e.to_string());
+        if let Err(e) = &arm {
+            tracing::error!("could not stop the arm: {e}");
+        }
+        CellError::Interrupted { arm }
     }
 
     /// Frame after frame until the attempt limit, the halt rule or an error.

@@ -36,6 +36,13 @@ pub enum CellError {
     /// The stereo pair does not fit its calibration.
     #[error("stereo: {0}")]
     Stereo(crate::stereo::StereoError),
+    /// A stop was asked for (SIGTERM, Ctrl-C) mid-trial; `arm` says
+    /// whether the arm then stopped.
+    #[error("interrupted: {}", match arm { Ok(()) => "the arm was stopped where it was".to_string(), Err(e) => format!("could not stop the arm: {e}") })]
+    Interrupted {
+        /// `Ok` when the arm took the stop; the error's text when not.
+        arm: Result<(), String>,
+    },
     /// Records could not be written.
     #[error("recording: {0}")]
     Record(#[from] std::io::Error),
