@@ -66,7 +66,9 @@ COPY models/manifest.json models/detector.onnx models/encoder.onnx models/decode
      /opt/latentpick/models/
 # latentpick-server: the engine and the two fronts; no simulator, eval or plots.
 COPY --from=build /out/latentpick-server /opt/latentpick/bin/latentpick-server
+# MALLOC_ARENA_MAX: see server::MALLOC_ARENAS (RSS under load, the soak run).
 ENV LATENTPICK_MODELS=/opt/latentpick/models \
+    MALLOC_ARENA_MAX=2 \
     LATENTPICK_HTTP_ADDR=0.0.0.0:8080 \
     LATENTPICK_GRPC_ADDR=0.0.0.0:50051 \
     LATENTPICK_LOG_FORMAT=json

@@ -48,7 +48,7 @@ services:
       resources:
         limits:
           cpus: "2"
-          memory: 1g
+          memory: 512m # 288 MiB peak in the soak run at 2 workers (src/server/README.md)
 
   cell-a:
     <<: *cell

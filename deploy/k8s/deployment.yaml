@@ -78,12 +78,14 @@ spec:
             timeoutSeconds: 3
             failureThreshold: 2
           resources:
+            # Memory: 288 MiB peak in a 10-minute soak of 16 clients at 2
+            # workers (src/server/README.md, "Memory under load").
             requests:
               cpu: "2"
-              memory: 768Mi
+              memory: 384Mi
             limits:
               cpu: "2"
-              memory: 1Gi
+              memory: 512Mi
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true

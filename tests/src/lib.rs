@@ -18,7 +18,7 @@ fn engine() -> anyhow::Result<Arc<engine::Engine>> {
     }
     let models = Models::load(
         &default_models_dir(),
-        SessionOptions { sessions: 2, intra_threads: 1, device: vision::Device::Cpu },
+        SessionOptions { sessions: 2, intra_threads: 1, device: vision::Device::Cpu, cpu_arena: true },
     )?;
     let engine = Arc::new(engine::Engine::new(models));
     server::warm_up(&engine)?;

@@ -8,95 +8,31 @@
 //! after. Settings from the environment: `LOAD_SECONDS` per level (10),
 //! `LOAD_STRATEGY` (cem_warm), `LOAD_WORKERS` (cores), `LOAD_QUEUE` (16).
 
-use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use server::input::Limits;
 use server::state::{model_versions, ApiKeys, AppState};
 use server::workers::WorkerPool;
-use sim::render::render;
-use sim::scene::{Preset, Scene, SceneConfig};
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use vision::models::default_models_dir;
 use vision::{Models, SessionOptions};
 
-fn env<T: std::str::FromStr>(key: &str, default: T) -> T {
-    std::env::var(key).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
-}
+mod common;
 
-fn rss_mib() -> f64 {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    let kib = status
-        .lines()
-        .find(|l| l.starts_with("VmRSS:"))
-        .and_then(|l| l.split_whitespace().nth(1))
-        .and_then(|v| v.parse::<f64>().ok())
-        .unwrap_or(0.0);
-    kib / 1024.0
-}
-
-struct Sample {
-    status: u16,
-    latency: Duration,
-    /// Server-side engine time (compute) plus queue wait, from the JSON timings.
-    engine_ms: f64,
-}
-
-async fn one_request(addr: SocketAddr, path: &str, body: &[u8]) -> Sample {
-    let started = Instant::now();
-    let mut reply = Vec::new();
-    if let Ok(mut stream) = tokio::net::TcpStream::connect(addr).await {
-        let head = format!(
-            "POST {path} HTTP/1.1\r\nHost: bench\r\nContent-Type: image/png\r\nContent-Length: {}\r\nConnection: close\r\n\r\n",
-            body.len()
-        );
-        let _ = stream.write_all(head.as_bytes()).await;
-        let _ = stream.write_all(body).await;
-        let _ = stream.read_to_end(&mut reply).await;
-    }
-    let latency = started.elapsed();
-    let text = String::from_utf8_lossy(&reply);
-    let status = text.split_whitespace().nth(1).and_then(|s| s.parse().ok()).unwrap_or(0);
-    let engine_ms = text
-        .split("\r\n\r\n")
-        .nth(1)
-        .and_then(|b| serde_json::from_str::<serde_json::Value>(b).ok())
-        .map_or(0.0, |v| {
-            v["timings"]["compute_ms"].as_f64().unwrap_or(0.0)
-                + v["timings"]["queue_ms"].as_f64().unwrap_or(0.0)
-        });
-    Sample { status, latency, engine_ms }
-}
-
-fn percentile(sorted: &[Duration], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
-    sorted[i].as_secs_f64() * 1e3
-}
+use common::{env, one_request, percentile, rss_mib, sim_frames, Sample};
 
 fn main() -> anyhow::Result<()> {
     let seconds: u64 = env("LOAD_SECONDS", 10);
     let strategy: String = env("LOAD_STRATEGY", "cem_warm".to_string());
     let workers: usize = env("LOAD_WORKERS", std::thread::available_parallelism().map_or(1, usize::from));
     let queue: usize = env("LOAD_QUEUE", 16);
-    let frames: Vec<Vec<u8>> = (0..8)
-        .map(|seed| {
-            let r = render(&Scene::generate(SceneConfig::new(Preset::Poses, 500 + seed)));
-            let rgb = image::RgbImage::from_raw(r.width as u32, r.height as u32, r.rgb).expect("frame");
-            let mut png = Vec::new();
-            rgb.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).expect("png");
-            png
-        })
-        .collect();
+    let frames = sim_frames(8);
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let rss_start = rss_mib();
     let state = AppState::new(WorkerPool::new(workers, queue), Limits::default(), ApiKeys::default());
     let models = Models::load(
         &default_models_dir(),
-        SessionOptions { sessions: workers, intra_threads: 1, device: vision::Device::Cpu },
+        SessionOptions { sessions: workers, intra_threads: 1, device: vision::Device::Cpu, cpu_arena: true },
     )?;
     let engine = Arc::new(engine::Engine::new(models));
     server::warm_up(&engine)?;

@@ -63,6 +63,12 @@ pub struct ServeArgs {
     /// and the GPU ONNX Runtime library).
     #[arg(long, env = "LATENTPICK_DEVICE", default_value = "cpu")]
     pub device: vision::Device,
+    /// ONNX Runtime's CPU memory arena (true or false). With it each session
+    /// keeps the largest blocks it has needed, so RSS climbs under load and
+    /// stays; without it RSS follows the requests in flight. See the soak
+    /// benchmark's figures in src/server/README.md.
+    #[arg(long, env = "LATENTPICK_CPU_ARENA", default_value_t = ServeArgs::default_cpu_arena(), action = clap::ArgAction::Set)]
+    pub cpu_arena: bool,
     /// Largest request body, bytes.
     #[arg(long, env = "LATENTPICK_MAX_BODY_BYTES", default_value_t = 16 << 20)]
     pub max_body_bytes: usize,
@@ -81,6 +87,11 @@ pub struct ServeArgs {
 }
 
 impl ServeArgs {
+    /// `--cpu-arena`'s default.
+    pub fn default_cpu_arena() -> bool {
+        true
+    }
+
     /// The request limits these flags set.
     pub fn limits(&self) -> Limits {
         Limits {
@@ -127,17 +138,50 @@ pub fn router(state: Arc<AppState>) -> Router {
         .with_state(state)
 }
 
-/// Runs every model once on a synthetic frame, so the first request pays no start-up cost.
+/// The glibc malloc arena count the server image sets (`MALLOC_ARENA_MAX`).
+/// glibc gives each thread that allocates its own arena (up to 8 per core),
+/// and each keeps the memory its thread freed: in the soak run the server
+/// held ~35 MiB more under load with the default than with 2, and answered
+/// no faster (src/server/README.md). glibc reads the variable at start-up,
+/// so it must be set in the process's environment (the image, the
+/// manifests and CI's soak do).
+pub const MALLOC_ARENAS: u32 = 2;
+
+/// Says at start-up when `MALLOC_ARENA_MAX` is not set as the image sets it.
+fn note_malloc_arenas() {
+    match std::env::var("MALLOC_ARENA_MAX") {
+        Ok(v) if v.trim() == MALLOC_ARENAS.to_string() => {}
+        Ok(v) => tracing::info!("MALLOC_ARENA_MAX={v} (the image sets {MALLOC_ARENAS})"),
+        Err(_) => tracing::info!(
+            "MALLOC_ARENA_MAX is unset: glibc keeps freed memory in up to 8 arenas per core; set MALLOC_ARENA_MAX={MALLOC_ARENAS} to bound RSS under load (the image does)"
+        ),
+    }
+}
+
+/// Proposals the warm-up refines: a full bin's worth (our scenes hold up to
+/// 25 nuts), so the encoder and decoder meet the batch sizes a busy bin
+/// brings.
+const WARM_UP_PROPOSALS: usize = 24;
+
+/// Runs every session of every model on a synthetic frame (a refine of
+/// [`WARM_UP_PROPOSALS`] proposals and a cold CEM update), so no request
+/// pays a start-up cost and the loaded-and-warm memory is what a busy
+/// server holds.
 pub fn warm_up(engine: &Engine) -> Result<(), engine::EngineError> {
     let (w, h) = (320usize, 240usize);
     let frame: Vec<u8> =
         (0..w * h).map(|i| if ((i % w) / 40 + (i / w) / 40) % 2 == 0 { 60 } else { 190 }).collect();
     let view = vision::FrameView::gray(w, h, &frame)?;
-    let params =
-        engine::RefineParams { proposal_threshold: 0.0, max_proposals: 2, ..engine::RefineParams::default() };
-    engine.refine(&view, &params)?;
-    engine.update_template(&view, &engine::UpdateStrategy::Cem, &engine::UpdateParams::default())?;
-    Ok(())
+    let params = engine::RefineParams {
+        proposal_threshold: 0.0,
+        max_proposals: WARM_UP_PROPOSALS,
+        ..engine::RefineParams::default()
+    };
+    engine.models().on_each_session(|| {
+        engine.refine(&view, &params)?;
+        engine.update_template(&view, &engine::UpdateStrategy::Cem, &engine::UpdateParams::default())?;
+        Ok(())
+    })
 }
 
 /// Loads the models, warms them, and marks the state ready.
@@ -148,6 +192,7 @@ pub fn load(state: &AppState, args: &ServeArgs) -> anyhow::Result<()> {
         sessions: args.worker_count(),
         intra_threads: args.intra_threads,
         device: args.device,
+        cpu_arena: args.cpu_arena,
     };
     let models = Models::load(&dir, options).context("loading the models")?;
     let versions = state::model_versions(&dir).context("reading model versions")?;
@@ -237,6 +282,7 @@ pub async fn run(
 /// SIGINT/SIGTERM, then finishes the requests in flight.
 pub async fn serve(args: ServeArgs) -> anyhow::Result<()> {
     init_logging(&args.log_format);
+    note_malloc_arenas();
     let pool = WorkerPool::new(args.worker_count(), args.queue);
     let state = AppState::new(pool, args.limits(), args.api_keys()?);
     let listener = tokio::net::TcpListener::bind(args.http_addr)

@@ -15,20 +15,22 @@ use sim::scene::{Preset, Scene, SceneConfig};
 use vision::models::default_models_dir;
 use vision::{Models, SessionOptions};
 
-static PNG: LazyLock<Vec<u8>> = LazyLock::new(|| {
+fn encoded(format: image::ImageFormat) -> Vec<u8> {
     let r = render(&Scene::generate(SceneConfig::new(Preset::Poses, 3)));
     let rgb = image::RgbImage::from_raw(r.width as u32, r.height as u32, r.rgb).expect("frame");
-    let mut png = Vec::new();
-    rgb.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png).expect("png");
-    png
-});
+    let mut bytes = Vec::new();
+    rgb.write_to(&mut std::io::Cursor::new(&mut bytes), format).expect("encode");
+    bytes
+}
+
+static PNG: LazyLock<Vec<u8>> = LazyLock::new(|| encoded(image::ImageFormat::Png));
 
 #[tokio::test]
 async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
     let state = AppState::new(WorkerPool::new(2, 8), Limits::default(), ApiKeys::default());
     let models = Models::load(
         &default_models_dir(),
-        SessionOptions { sessions: 2, intra_threads: 1, device: vision::Device::Cpu },
+        SessionOptions { sessions: 2, intra_threads: 1, device: vision::Device::Cpu, cpu_arena: true },
     )
     .expect("models");
     state.install(
@@ -97,6 +99,8 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
     assert_eq!(image::load_from_memory(&png.png).expect("png").width(), 64);
 
     let refine = |r: RefineRequest| RefineRequest { frame: r.frame.or_else(frame), ..r };
+    // PNG and JPEG bodies cut in half are refused, not decoded half grey.
+    let jpeg = encoded(image::ImageFormat::Jpeg);
     for (request, code, needle) in [
         (
             refine(RefineRequest { strategy: 17, ..RefineRequest::default() }),
@@ -132,6 +136,26 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
         (
             refine(RefineRequest {
                 frame: Some(Frame { image: b"junk".to_vec(), ..frame().expect("frame") }),
+                ..RefineRequest::default()
+            }),
+            tonic::Code::InvalidArgument,
+            "invalid_image",
+        ),
+        (
+            refine(RefineRequest {
+                frame: Some(Frame { image: PNG[..PNG.len() / 2].to_vec(), ..frame().expect("frame") }),
+                ..RefineRequest::default()
+            }),
+            tonic::Code::InvalidArgument,
+            "invalid_image",
+        ),
+        (
+            refine(RefineRequest {
+                frame: Some(Frame {
+                    image: jpeg[..jpeg.len() / 2].to_vec(),
+                    media_type: "image/jpeg".into(),
+                    ..frame().expect("frame")
+                }),
                 ..RefineRequest::default()
             }),
             tonic::Code::InvalidArgument,

@@ -20,7 +20,8 @@ use vision::models::default_models_dir;
 use vision::{Models, SessionOptions};
 
 static ENGINE: LazyLock<Arc<engine::Engine>> = LazyLock::new(|| {
-    let options = SessionOptions { sessions: 2, intra_threads: 1, device: vision::Device::Cpu };
+    let options =
+        SessionOptions { sessions: 2, intra_threads: 1, device: vision::Device::Cpu, cpu_arena: true };
     let models = Models::load(&default_models_dir(), options).unwrap_or_else(|e| panic!("models: {e}"));
     Arc::new(engine::Engine::new(models))
 });

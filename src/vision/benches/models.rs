@@ -25,6 +25,7 @@ static MODELS: LazyLock<Models> = LazyLock::new(|| {
         sessions: 1,
         intra_threads: *THREADS.get().unwrap_or(&2),
         device: vision::Device::Cpu,
+        cpu_arena: true,
     };
     Models::load(&default_models_dir(), options).unwrap_or_else(|e| panic!("{e}"))
 });

@@ -10,7 +10,7 @@ use crate::pool::SessionPool;
 use crate::{Latent, VisionError, LATENT_DIM, TEMPLATE_SIDE};
 
 /// Most latents decoded in one network call; longer requests are split.
-pub const DEFAULT_MAX_BATCH: usize = 512;
+pub const DEFAULT_MAX_BATCH: usize = 64;
 
 /// Decoded templates, `[N, 64, 64]` gray in 0..1, contiguous.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +56,11 @@ pub struct Decoder {
 }
 
 impl Decoder {
+    /// The sessions (for [`crate::Models::on_each_session`]).
+    pub(crate) fn pool(&self) -> &SessionPool<Session> {
+        &self.pool
+    }
+
     /// Loads the manifest's decoder.
     pub fn from_manifest(manifest: &Manifest, options: SessionOptions) -> Result<Self, VisionError> {
         Ok(Self { pool: session_pool(manifest, Role::Decoder, &options)?, max_batch: DEFAULT_MAX_BATCH })

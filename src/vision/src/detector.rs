@@ -23,6 +23,11 @@ pub struct Detector {
 }
 
 impl Detector {
+    /// The sessions (for [`crate::Models::on_each_session`]).
+    pub(crate) fn pool(&self) -> &SessionPool<Session> {
+        &self.pool
+    }
+
     /// Loads the manifest's detector; its input must be a square `[1, 3, S, S]`.
     pub fn from_manifest(manifest: &Manifest, options: SessionOptions) -> Result<Self, VisionError> {
         let entry = manifest.entry(Role::Detector)?;

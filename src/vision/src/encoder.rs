@@ -27,6 +27,11 @@ pub struct Encoder {
 const MAX_BATCH: usize = 256;
 
 impl Encoder {
+    /// The sessions (for [`crate::Models::on_each_session`]).
+    pub(crate) fn pool(&self) -> &SessionPool<Session> {
+        &self.pool
+    }
+
     /// Loads the manifest's encoder.
     pub fn from_manifest(manifest: &Manifest, options: SessionOptions) -> Result<Self, VisionError> {
         Ok(Self { pool: session_pool(manifest, Role::Encoder, &options)? })

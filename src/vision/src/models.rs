@@ -54,6 +54,12 @@ pub struct SessionOptions {
     pub intra_threads: usize,
     /// CPU or a CUDA GPU.
     pub device: Device,
+    /// ONNX Runtime's CPU memory arena: on, each session keeps the largest
+    /// blocks it has needed (its RSS follows the largest decoder batch and
+    /// stays there); off, tensors are allocated and freed per run. The
+    /// server's `--cpu-arena` sets it; the soak benchmark
+    /// (`src/server/examples/soak.rs`) measures both.
+    pub cpu_arena: bool,
 }
 
 impl Default for SessionOptions {
@@ -62,7 +68,7 @@ impl Default for SessionOptions {
     /// sessions of fewer threads each.
     fn default() -> Self {
         let cores = std::thread::available_parallelism().map_or(1, usize::from);
-        Self { sessions: 1, intra_threads: cores, device: Device::Cpu }
+        Self { sessions: 1, intra_threads: cores, device: Device::Cpu, cpu_arena: true }
     }
 }
 
@@ -96,7 +102,7 @@ pub(crate) fn session_pool(
         .map(|_| {
             let failed = |e: ort::Error<_>| VisionError::ort(model, e);
             let builder = Session::builder(env).map_err(|e| VisionError::ort(model, e))?;
-            with_device(builder, options.device, model)?
+            with_device(builder, options, model)?
                 .with_optimization_level(GraphOptimizationLevel::All)
                 .map_err(failed)?
                 .with_intra_threads(options.intra_threads)
@@ -110,15 +116,20 @@ pub(crate) fn session_pool(
     Ok(SessionPool::new(sessions))
 }
 
-/// Registers the execution provider for `device`; the CPU needs none, and
-/// without the `cuda` feature only the CPU is available.
+/// Registers the execution provider for `options.device`; the CPU needs none
+/// unless its arena is off, and without the `cuda` feature only the CPU is
+/// available.
 fn with_device(
     builder: ort::session::builder::SessionBuilder,
-    device: Device,
+    options: &SessionOptions,
     model: &'static str,
 ) -> Result<ort::session::builder::SessionBuilder, VisionError> {
+    let device = options.device;
     match device {
-        Device::Cpu => Ok(builder),
+        Device::Cpu if options.cpu_arena => Ok(builder),
+        Device::Cpu => builder
+            .with_execution_providers([ort::ep::CPU::default().with_arena_allocator(false).build()])
+            .map_err(|e| VisionError::ort(model, e)),
         #[cfg(feature = "cuda")]
         Device::Cuda { device_id } => builder
             .with_execution_providers([ort::ep::CUDA::default()
@@ -149,6 +160,20 @@ pub struct Models {
 }
 
 impl Models {
+    /// Runs `f` once per session index with only that session of each model
+    /// free, so that a warm-up run by `f` reaches every session (each keeps
+    /// its own memory arena and kernel choices); stops at the first error.
+    pub fn on_each_session<E>(&self, mut f: impl FnMut() -> Result<(), E>) -> Result<(), E> {
+        let mut detectors = self.detector.pool().hold_all();
+        let mut decoders = self.decoder.pool().hold_all();
+        let mut encoders = self.encoder.pool().hold_all();
+        let sessions = detectors.len().max(decoders.len()).max(encoders.len());
+        for i in 0..sessions {
+            detectors.alone(i, || decoders.alone(i, || encoders.alone(i, &mut f)))?;
+        }
+        Ok(())
+    }
+
     /// Loads every model listed in `dir/manifest.json`, checking each file's SHA-256.
     pub fn load(dir: &Path, options: SessionOptions) -> Result<Self, VisionError> {
         let manifest = Manifest::load(dir)?;
@@ -180,7 +205,12 @@ mod tests {
     fn a_cpu_build_refuses_cuda_before_touching_the_runtime() {
         // Fails at session creation with a message that says what to do;
         // the CPU path is covered by every model test.
-        let options = SessionOptions { sessions: 1, intra_threads: 1, device: Device::Cuda { device_id: 0 } };
+        let options = SessionOptions {
+            sessions: 1,
+            intra_threads: 1,
+            device: Device::Cuda { device_id: 0 },
+            cpu_arena: true,
+        };
         let dir = default_models_dir();
         match Models::load(&dir, options) {
             Err(e) => assert!(e.to_string().contains("--features cuda"), "{e}"),

@@ -34,6 +34,13 @@ impl<S> SessionPool<S> {
         f(member)
     }
 
+    /// Takes every member out of the pool (waiting for each to come back)
+    /// until the guard drops; [`Held::alone`] then lends one at a time, so a
+    /// warm-up run under each in turn reaches every member.
+    pub fn hold_all(&self) -> Held<'_, S> {
+        Held { pool: self, held: (0..self.size).map(|_| Some(self.take())).collect() }
+    }
+
     fn take(&self) -> S {
         let mut free = self.free.lock().unwrap_or_else(PoisonError::into_inner);
         loop {
@@ -47,6 +54,46 @@ impl<S> SessionPool<S> {
     fn give_back(&self, member: S) {
         self.free.lock().unwrap_or_else(PoisonError::into_inner).push(member);
         self.returned.notify_one();
+    }
+}
+
+/// Every member of a pool, held out of it by [`SessionPool::hold_all`];
+/// they go back when it drops.
+#[derive(Debug)]
+pub struct Held<'a, S> {
+    pool: &'a SessionPool<S>,
+    held: Vec<Option<S>>,
+}
+
+impl<S> Held<'_, S> {
+    /// How many members are held.
+    pub fn len(&self) -> usize {
+        self.held.len()
+    }
+
+    /// Whether the pool had no members.
+    pub fn is_empty(&self) -> bool {
+        self.held.is_empty()
+    }
+
+    /// Runs `f` with member `index` (modulo their count) the only one free
+    /// in the pool, so that every call `f` makes to the pool gets that
+    /// member; `f` alone must use the pool meanwhile.
+    pub fn alone<R>(&mut self, index: usize, f: impl FnOnce() -> R) -> R {
+        let index = index % self.held.len().max(1);
+        let Some(member) = self.held.get_mut(index).and_then(Option::take) else { return f() };
+        self.pool.give_back(member);
+        let result = f();
+        self.held[index] = Some(self.pool.take());
+        result
+    }
+}
+
+impl<S> Drop for Held<'_, S> {
+    fn drop(&mut self) {
+        let mut free = self.pool.free.lock().unwrap_or_else(PoisonError::into_inner);
+        free.extend(self.held.drain(..).flatten());
+        self.pool.returned.notify_all();
     }
 }
 
@@ -71,6 +118,39 @@ mod tests {
     use std::time::Duration;
 
     use super::*;
+
+    #[test]
+    fn lending_each_held_member_alone_reaches_every_member_once() {
+        let pool = SessionPool::new(vec![10u32, 11, 12]);
+        let mut met = Vec::new();
+        {
+            let mut held = pool.hold_all();
+            assert_eq!(held.len(), 3);
+            for i in 0..held.len() {
+                let (first, second) = held.alone(i, || (pool.with(|m| *m), pool.with(|m| *m)));
+                assert_eq!(first, second, "the same member every call");
+                met.push(first);
+            }
+        }
+        met.sort_unstable();
+        assert_eq!(met, vec![10, 11, 12]);
+        // All back afterwards: three callers at once each get one.
+        let got = Mutex::new(Vec::new());
+        let start = Barrier::new(3);
+        std::thread::scope(|s| {
+            for _ in 0..3 {
+                s.spawn(|| {
+                    pool.with(|m| {
+                        start.wait();
+                        got.lock().expect("got").push(*m);
+                    })
+                });
+            }
+        });
+        let mut got = got.into_inner().expect("got");
+        got.sort_unstable();
+        assert_eq!(got, vec![10, 11, 12]);
+    }
 
     #[test]
     fn two_members_serve_two_callers_at_once_and_no_more() {

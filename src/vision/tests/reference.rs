@@ -13,7 +13,8 @@ use vision::models::default_models_dir;
 use vision::{npy, DecodeParams, Latent, Models, SessionOptions, TEMPLATE_SIDE};
 
 static MODELS: LazyLock<Models> = LazyLock::new(|| {
-    let options = SessionOptions { sessions: 2, intra_threads: 1, device: vision::Device::Cpu };
+    let options =
+        SessionOptions { sessions: 2, intra_threads: 1, device: vision::Device::Cpu, cpu_arena: true };
     match Models::load(&default_models_dir(), options) {
         Ok(models) => models,
         Err(e) => panic!("cannot load the committed models: {e}"),
