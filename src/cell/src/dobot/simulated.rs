@@ -54,6 +54,11 @@ pub struct Faults {
 /// header byte, zeros and a frame start cut short.
 pub const LINE_NOISE: [u8; 7] = [0x00, 0xAA, 0x13, 0xFF, 0x00, 0xAA, 0x55];
 
+/// Counts one down from a fault counter; `true` when there was one to take.
+fn take_one(counter: &AtomicU32) -> bool {
+    counter.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1)).is_ok()
+}
+
 /// Counters the simulated arm keeps.
 #[derive(Debug, Default)]
 pub struct ArmCounters {
@@ -225,12 +230,7 @@ impl SimulatedMagician {
                 if self.faults.silent.load(Ordering::Relaxed) {
                     continue;
                 }
-                let dropped = self
-                    .faults
-                    .drop_requests
-                    .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1))
-                    .is_ok();
-                if dropped {
+                if take_one(&self.faults.drop_requests) {
                     continue;
                 }
                 if let Some([x, y, z]) = self.faults.jog.lock().ok().and_then(|mut j| j.take()) {
@@ -243,12 +243,7 @@ impl SimulatedMagician {
                 self.advance(Instant::now());
                 if let Some(reply) = self.handle(&packet) {
                     if let Ok(bytes) = reply.encode() {
-                        let noisy = self
-                            .faults
-                            .noise_before_reply
-                            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1))
-                            .is_ok();
-                        if noisy {
+                        if take_one(&self.faults.noise_before_reply) {
                             io.write_all(&LINE_NOISE).await?;
                         }
                         io.write_all(&bytes).await?;
