@@ -14,14 +14,13 @@ pydobotplus reads replies without a timeout, so a reply our arm never sends
 would hang it: the whole check runs under a 120 s alarm.
 """
 
-import json
 import os
 import signal
-import subprocess
 import sys
 import tempfile
 import time
 
+from cellrun import SimArm
 from pydobotplus import Dobot
 from pydobotplus.dobotplus import Alarm
 
@@ -33,15 +32,11 @@ def near(a, b, tol=1e-3):
 def main() -> None:
     binary = sys.argv[1] if len(sys.argv) > 1 else "target/release/latentpick-cell"
     signal.alarm(120)
-    work = tempfile.mkdtemp(prefix="pydobotplus-")
-    link, log = os.path.join(work, "magician"), os.path.join(work, "effector.jsonl")
-    arm = subprocess.Popen([binary, "sim-arm", "--pty", link, "--speedup", "20", "--log", log],
-                           stdout=subprocess.PIPE, text=True)
+    arm = SimArm(binary, tempfile.mkdtemp(prefix="pydobotplus-"), speedup=20)
+    link = arm.link
     try:
-        device = arm.stdout.readline().strip()
-        assert device.startswith("/dev/pts/"), f"sim-arm printed {device!r}"
-        assert os.path.realpath(link) == device, (link, device)
-        print(f"simulated Magician on {device} (link {link})")
+        assert os.path.realpath(link) == arm.device, (link, arm.device)
+        print(f"simulated Magician on {arm.device} (link {link})")
 
         d = Dobot(port=link)
         pose = d.get_pose()
@@ -56,8 +51,7 @@ def main() -> None:
         d.wait_for_cmd(d.suck(False))
         print("home, MOVJ moves waited for by queue index, suction on and off: done")
 
-        with open(log) as f:
-            events = [json.loads(line) for line in f]
+        events = arm.events()
         assert [e["event"] for e in events] == ["grasp", "release"], events
         assert near(events[0]["at"], (250.0, 0.0, -20.0)) and near(events[1]["at"], (200.0, 100.0, 0.0)), events
         print(f"effector log: {events}")
@@ -73,9 +67,8 @@ def main() -> None:
         print("unreachable target: limit alarm raised, then cleared")
         d.close()
     finally:
-        arm.send_signal(signal.SIGTERM)
-        arm.wait(timeout=10)
-    assert arm.returncode == 0, f"sim-arm exited with {arm.returncode}"
+        arm.close()
+    assert arm.process.returncode == 0, f"sim-arm exited with {arm.process.returncode}"
     assert not os.path.lexists(link), "sim-arm removes its link on SIGTERM"
     print("pydobotplus check: passed")
 

@@ -11,15 +11,9 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use server::input::Limits;
-use server::state::{model_versions, ApiKeys, AppState};
-use server::workers::WorkerPool;
-use vision::models::default_models_dir;
-use vision::{Models, SessionOptions};
-
 mod common;
 
-use common::{env, one_request, percentile, rss_mib, sim_frames, Sample};
+use common::{env, one_request, percentile, ready_state, rss_mib, sim_frames, Sample};
 
 fn main() -> anyhow::Result<()> {
     let seconds: u64 = env("LOAD_SECONDS", 10);
@@ -29,14 +23,8 @@ fn main() -> anyhow::Result<()> {
     let frames = sim_frames(8);
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let rss_start = rss_mib();
-    let state = AppState::new(WorkerPool::new(workers, queue), Limits::default(), ApiKeys::default());
-    let models = Models::load(
-        &default_models_dir(),
-        SessionOptions { sessions: workers, intra_threads: 1, device: vision::Device::Cpu, cpu_arena: true },
-    )?;
-    let engine = Arc::new(engine::Engine::new(models));
-    server::warm_up(&engine)?;
-    state.install(engine, model_versions(&default_models_dir())?);
+    let (state, _) =
+        ready_state(&["--workers".into(), workers.to_string(), "--queue".into(), queue.to_string()])?;
     println!(
         "server: {workers} workers, queue {queue}, 1 ONNX Runtime thread per session; /v1/refine?strategy={strategy}; \
          {} frames of 640x480 PNG ({} KiB each); {seconds} s per level",

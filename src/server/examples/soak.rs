@@ -8,8 +8,8 @@
 //! Prints the RSS table, then per operation: requests, p50/p99, answers by
 //! status; and throughput, the peak RSS against the loaded-and-warm RSS, and
 //! the growth over the run's last part. Settings from the environment:
-//! `SOAK_SECONDS` (600), `SOAK_CLIENTS` (16), `SOAK_CPU_ARENA` (the
-//! server's default, `--cpu-arena`), `SOAK_WORKERS` (cores), `SOAK_QUEUE`
+//! `SOAK_SECONDS` (600), `SOAK_CLIENTS` (16), `SOAK_CPU_ARENA` (true or
+//! false; unset: the server's default, `--cpu-arena`), `SOAK_WORKERS` (cores), `SOAK_QUEUE`
 //! (16). Run it as the server image runs, with `MALLOC_ARENA_MAX=2`
 //! ([`server::MALLOC_ARENAS`]). With `SOAK_CHECK=1` it exits 1 on any 5xx other than 503/504, or
 //! on RSS growth above `SOAK_MAX_GROWTH` (0.10) from 20 s in to the end
@@ -23,12 +23,7 @@ use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use common::{env, one_request, percentile, rss_mib, sim_frames, Sample};
-use server::input::Limits;
-use server::state::{model_versions, ApiKeys, AppState};
-use server::workers::WorkerPool;
-use vision::models::default_models_dir;
-use vision::{Models, SessionOptions};
+use common::{env, one_request, percentile, ready_state, rss_mib, sim_frames, Sample};
 
 /// The operations a client cycles through, by its index.
 const OPS: [&str; 3] = ["refine", "template", "match"];
@@ -71,25 +66,22 @@ fn growth_from(readings: &[Reading], from_s: f64) -> Option<f64> {
 fn main() -> anyhow::Result<()> {
     let seconds: u64 = env("SOAK_SECONDS", 600);
     let clients: usize = env("SOAK_CLIENTS", 16);
-    let cpu_arena: bool = env("SOAK_CPU_ARENA", server::ServeArgs::default_cpu_arena());
     let workers: usize = env("SOAK_WORKERS", std::thread::available_parallelism().map_or(1, usize::from));
     let queue: usize = env("SOAK_QUEUE", 16);
     let check = std::env::var("SOAK_CHECK").is_ok_and(|v| v == "1");
     let max_growth: f64 = env("SOAK_MAX_GROWTH", 0.10);
     let frames = Arc::new(sim_frames(8));
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-    let state = AppState::new(WorkerPool::new(workers, queue), Limits::default(), ApiKeys::default());
-    let options =
-        SessionOptions { sessions: workers, intra_threads: 1, device: vision::Device::Cpu, cpu_arena };
-    let models = Models::load(&default_models_dir(), options)?;
-    let engine = Arc::new(engine::Engine::new(models));
-    server::warm_up(&engine)?;
-    state.install(engine, model_versions(&default_models_dir())?);
+    let mut flags = vec!["--workers".to_string(), workers.to_string(), "--queue".into(), queue.to_string()];
+    if let Ok(arena) = std::env::var("SOAK_CPU_ARENA") {
+        flags.extend(["--cpu-arena".to_string(), arena]);
+    }
+    let (state, args) = ready_state(&flags)?;
     let warm = rss_mib();
     println!(
         "soak: {clients} clients of refine (cem_warm), template (cem) and match for {seconds} s; {workers} workers, \
          queue {queue}, CPU arena {}, MALLOC_ARENA_MAX {}; RSS loaded and warm {warm:.0} MiB",
-        if cpu_arena { "on" } else { "off" },
+        if args.cpu_arena { "on" } else { "off" },
         std::env::var("MALLOC_ARENA_MAX").unwrap_or_else(|_| "unset (glibc's default)".into())
     );
     let samples: Arc<Mutex<Vec<(&'static str, Sample)>>> = Arc::default();

@@ -67,7 +67,7 @@ pub struct ServeArgs {
     /// keeps the largest blocks it has needed, so RSS climbs under load and
     /// stays; without it RSS follows the requests in flight. See the soak
     /// benchmark's figures in src/server/README.md.
-    #[arg(long, env = "LATENTPICK_CPU_ARENA", default_value_t = ServeArgs::default_cpu_arena(), action = clap::ArgAction::Set)]
+    #[arg(long, env = "LATENTPICK_CPU_ARENA", default_value_t = true, action = clap::ArgAction::Set)]
     pub cpu_arena: bool,
     /// Largest request body, bytes.
     #[arg(long, env = "LATENTPICK_MAX_BODY_BYTES", default_value_t = 16 << 20)]
@@ -87,11 +87,6 @@ pub struct ServeArgs {
 }
 
 impl ServeArgs {
-    /// `--cpu-arena`'s default.
-    pub fn default_cpu_arena() -> bool {
-        true
-    }
-
     /// The request limits these flags set.
     pub fn limits(&self) -> Limits {
         Limits {

@@ -234,11 +234,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// Stops the arm after the trial was cancelled mid-step.
     async fn interrupted(&mut self) -> CellError {
         tracing::warn!("stop requested: stopping the arm where it is");
-        let arm = self.robot.stop().await.map_err(|e| e.to_string());
-        if let Err(e) = &arm {
-            tracing::error!("could not stop the arm: {e}");
-        }
-        CellError::Interrupted { arm }
+        CellError::Interrupted { arm: self.stop_arm().await }
     }
 
     /// Frame after frame until the attempt limit, the halt rule or an error.
@@ -352,11 +348,18 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         Ok(None)
     }
 
+    /// Stops the arm where it is; a failure is logged and given back as text.
+    async fn stop_arm(&mut self) -> Result<(), String> {
+        let stopped = self.robot.stop().await.map_err(|e| e.to_string());
+        if let Err(e) = &stopped {
+            tracing::error!("could not stop the arm: {e}");
+        }
+        stopped
+    }
+
     /// Stops the arm where it is after `e` (a second failure is only logged).
     async fn stopped_after(&mut self, e: RobotError) -> CellError {
-        if let Err(stop) = self.robot.stop().await {
-            tracing::error!("could not stop the arm: {stop}");
-        }
+        let _ = self.stop_arm().await;
         CellError::Robot(e)
     }
 

@@ -1,15 +1,42 @@
-//! What the load benchmark and the soak run share: settings from the
-//! environment, process RSS, simulator frames, one raw HTTP request over
-//! loopback, percentiles.
+//! What the load benchmark and the soak run share: a ready server state
+//! built as `latentpick serve` builds it, settings from the environment,
+//! process RSS, simulator frames, one raw HTTP request over loopback,
+//! percentiles.
 
 #![allow(dead_code)]
 
 use std::net::SocketAddr;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+use clap::Parser;
+use server::state::{ApiKeys, AppState};
+use server::workers::WorkerPool;
+use server::ServeArgs;
 
 use sim::render::render;
 use sim::scene::{Preset, Scene, SceneConfig};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+/// `latentpick serve`'s flags alone, for [`ready_state`].
+#[derive(Debug, Parser)]
+struct Flags {
+    #[command(flatten)]
+    serve: ServeArgs,
+}
+
+/// A server state with its models loaded and every session warmed, by
+/// `server::load` as `latentpick serve` does, from `flags` (e.g.
+/// `["--workers", "2"]`) over the defaults and any `LATENTPICK_*`
+/// variables; with the flags as parsed. The API is open (no keys).
+pub fn ready_state(flags: &[String]) -> anyhow::Result<(Arc<AppState>, ServeArgs)> {
+    let args =
+        Flags::try_parse_from(std::iter::once("bench".to_string()).chain(flags.iter().cloned()))?.serve;
+    let state =
+        AppState::new(WorkerPool::new(args.worker_count(), args.queue), args.limits(), ApiKeys::default());
+    server::load(&state, &args)?;
+    Ok((state, args))
+}
 
 /// `key` from the environment, parsed, or `default`.
 pub fn env<T: std::str::FromStr>(key: &str, default: T) -> T {
