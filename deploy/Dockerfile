@@ -2,9 +2,10 @@
 # latentpick images. From the repository root:
 #
 #   docker build -f deploy/Dockerfile -t latentpick:server .                  # the server (default target)
-#   docker build -f deploy/Dockerfile --target cell -t latentpick:cell .      # the cell daemon
+#   docker build -f deploy/Dockerfile --target cell -t latentpick:cell .      # the cell daemon (hardware: no simulator)
+#   docker build -f deploy/Dockerfile --target cell-sim -t latentpick:cell-sim .  # the same with the simulated cell (compose's demo cells)
 #
-# Three stages build, two stages run. The runtime images are Debian slim with
+# Three stages build, three stages run. The runtime images are Debian slim with
 # no Rust toolchain and no Python: the server holds its binary, the pinned
 # ONNX Runtime library (from PyPI's onnxruntime wheel) and the models; the
 # cell holds only its binary and an example configuration. Both run as a
@@ -34,11 +35,15 @@ COPY tests tests
 ENV CARGO_PROFILE_RELEASE_DEBUG=false CARGO_PROFILE_RELEASE_STRIP=debuginfo
 RUN --mount=type=cache,target=/usr/local/cargo/registry \
     --mount=type=cache,target=/src/target \
-    cargo build --release --locked -p server -p cell \
- && mkdir -p /out \
- && cp target/release/latentpick-server target/release/latentpick-cell /out/
+    cargo build --release --locked -p server \
+ && cargo build --release --locked -p cell --no-default-features \
+ && mkdir -p /out/hardware /out/sim \
+ && cp target/release/latentpick-server /out/ \
+ && cp target/release/latentpick-cell /out/hardware/ \
+ && cargo build --release --locked -p cell \
+ && cp target/release/latentpick-cell /out/sim/
 
-# --- the cell daemon: camera, arm, pick loop; no models, no ONNX Runtime
+# --- the cell daemon: camera, arm, pick loop; no models, no ONNX Runtime, no simulator
 FROM ${DEBIAN_IMAGE} AS cell
 # dialout: the arm's serial port; video: the camera.
 # Records go to /var/lib/latentpick/records: mount a volume there (a fresh
@@ -47,7 +52,7 @@ RUN groupadd --system --gid 10002 latentpick-cell \
  && useradd --system --uid 10002 --gid 10002 --groups dialout,video \
       --home-dir /var/lib/latentpick --create-home --shell /usr/sbin/nologin latentpick-cell \
  && install -d -o latentpick-cell -g latentpick-cell /var/lib/latentpick/records
-COPY --from=build /out/latentpick-cell /usr/local/bin/latentpick-cell
+COPY --from=build /out/hardware/latentpick-cell /usr/local/bin/latentpick-cell
 COPY deploy/cell.toml /etc/latentpick/cell.toml
 ENV LATENTPICK_CELL_CONFIG=/etc/latentpick/cell.toml
 WORKDIR /var/lib/latentpick
@@ -55,6 +60,11 @@ USER latentpick-cell
 EXPOSE 9090
 ENTRYPOINT ["/usr/local/bin/latentpick-cell"]
 CMD ["run", "--log-format", "json"]
+
+# --- the cell daemon with the simulated cell (camera.source = "sim"), for
+# demonstrations and load tests without hardware
+FROM cell AS cell-sim
+COPY --from=build /out/sim/latentpick-cell /usr/local/bin/latentpick-cell
 
 # --- the server (the default target)
 FROM ${DEBIAN_IMAGE} AS server

@@ -51,6 +51,7 @@ RUST_IMAGE="${RUST_IMAGE:-localhost/latentpick-base/rust:bookworm}"
 DEBIAN_IMAGE="${DEBIAN_IMAGE:-localhost/latentpick-base/debian:bookworm-slim}"
 SERVER_IMAGE=localhost/latentpick:server
 CELL_IMAGE=localhost/latentpick:cell
+CELL_SIM_IMAGE=localhost/latentpick:cell-sim
 PORT="${CHECK_PORT:-18080}"
 GRPC_PORT="${CHECK_GRPC_PORT:-15051}"
 
@@ -70,13 +71,14 @@ build() {
 }
 build server "$SERVER_IMAGE"
 build cell "$CELL_IMAGE"
+build cell-sim "$CELL_SIM_IMAGE"
 
 section "image sizes"
 image_mb() {
   # Uncompressed size of the image's layers, as `docker images` shows it.
   buildah images --format '{{.Name}}:{{.Tag}} {{.Size}}' | awk -v n="$1" '$1 == n { print $2, $3 }'
 }
-for image in "$DEBIAN_IMAGE" "$SERVER_IMAGE" "$CELL_IMAGE"; do
+for image in "$DEBIAN_IMAGE" "$SERVER_IMAGE" "$CELL_IMAGE" "$CELL_SIM_IMAGE"; do
   printf '%-48s %s\n' "$image" "$(image_mb "$image")"
 done
 server_mb=$(buildah images --format '{{.Name}}:{{.Tag}} {{.Size}}' | awk -v n="$SERVER_IMAGE" '
@@ -138,10 +140,23 @@ print(f"/v1/refine: {len(dets)} proposals, {accepted} accepted; best score {best
       f"compute {r['timings']['compute_ms']:.0f} ms")
 PY
 
-section "three cell images pick against the server image at once (the compose cells' configs and keys)"
+section "the hardware cell image has no simulator"
+ctr_hw=$(buildah from "$CELL_IMAGE")
+cell_ctrs+=("$ctr_hw")
+if buildah run --isolation chroot "$ctr_hw" -- /usr/local/bin/latentpick-cell sim-arm --help >/dev/null 2>&1; then
+  echo "the hardware cell image's latentpick-cell has the simulated arm" >&2
+  exit 1
+fi
+refusal=$(buildah run --isolation chroot "$ctr_hw" -- /usr/local/bin/latentpick-cell run --camera sim --robot-port sim \
+  --status-addr off 2>&1 || true)
+grep -q "built without the simulator" <<<"$refusal" ||
+  { echo "$refusal"; echo "the hardware cell did not refuse camera.source = sim clearly" >&2; exit 1; }
+echo "latentpick-cell in $CELL_IMAGE: no sim-arm; camera.source = sim refused: $(tail -1 <<<"$refusal")"
+
+section "three simulated cell images pick against the server image at once (the compose cells' configs and keys)"
 cell_pids=()
 for c in a b c; do
-  ctr_c=$(buildah from "$CELL_IMAGE")
+  ctr_c=$(buildah from "$CELL_SIM_IMAGE")
   cell_ctrs+=("$ctr_c")
   # compose.yaml's mounts; the server is on this host rather than at http://server:8080.
   buildah run --isolation chroot \

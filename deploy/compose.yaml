@@ -10,11 +10,11 @@
 name: latentpick
 
 x-cell: &cell
-  image: latentpick:cell
+  image: latentpick:cell-sim
   build:
     context: ..
     dockerfile: deploy/Dockerfile
-    target: cell
+    target: cell-sim
   command: ["run", "--log-format", "json"]
   depends_on:
     server:

@@ -17,15 +17,13 @@ import sys
 import numpy as np
 from PIL import Image
 
-from simdata import BUILD, MODELS, data_manifest, sha256, training_data, update_manifest
+from simdata import BUILD, MODELS, add_scene_arguments, data_manifest, sha256, training_data, update_manifest
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seed", type=int, default=0, help="first scene seed and the draw's seed")
-    parser.add_argument("--scenes", type=int, default=70, help="paper-style training scenes per preset")
-    parser.add_argument("--randomized-scenes", type=int, default=500,
-                        help="randomized-style training scenes per preset (their crops join the draw)")
+    add_scene_arguments(parser, "first scene seed and the draw's seed",
+                        "randomized-style training scenes per preset (their crops join the draw)")
     parser.add_argument("--count", type=int, default=1500, help="templates to keep")
     parser.add_argument("--smoke", action="store_true", help="tiny data; writes under models/build/smoke")
     args = parser.parse_args()

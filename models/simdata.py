@@ -126,3 +126,11 @@ def update_manifest(role: str, entry: dict) -> None:
     order = ["detector", "decoder", "encoder", "template_library"]
     manifest["models"].sort(key=lambda m: order.index(m["role"]) if m["role"] in order else len(order))
     path.write_text(json.dumps(manifest, indent=2) + "\n")
+
+
+def add_scene_arguments(parser, seed_help: str, randomized_help: str) -> None:
+    """The options every training script takes for its simulator data:
+    --seed, --scenes (paper style) and --randomized-scenes, per preset."""
+    parser.add_argument("--seed", type=int, default=0, help=seed_help)
+    parser.add_argument("--scenes", type=int, default=70, help="paper-style training scenes per preset")
+    parser.add_argument("--randomized-scenes", type=int, default=500, help=randomized_help)

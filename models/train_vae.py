@@ -37,7 +37,7 @@ import torch
 from PIL import Image
 from torch import nn
 
-from simdata import BUILD, MODELS, data_manifest, sha256, training_data, update_manifest
+from simdata import BUILD, MODELS, add_scene_arguments, data_manifest, sha256, training_data, update_manifest
 
 LATENT = 4
 SIDE = 64
@@ -140,10 +140,7 @@ def grid(rows: list[np.ndarray], pad: int = 2) -> Image.Image:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seed", type=int, default=0, help="first scene seed and the training seed")
-    parser.add_argument("--scenes", type=int, default=70, help="paper-style training scenes per preset")
-    parser.add_argument("--randomized-scenes", type=int, default=500,
-                        help="randomized-style training scenes per preset")
+    add_scene_arguments(parser, "first scene seed and the training seed", "randomized-style training scenes per preset")
     parser.add_argument("--max-randomized-crops", type=int, default=4000,
                         help="at most this many randomized-style crops (a seeded draw)")
     parser.add_argument("--held-out", type=int, default=20, help="held-out scenes per preset and style")

@@ -26,8 +26,8 @@ os.environ.setdefault("YOLO_VERBOSE", "False")
 
 import numpy as np  # noqa: E402
 
-from simdata import (BUILD, HELD_OUT_SEED, MODELS, NUT_ONLY_PRESETS, data_manifest, export, sha256,  # noqa: E402
-                     training_data, update_manifest)
+from simdata import (BUILD, HELD_OUT_SEED, MODELS, NUT_ONLY_PRESETS, add_scene_arguments, data_manifest,  # noqa: E402
+                     export, sha256, training_data, update_manifest)
 
 
 def add_records(train_dir: Path, trials: list[Path], include_unreviewed: bool) -> int:
@@ -64,10 +64,7 @@ def add_records(train_dir: Path, trials: list[Path], include_unreviewed: bool) -
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--seed", type=int, default=0, help="first scene seed and the training seed")
-    parser.add_argument("--scenes", type=int, default=70, help="paper-style training scenes per preset")
-    parser.add_argument("--randomized-scenes", type=int, default=500,
-                        help="randomized-style training scenes per preset")
+    add_scene_arguments(parser, "first scene seed and the training seed", "randomized-style training scenes per preset")
     parser.add_argument("--held-out", type=int, default=20, help="validation scenes per preset and style")
     parser.add_argument("--epochs", type=int, default=12)
     parser.add_argument("--degrees", type=float, default=0.0, help="ultralytics' random rotation, degrees")

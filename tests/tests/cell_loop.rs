@@ -9,13 +9,13 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use cell::client::ServerClient;
-use cell::dobot::simulated::SimArmConfig;
-use cell::dobot::{DriverTimeouts, Effector, MotionParams};
 use cell::pick::{LoopConfig, Mode, PickLoop, Trial};
 use cell::record::{read_jsonl, Recorder};
 use cell::robot::PickMotion;
 use cell::simbin::SimBinConfig;
 use cell::status::{CellState, StatusBoard};
+use dobot::simulated::SimArmConfig;
+use dobot::{DriverTimeouts, Effector, MotionParams};
 use e2e::TestServer;
 
 fn motion() -> PickMotion {
@@ -60,6 +60,7 @@ async fn trial(
     );
     let result = pick.run().await;
     let (camera, arm, _) = pick.into_parts();
+    let camera = camera.expect("no capture thread failed");
     (result, cell::simcell::SimCell { bin, camera, arm, faults, counters, calibration, judge })
 }
 

@@ -1,14 +1,12 @@
 //! Camera sources behind one trait: a directory of images (replay), a V4L2
-//! / UVC device (the ZED 2i's side-by-side YUYV frames, left half), and the
-//! simulated bin. Frames come out gray; the workspace crop is applied after.
+//! / UVC device (the ZED 2i's side-by-side YUYV frames, left half); the
+//! simulated bin's camera is `simcell::SimCamera`. Frames come out gray;
+//! the workspace crop is applied after.
 
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
 
 use image::GrayImage;
 use thiserror::Error;
-
-use crate::simbin::SimBin;
 
 /// Why a frame could not be had.
 #[derive(Debug, Error)]
@@ -51,8 +49,9 @@ pub enum CameraError {
     NoRightEye(String),
 }
 
-/// A source of gray frames.
-pub trait Camera: Send {
+/// A source of gray frames. The pick loop captures on the blocking pool
+/// (`spawn_blocking`), so a capture may wait on its device.
+pub trait Camera: Send + 'static {
     /// The next frame (a stereo camera's left eye).
     fn capture(&mut self) -> Result<GrayImage, CameraError>;
     /// What the source is, for logs and status.
@@ -270,42 +269,6 @@ impl Camera for V4l2Camera {
             self.height,
             if self.side_by_side { " left half" } else { "" }
         )
-    }
-}
-
-/// The simulated bin as a camera: renders the scene as it is now.
-#[derive(Debug, Clone)]
-pub struct SimCamera {
-    bin: Arc<Mutex<SimBin>>,
-}
-
-impl SimCamera {
-    /// A camera over the shared simulated bin.
-    pub fn new(bin: Arc<Mutex<SimBin>>) -> Self {
-        Self { bin }
-    }
-}
-
-impl Camera for SimCamera {
-    fn capture(&mut self) -> Result<GrayImage, CameraError> {
-        let mut bin = self.bin.lock().map_err(|_| CameraError::Device {
-            source_name: "sim".into(),
-            message: "the simulated bin's lock is poisoned".into(),
-        })?;
-        Ok(bin.capture())
-    }
-
-    fn capture_stereo(&mut self) -> Result<(GrayImage, GrayImage), CameraError> {
-        let mut bin = self.bin.lock().map_err(|_| CameraError::Device {
-            source_name: "sim".into(),
-            message: "the simulated bin's lock is poisoned".into(),
-        })?;
-        bin.capture_stereo()
-            .ok_or_else(|| CameraError::NoRightEye("sim (the paper style's overhead camera)".into()))
-    }
-
-    fn describe(&self) -> String {
-        "sim".into()
     }
 }
 

@@ -9,9 +9,8 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use crate::client::Backoff;
-use crate::dobot::{Effector, MotionParams};
 use crate::pick::{LoopConfig, Mode, PickSettings};
-use crate::simbin::SimBinConfig;
+use dobot::{Effector, MotionParams};
 
 /// The whole configuration.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -31,8 +30,10 @@ pub struct CellConfig {
     pub record: RecordSection,
     /// The cell's status endpoint.
     pub status: StatusSection,
-    /// The simulated bin and arm (camera `sim`, robot port `sim`).
-    pub sim: SimSection,
+    /// The simulated bin and arm (camera `sim`, robot port `sim`); only in
+    /// a build with the simulator (feature `sim`).
+    #[cfg(feature = "sim")]
+    pub sim: crate::simbin::SimSection,
     /// How many trials to run.
     pub run: RunSection,
     /// Pick heights from the stereo pair.
@@ -118,7 +119,14 @@ pub struct CameraSection {
 
 impl Default for CameraSection {
     fn default() -> Self {
-        Self { source: "sim".into(), width: 2560, height: 720, side_by_side: true, repeat: false, crop: None }
+        Self {
+            source: DEFAULT_CAMERA.into(),
+            width: 2560,
+            height: 720,
+            side_by_side: true,
+            repeat: false,
+            crop: None,
+        }
     }
 }
 
@@ -151,7 +159,7 @@ pub struct RobotSection {
 impl Default for RobotSection {
     fn default() -> Self {
         Self {
-            port: "sim".into(),
+            port: DEFAULT_ROBOT_PORT.into(),
             baud: 115_200,
             effector: Effector::Suction,
             home_on_start: true,
@@ -252,22 +260,16 @@ impl Default for StatusSection {
     }
 }
 
-/// `[sim]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SimSection {
-    /// The simulated bin.
-    pub bin: SimBinConfig,
-    /// The simulated arm runs this many times faster than real; robot
-    /// times are scaled back for picks per hour.
-    pub speedup: f64,
-}
+/// `camera.source` by default: the simulated bin in a build with the
+/// simulator, else the first V4L2 device.
+pub const DEFAULT_CAMERA: &str = if cfg!(feature = "sim") { "sim" } else { "v4l2:/dev/video0" };
 
-impl Default for SimSection {
-    fn default() -> Self {
-        Self { bin: SimBinConfig::default(), speedup: 20.0 }
-    }
-}
+/// `robot.port` by default: the simulated arm in a build with the
+/// simulator, else the Magician's usual USB serial device.
+pub const DEFAULT_ROBOT_PORT: &str = if cfg!(feature = "sim") { "sim" } else { "/dev/ttyUSB0" };
+
+/// Why a build without the simulator refuses `camera.source = "sim"`.
+pub const NO_SIMULATOR: &str = "camera.source and robot.port \"sim\": this latentpick-cell was built without the simulator (cargo feature `sim`)";
 
 impl CellConfig {
     /// Reads a TOML file.
@@ -289,7 +291,6 @@ impl CellConfig {
 
     /// The loop settings this configuration gives.
     pub fn loop_config(&self) -> LoopConfig {
-        let simulated = self.simulated();
         LoopConfig {
             pick: self.pick.clone(),
             pick_z_mm: self.robot.pick_z_mm,
@@ -304,8 +305,18 @@ impl CellConfig {
             server_patience: Duration::from_secs(self.server.patience_s),
             camera_retries: 5,
             camera_retry_delay: Duration::from_millis(200),
-            robot_time_scale: if simulated { self.sim.speedup.max(1e-3) } else { 1.0 },
+            robot_time_scale: self.robot_time_scale(),
         }
+    }
+
+    /// How much faster than real the arm runs: the simulated arm's
+    /// `sim.speedup`, else 1.
+    fn robot_time_scale(&self) -> f64 {
+        #[cfg(feature = "sim")]
+        if self.simulated() {
+            return self.sim.speedup.max(1e-3);
+        }
+        1.0
     }
 
     /// Checks values that parse but cannot work.
@@ -348,16 +359,11 @@ impl CellConfig {
         if (self.camera.source == "sim") != (self.robot.port == "sim") {
             return bad("the simulated camera and the simulated arm go together: set both camera.source and robot.port to \"sim\", or neither".into());
         }
-        let travel = self.sim.bin.cup_travel_mm;
-        if !(travel.is_finite() && travel >= 0.0) {
-            return bad(format!("sim.bin.cup_travel_mm {travel} must be 0 or more"));
-        }
-        if self.sim.speedup.is_nan() || self.sim.speedup <= 0.0 {
-            return bad("sim.speedup must be positive".into());
-        }
+        #[cfg(feature = "sim")]
+        self.sim.validate(self.simulated())?;
+        #[cfg(not(feature = "sim"))]
         if self.simulated() {
-            self.sim.bin.preset().map_err(|e| anyhow::anyhow!("sim.bin.preset: {e}"))?;
-            self.sim.bin.style().map_err(|e| anyhow::anyhow!("sim.bin.style: {e}"))?;
+            return bad(NO_SIMULATOR.into());
         }
         if !(self.pick.seal_margin.is_finite() && self.pick.seal_margin >= 0.0) {
             return bad(format!("pick.seal_margin {} must be 0 or more", self.pick.seal_margin));

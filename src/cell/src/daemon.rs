@@ -11,12 +11,11 @@ use crate::calibration::Calibration;
 use crate::camera::{Camera, ReplayCamera, V4l2Camera};
 use crate::client::ServerClient;
 use crate::config::CellConfig;
-use crate::dobot::simulated::SimArmConfig;
-use crate::dobot::{DriverTimeouts, Magician};
-use crate::pick::{Heights, PickLoop, Trial, Unverified};
+use crate::pick::{Heights, PickJudge, PickLoop, Trial, Unverified};
 use crate::record::Recorder;
-use crate::robot::{MagicianArm, PickMotion};
+use crate::robot::{MagicianArm, PickMotion, Robot};
 use crate::status::StatusBoard;
+use dobot::{DriverTimeouts, Magician};
 
 /// The driver timeouts a configuration gives.
 pub fn timeouts(config: &CellConfig) -> DriverTimeouts {
@@ -113,8 +112,12 @@ pub async fn run_trials(
         if stop.is_cancelled() {
             break;
         }
+        #[allow(unused_mut)]
         let mut this = config.clone();
-        this.sim.bin.seed = config.sim.bin.seed.wrapping_add(u64::from(i));
+        #[cfg(feature = "sim")]
+        {
+            this.sim.bin.seed = config.sim.bin.seed.wrapping_add(u64::from(i));
+        }
         let trial = run_trial(&this, Arc::clone(&board), stop.clone()).await?;
         on_trial(i, &trial);
         let failed = trial.error.is_some() && !stop.is_cancelled();
@@ -130,54 +133,83 @@ pub async fn run_trials(
     Ok(trials)
 }
 
+/// What a trial's loop gets, whatever its camera and arm.
+struct TrialParts {
+    loop_config: crate::pick::LoopConfig,
+    server: ServerClient,
+    recorder: Option<Recorder>,
+    board: StatusBoard,
+    trial: String,
+    stop: CancellationToken,
+}
+
+impl TrialParts {
+    fn new(config: &CellConfig, board: StatusBoard, stop: CancellationToken) -> anyhow::Result<Self> {
+        let api_key = config.server.resolve_api_key()?;
+        let server = ServerClient::new(
+            &config.server.url,
+            api_key,
+            Duration::from_millis(config.server.timeout_ms.max(1)),
+        )?;
+        let trial = trial_id(config);
+        let recorder = match &config.record.dir {
+            Some(dir) => Some(
+                Recorder::create(dir, &trial)
+                    .with_context(|| format!("cannot record under {}", dir.display()))?,
+            ),
+            None => None,
+        };
+        Ok(Self { loop_config: config.loop_config(), server, recorder, board, trial, stop })
+    }
+
+    /// Runs the trial's loop with this camera, arm and calibration.
+    async fn run<C: Camera, R: Robot>(
+        self,
+        camera: C,
+        arm: R,
+        calibration: Calibration,
+        judge: Box<dyn PickJudge>,
+        heights: Option<Heights>,
+    ) -> Trial {
+        let mut pick = PickLoop::new(
+            self.loop_config,
+            camera,
+            arm,
+            self.server,
+            calibration,
+            judge,
+            self.recorder,
+            self.board,
+            self.trial,
+        );
+        if let Some(h) = heights {
+            pick = pick.with_heights(h);
+        }
+        pick.with_stop(self.stop).run().await
+    }
+}
+
 /// One trial, without the status endpoint.
 async fn run_trial(
     config: &CellConfig,
     board: StatusBoard,
     stop: CancellationToken,
 ) -> anyhow::Result<Trial> {
-    let api_key = config.server.resolve_api_key()?;
-    let server = ServerClient::new(
-        &config.server.url,
-        api_key,
-        Duration::from_millis(config.server.timeout_ms.max(1)),
-    )?;
-    let trial = trial_id(config);
-    let recorder = match &config.record.dir {
-        Some(dir) => Some(
-            Recorder::create(dir, &trial)
-                .with_context(|| format!("cannot record under {}", dir.display()))?,
-        ),
-        None => None,
-    };
+    let parts = TrialParts::new(config, board, stop)?;
     let calibration_file = match &config.calibration.file {
         Some(path) => Some(Calibration::load(path)?),
         None => None,
     };
-    let loop_config = config.loop_config();
     if config.simulated() {
-        let arm = SimArmConfig { speedup: config.sim.speedup, ..SimArmConfig::default() };
-        let cell = crate::simcell::build(config.sim.bin.clone(), arm, pick_motion(config), timeouts(config))
-            .map_err(|e| anyhow::anyhow!("simulated cell: {e}"))?;
-        let r = &cell.calibration.residuals;
-        tracing::info!(rms_mm = r.rms_mm, max_mm = r.max_mm, held_out_mm = ?r.held_out_max_mm, "simulated cell calibrated from 16 markers");
-        let calibration = calibration_file.unwrap_or(cell.calibration);
-        let heights = sim_heights(config, &cell.bin, &calibration)?;
-        let mut pick = PickLoop::new(
-            loop_config,
-            cell.camera,
-            cell.arm,
-            server,
-            calibration,
-            Box::new(cell.judge),
-            recorder,
-            board,
-            trial,
-        );
-        if let Some(h) = heights {
-            pick = pick.with_heights(h);
+        #[cfg(feature = "sim")]
+        {
+            let (motion, timeouts) = (pick_motion(config), timeouts(config));
+            let (sim, stereo, crop) = (&config.sim, &config.stereo, config.camera.crop);
+            let c = crate::simcell::configured(sim, stereo, crop, motion, timeouts, calibration_file)?;
+            return Ok(parts.run(c.camera, c.arm, c.calibration, Box::new(c.judge), c.heights).await);
         }
-        return Ok(pick.with_stop(stop).run().await);
+        #[cfg(not(feature = "sim"))]
+        anyhow::bail!(crate::config::NO_SIMULATOR);
     }
     let calibration = calibration_file.context(
         "a real cell needs a calibration: run `latentpick-cell calibrate` and set calibration.file",
@@ -189,62 +221,30 @@ async fn run_trial(
     } else {
         None
     };
-    let camera: Box<dyn Camera> = if let Some(dir) = config.camera.source.strip_prefix("replay:") {
-        Box::new(
+    let camera = open_camera(config)?;
+    tracing::info!(camera = camera.describe(), port = config.robot.port, "opening the arm");
+    let port = open_serial(&config.robot.port, config.robot.baud)?;
+    let arm = MagicianArm::new(Magician::new(port, timeouts(config)), pick_motion(config));
+    Ok(parts.run(camera, arm, calibration, Box::new(Unverified), heights).await)
+}
+
+/// The camera `camera.source` names (replay or V4L2).
+fn open_camera(config: &CellConfig) -> anyhow::Result<Box<dyn Camera>> {
+    if let Some(dir) = config.camera.source.strip_prefix("replay:") {
+        Ok(Box::new(
             ReplayCamera::open(std::path::Path::new(dir), config.camera.repeat)?
                 .side_by_side(config.camera.side_by_side),
-        )
+        ))
     } else if let Some(device) = config.camera.source.strip_prefix("v4l2:") {
-        Box::new(V4l2Camera::open(
+        Ok(Box::new(V4l2Camera::open(
             std::path::Path::new(device),
             config.camera.width,
             config.camera.height,
             config.camera.side_by_side,
-        )?)
+        )?))
     } else {
-        anyhow::bail!("camera.source {:?} needs robot.port = \"sim\"", config.camera.source);
-    };
-    tracing::info!(camera = camera.describe(), port = config.robot.port, "opening the arm");
-    let port = open_serial(&config.robot.port, config.robot.baud)?;
-    let arm = MagicianArm::new(Magician::new(port, timeouts(config)), pick_motion(config));
-    let mut pick = PickLoop::new(
-        loop_config,
-        camera,
-        arm,
-        server,
-        calibration,
-        Box::new(Unverified),
-        recorder,
-        board,
-        trial,
-    );
-    if let Some(h) = heights {
-        pick = pick.with_heights(h);
+        anyhow::bail!("camera.source {:?} needs robot.port = \"sim\"", config.camera.source)
     }
-    Ok(pick.with_stop(stop).run().await)
-}
-
-/// A simulated cell's heights when `stereo.enabled`: from `stereo.calibration`
-/// when set, else from its camera's exact stereo calibration.
-fn sim_heights(
-    config: &CellConfig,
-    bin: &std::sync::Mutex<crate::simbin::SimBin>,
-    calibration: &Calibration,
-) -> anyhow::Result<Option<Heights>> {
-    if !config.stereo.enabled {
-        return Ok(None);
-    }
-    let size = [config.sim.bin.width as u32, config.sim.bin.height as u32];
-    let gauge = match &config.stereo.calibration {
-        Some(_) => config.stereo.gauge(size, calibration, config.camera.crop)?,
-        None => {
-            let bin = bin.lock().map_err(|_| anyhow::anyhow!("the simulated bin's lock is poisoned"))?;
-            crate::simcell::height_gauge(&bin, calibration, &config.stereo, config.camera.crop).context(
-                "stereo.enabled needs two eyes: the paper style's overhead camera has one (set sim.bin.style to randomized or held_out)",
-            )??
-        }
-    };
-    Ok(Some(Heights { gauge, policy: config.stereo.policy() }))
 }
 
 /// Jog-to-marker calibration: for each marker pixel, `prompt` asks the

@@ -2,8 +2,8 @@
 //! the camera and the Dobot Magician and runs the pick loop against the
 //! shared server. No ONNX Runtime and no model files: it only speaks HTTP.
 //!
-//! - [`camera`]: camera sources (replay, V4L2 / ZED 2i, simulated bin).
-//! - [`dobot`]: the Magician's serial protocol, driver and a simulated arm.
+//! - [`camera`]: camera sources (replay, V4L2 / ZED 2i).
+//! - The Magician's serial protocol and driver are the `dobot` crate.
 //! - [`robot`]: the arm behind one trait; the JUMP pick.
 //! - [`calibration`]: pixel → robot homography or affine map, workspace limits.
 //! - [`client`]: the HTTP client of the server, with backoff.
@@ -15,10 +15,14 @@
 //! - [`status`]: `/status` and `/metrics` of the cell.
 //! - [`stereo`]: a grasp point's height from the camera's two images, and the
 //!   `[stereo]` settings the loop picks at those heights with.
-//! - [`simbin`]: the simulated bin that the simulated camera and arm share.
 //! - [`config`]: the TOML configuration.
-//! - [`simcell`]: a whole simulated cell wired together.
 //! - [`daemon`]: running a cell from its configuration.
+//!
+//! With the `sim` feature (on by default; the hardware cell's image builds
+//! without it):
+//! - `simbin`: the simulated bin that the simulated camera and arm share.
+//! - `simcell`: a whole simulated cell wired together, and its `[sim]`
+//!   settings.
 
 pub mod calibration;
 pub mod camera;
@@ -26,13 +30,14 @@ pub mod client;
 pub mod config;
 pub mod daemon;
 pub mod detector;
-pub mod dobot;
 pub mod pick;
 pub mod record;
 pub mod reference;
 pub mod robot;
 pub mod seal;
+#[cfg(feature = "sim")]
 pub mod simbin;
+#[cfg(feature = "sim")]
 pub mod simcell;
 pub mod status;
 pub mod stereo;

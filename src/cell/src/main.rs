@@ -1,7 +1,8 @@
 //! `latentpick-cell`: the cell daemon. `run` (the default) runs one trial
 //! against the server; `calibrate` fits the camera-to-robot map from point
-//! pairs in a file or by jogging the arm to markers; `sim-arm` serves the
-//! simulated Magician on a pseudo-terminal.
+//! pairs in a file or by jogging the arm to markers; `sim-arm` (in a build
+//! with the simulator, feature `sim`) serves the simulated Magician on a
+//! pseudo-terminal.
 
 use std::io::BufRead;
 use std::path::PathBuf;
@@ -32,9 +33,11 @@ enum Command {
     Calibrate(CalibrateArgs),
     /// Serve the simulated Magician on a pseudo-terminal, for a cell or any
     /// other Dobot client to open as the arm's serial port.
+    #[cfg(feature = "sim")]
     SimArm(SimArmArgs),
 }
 
+#[cfg(feature = "sim")]
 #[derive(Debug, Args)]
 struct SimArmArgs {
     /// A link to create at this path, pointing at the pty's device (which is printed).
@@ -87,6 +90,7 @@ struct RunArgs {
     #[arg(long)]
     max_attempts: Option<u32>,
     /// Seed of the simulated bin (trial i gets seed + i).
+    #[cfg(feature = "sim")]
     #[arg(long)]
     sim_seed: Option<u64>,
     /// Trials back to back; 0 runs until stopped.
@@ -172,6 +176,7 @@ fn apply_flags(config: &mut CellConfig, a: &RunArgs) -> anyhow::Result<()> {
     if let Some(v) = a.max_attempts {
         config.pick.max_attempts = v;
     }
+    #[cfg(feature = "sim")]
     if let Some(v) = a.sim_seed {
         config.sim.bin.seed = v;
     }
@@ -270,7 +275,7 @@ async fn calibrate(a: CalibrateArgs) -> anyhow::Result<()> {
             })
             .collect();
         let port = cell::daemon::open_serial(&a.robot_port, 115_200)?;
-        let mut arm = cell::dobot::Magician::new(port, cell::dobot::DriverTimeouts::default());
+        let mut arm = dobot::Magician::new(port, dobot::DriverTimeouts::default());
         let stdin = std::io::stdin();
         cell::daemon::jog_pairs(&mut arm, &markers, stdin.lock().lines(), |line| eprintln!("{line}")).await?
     } else {
@@ -291,10 +296,10 @@ async fn calibrate(a: CalibrateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-#[cfg(unix)]
+#[cfg(all(unix, feature = "sim"))]
 async fn sim_arm(a: SimArmArgs) -> anyhow::Result<()> {
-    use cell::dobot::pty::{link_device, serve_on_pty, EffectorLog};
-    use cell::dobot::simulated::{SimArmConfig, SimulatedMagician, Workcell};
+    use dobot::pty::{link_device, serve_on_pty, EffectorLog};
+    use dobot::simulated::{SimArmConfig, SimulatedMagician, Workcell};
     if !(a.speedup.is_finite() && a.speedup > 0.0) {
         anyhow::bail!("--speedup {} must be a positive number", a.speedup);
     }
@@ -322,7 +327,7 @@ async fn sim_arm(a: SimArmArgs) -> anyhow::Result<()> {
     ended
 }
 
-#[cfg(not(unix))]
+#[cfg(all(not(unix), feature = "sim"))]
 async fn sim_arm(_: SimArmArgs) -> anyhow::Result<()> {
     anyhow::bail!("sim-arm needs a Unix pseudo-terminal")
 }
@@ -332,7 +337,7 @@ fn main() -> anyhow::Result<()> {
     let command = cli.command.unwrap_or(Command::Run(cli.run));
     let log_format = match &command {
         Command::Run(a) => a.log_format.clone(),
-        Command::Calibrate(_) | Command::SimArm(_) => "text".into(),
+        _ => "text".into(),
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
@@ -343,6 +348,7 @@ fn main() -> anyhow::Result<()> {
         match command {
             Command::Run(a) => run(a).await,
             Command::Calibrate(a) => calibrate(a).await,
+            #[cfg(feature = "sim")]
             Command::SimArm(a) => sim_arm(a).await,
         }
     })

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use tokio::io::{AsyncRead, AsyncWrite};
 
-use crate::dobot::{Effector, Magician, MotionParams, PtpMode, RobotError};
+use dobot::{Effector, Magician, MotionParams, PtpMode, RobotError};
 
 /// An arm that can pick at a point and place at another.
 pub trait Robot: Send {
@@ -100,8 +100,8 @@ impl<T: AsyncRead + AsyncWrite + Unpin + Send> Robot for MagicianArm<T> {
         if !alarms.is_empty() {
             self.driver.clear_alarms().await?;
             // The controller stopped its queue on the alarm: start afresh.
-            self.driver.queue_control(crate::dobot::protocol::id::QUEUE_CLEAR).await?;
-            self.driver.queue_control(crate::dobot::protocol::id::QUEUE_START).await?;
+            self.driver.queue_control(dobot::protocol::id::QUEUE_CLEAR).await?;
+            self.driver.queue_control(dobot::protocol::id::QUEUE_START).await?;
         }
         Ok(alarms)
     }

@@ -5,15 +5,52 @@
 
 use std::sync::{Arc, Mutex};
 
+use image::GrayImage;
 use tokio::io::DuplexStream;
 
 use crate::calibration::{Calibration, CalibrationError, MapKind};
-use crate::camera::SimCamera;
-use crate::dobot::simulated::{ArmCounters, Faults, SimArmConfig, SimulatedMagician, Workcell};
-use crate::dobot::{DriverTimeouts, Magician};
+use crate::camera::{Camera, CameraError};
 use crate::pick::PickJudge;
 use crate::robot::{MagicianArm, PickMotion};
-use crate::simbin::{SimBin, SimBinConfig, TABLE_Z_MM};
+use crate::simbin::{SimBin, SimBinConfig, SimSection, TABLE_Z_MM};
+use dobot::simulated::{ArmCounters, Faults, SimArmConfig, SimulatedMagician, Workcell};
+use dobot::{DriverTimeouts, Magician};
+
+/// The simulated bin as a camera: renders the scene as it is now.
+#[derive(Debug, Clone)]
+pub struct SimCamera {
+    bin: Arc<Mutex<SimBin>>,
+}
+
+impl SimCamera {
+    /// A camera over the shared simulated bin.
+    pub fn new(bin: Arc<Mutex<SimBin>>) -> Self {
+        Self { bin }
+    }
+}
+
+impl Camera for SimCamera {
+    fn capture(&mut self) -> Result<GrayImage, CameraError> {
+        let mut bin = self.bin.lock().map_err(|_| CameraError::Device {
+            source_name: "sim".into(),
+            message: "the simulated bin's lock is poisoned".into(),
+        })?;
+        Ok(bin.capture())
+    }
+
+    fn capture_stereo(&mut self) -> Result<(GrayImage, GrayImage), CameraError> {
+        let mut bin = self.bin.lock().map_err(|_| CameraError::Device {
+            source_name: "sim".into(),
+            message: "the simulated bin's lock is poisoned".into(),
+        })?;
+        bin.capture_stereo()
+            .ok_or_else(|| CameraError::NoRightEye("sim (the paper style's overhead camera)".into()))
+    }
+
+    fn describe(&self) -> String {
+        "sim".into()
+    }
+}
 
 /// Judges picks by the simulated bin's truth.
 #[derive(Debug, Clone)]
@@ -133,4 +170,67 @@ pub fn height_gauge(
     let eye = [bin.scene().config.width as u32, bin.scene().config.height as u32];
     let stereo = stereo_calibration(&bin.stereo_rig()?, eye);
     Some(section.gauge_from(&stereo, calibration, crop))
+}
+
+/// A simulated cell as its `[sim]` and `[stereo]` sections say, ready for
+/// the loop.
+#[derive(Debug)]
+pub struct Configured {
+    /// The camera on the bin.
+    pub camera: SimCamera,
+    /// The arm, driven over the protocol.
+    pub arm: MagicianArm<DuplexStream>,
+    /// The calibration file's, else the one fitted from 16 jogged markers.
+    pub calibration: Calibration,
+    /// Judge of picks, by the bin's truth.
+    pub judge: SimJudge,
+    /// Heights from its stereo camera, when `stereo.enabled`.
+    pub heights: Option<crate::pick::Heights>,
+}
+
+/// The simulated cell of `sim` (the bin, the arm over a pipe at its
+/// speed-up), calibrated from 16 jogged markers unless `calibration_file`
+/// is given, with heights from its stereo camera when `stereo.enabled`
+/// (its exact stereo calibration unless `stereo.calibration` names one).
+/// Must run inside a Tokio runtime.
+pub fn configured(
+    sim: &SimSection,
+    stereo: &crate::stereo::StereoSection,
+    crop: Option<[u32; 4]>,
+    motion: PickMotion,
+    timeouts: DriverTimeouts,
+    calibration_file: Option<Calibration>,
+) -> anyhow::Result<Configured> {
+    let arm = SimArmConfig { speedup: sim.speedup, ..SimArmConfig::default() };
+    let cell =
+        build(sim.bin.clone(), arm, motion, timeouts).map_err(|e| anyhow::anyhow!("simulated cell: {e}"))?;
+    let r = &cell.calibration.residuals;
+    tracing::info!(rms_mm = r.rms_mm, max_mm = r.max_mm, held_out_mm = ?r.held_out_max_mm, "simulated cell calibrated from 16 markers");
+    let calibration = calibration_file.unwrap_or(cell.calibration);
+    let heights = if stereo.enabled {
+        let bin = cell.bin.lock().map_err(|_| anyhow::anyhow!("the simulated bin's lock is poisoned"))?;
+        Some(sim_heights(&bin, stereo, crop, &calibration)?)
+    } else {
+        None
+    };
+    Ok(Configured { camera: cell.camera, arm: cell.arm, calibration, judge: cell.judge, heights })
+}
+
+/// A simulated cell's heights: from `stereo.calibration` when set, else
+/// from its camera's exact stereo calibration.
+fn sim_heights(
+    bin: &SimBin,
+    stereo: &crate::stereo::StereoSection,
+    crop: Option<[u32; 4]>,
+    calibration: &Calibration,
+) -> anyhow::Result<crate::pick::Heights> {
+    use anyhow::Context;
+    let size = [bin.scene().config.width as u32, bin.scene().config.height as u32];
+    let gauge = match &stereo.calibration {
+        Some(_) => stereo.gauge(size, calibration, crop)?,
+        None => height_gauge(bin, calibration, stereo, crop).context(
+            "stereo.enabled needs two eyes: the paper style's overhead camera has one (set sim.bin.style to randomized or held_out)",
+        )??,
+    };
+    Ok(crate::pick::Heights { gauge, policy: stereo.policy() })
 }

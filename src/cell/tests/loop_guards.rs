@@ -3,11 +3,11 @@
 use std::time::Duration;
 
 use cell::client::ServerClient;
-use cell::dobot::simulated::SimArmConfig;
-use cell::dobot::{DriverTimeouts, Effector, MotionParams};
 use cell::pick::{CellError, LoopConfig, Mode, PickLoop, Unverified};
 use cell::robot::PickMotion;
 use cell::simbin::SimBinConfig;
+use dobot::simulated::SimArmConfig;
+use dobot::{DriverTimeouts, Effector, MotionParams};
 
 /// A simulated cell (its arm at 100x) holding `effector`.
 fn simulated_cell(effector: Effector) -> cell::simcell::SimCell {

@@ -6,10 +6,10 @@ use std::sync::atomic::Ordering;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use cell::dobot::protocol::id;
-use cell::dobot::simulated::{SimArmConfig, SimulatedMagician, Workcell, ALARM_LIMIT, HOME_POSE};
-use cell::dobot::{DriverTimeouts, Effector, Magician, MotionParams, PtpMode, RobotError};
 use cell::robot::{MagicianArm, PickMotion, Robot};
+use dobot::protocol::id;
+use dobot::simulated::{SimArmConfig, SimulatedMagician, Workcell, ALARM_LIMIT, HOME_POSE};
+use dobot::{DriverTimeouts, Effector, Magician, MotionParams, PtpMode, RobotError};
 
 #[derive(Default)]
 struct Log(Vec<(bool, [f32; 3])>);
@@ -29,7 +29,7 @@ fn fast() -> DriverTimeouts {
 
 fn arm(
     config: SimArmConfig,
-) -> (Magician<tokio::io::DuplexStream>, Arc<cell::dobot::simulated::Faults>, Arc<Mutex<Log>>) {
+) -> (Magician<tokio::io::DuplexStream>, Arc<dobot::simulated::Faults>, Arc<Mutex<Log>>) {
     let log = Arc::new(Mutex::new(Log::default()));
     let world: Arc<Mutex<dyn Workcell>> = log.clone();
     let sim = SimulatedMagician::new(config, Some(world));
@@ -123,7 +123,7 @@ async fn alarms_stop_the_queue_are_reported_and_clear() {
     assert_eq!(m.alarms().await.expect("read"), vec![ALARM_LIMIT + 3]);
     // Start-up refuses to run over alarms a person has not looked at.
     assert!(matches!(m.start_up(&MotionParams::default()).await, Err(RobotError::Alarm(_))));
-    m.request(&cell::dobot::codec::Packet::new(id::CLEAR_ALARMS_ALT, cell::dobot::codec::Ctrl::SET, vec![]))
+    m.request(&dobot::codec::Packet::new(id::CLEAR_ALARMS_ALT, dobot::codec::Ctrl::SET, vec![]))
         .await
         .expect("pydobot's clear id works too");
     m.start_up(&MotionParams::default()).await.expect("clean start");

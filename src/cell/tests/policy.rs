@@ -9,10 +9,10 @@ use cell::calibration::{Calibration, MapKind, PointPair};
 use cell::camera::{Camera, CameraError};
 use cell::client::{Backoff, ClientError};
 use cell::detector::{Asked, Scripted, ScriptedDetector};
-use cell::dobot::RobotError;
 use cell::pick::{LoopConfig, Mode, PickJudge, PickLoop, PickSettings, Trial};
 use cell::robot::Robot;
 use cell::status::StatusBoard;
+use dobot::RobotError;
 use image::GrayImage;
 
 /// A camera that always sees the same blank 640×480 workspace.
@@ -410,7 +410,7 @@ async fn with_stereo_the_top_most_of_near_equal_candidates_is_picked_at_its_own_
     let config = policy(|p| p.max_attempts = 1);
     let arm = LoggingArm::default();
     let pick_z = config.pick_z_mm;
-    let camera = cell::camera::SimCamera::new(Arc::clone(&bin));
+    let camera = cell::simcell::SimCamera::new(Arc::clone(&bin));
     let script = vec![template(&peaks)];
     let trial = stereo_trial(config, camera, arm.clone(), script, calibration.clone(), heights).await;
     assert_eq!((trial.report.attempts, trial.report.stereo_heights), (1, 1), "{:?}", trial.report);
@@ -459,7 +459,7 @@ async fn with_stereo_a_candidate_without_a_height_waits_for_those_with_one_then_
     // In the frame's corner the ring leaves the frame: no height there.
     let corner = peak([3.0, 3.0], 0.99, 0.99);
     let config = || policy(|p| p.max_attempts = 1);
-    let camera = || cell::camera::SimCamera::new(Arc::clone(&bin));
+    let camera = || cell::simcell::SimCamera::new(Arc::clone(&bin));
     let arm = LoggingArm::default();
     let script = vec![template(&[corner, peak(nut_px, 0.8, 0.99)])];
     let trial =

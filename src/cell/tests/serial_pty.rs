@@ -12,11 +12,11 @@ use std::time::{Duration, Instant};
 use cell::calibration::{Calibration, MapKind, PointPair};
 use cell::camera::{Camera, CameraError};
 use cell::detector::{Scripted, ScriptedDetector};
-use cell::dobot::pty::{link_device, serve_on_pty, PtyArm};
-use cell::dobot::simulated::{ArmCounters, Faults, SimArmConfig, SimulatedMagician, Workcell, HOME_POSE};
-use cell::dobot::{DriverTimeouts, Effector, Magician, MotionParams, PtpMode, RobotError};
 use cell::pick::{CellError, LoopConfig, Mode, PickLoop, Trial, Unverified};
 use cell::robot::{MagicianArm, PickMotion, Robot};
+use dobot::pty::{link_device, serve_on_pty, PtyArm};
+use dobot::simulated::{ArmCounters, Faults, SimArmConfig, SimulatedMagician, Workcell, HOME_POSE};
+use dobot::{DriverTimeouts, Effector, Magician, MotionParams, PtpMode, RobotError};
 use tokio_serial::SerialStream;
 
 #[derive(Default)]

@@ -8,7 +8,7 @@ use engine::{
 use kernels::boxes::BBox;
 use kernels::cem::{CemParams, StopReason};
 
-use crate::error::ApiError;
+use crate::error::OpError;
 
 /// Milliseconds of a duration.
 pub fn ms(d: std::time::Duration) -> f64 {
@@ -43,10 +43,10 @@ pub fn wire_peak(d: &MatchDetection, offset: (f32, f32)) -> MatchPeak {
     }
 }
 
-fn unit(name: &str, v: Option<f32>, default: f32) -> Result<f32, ApiError> {
+fn unit(name: &str, v: Option<f32>, default: f32) -> Result<f32, OpError> {
     let v = v.unwrap_or(default);
     if !(0.0..=1.0).contains(&v) {
-        return Err(ApiError::invalid_params(format!("{name} {v} must be within 0..=1")));
+        return Err(OpError::invalid_params(format!("{name} {v} must be within 0..=1")));
     }
     Ok(v)
 }
@@ -56,18 +56,18 @@ fn cem_params(
     det_ratio: Option<f64>,
     max_iterations: Option<u32>,
     default_samples: usize,
-) -> Result<CemParams, ApiError> {
+) -> Result<CemParams, OpError> {
     let samples = samples.map_or(default_samples, |s| s as usize);
     if !(2..=2000).contains(&samples) {
-        return Err(ApiError::invalid_params(format!("samples {samples} must be within 2..=2000")));
+        return Err(OpError::invalid_params(format!("samples {samples} must be within 2..=2000")));
     }
     let det_ratio = det_ratio.unwrap_or(0.2);
     if !(det_ratio > 0.0 && det_ratio < 1.0) {
-        return Err(ApiError::invalid_params(format!("det_ratio {det_ratio} must be within (0, 1)")));
+        return Err(OpError::invalid_params(format!("det_ratio {det_ratio} must be within (0, 1)")));
     }
     let max_iterations = max_iterations.map_or(50, |m| m as usize);
     if !(1..=200).contains(&max_iterations) {
-        return Err(ApiError::invalid_params(format!(
+        return Err(OpError::invalid_params(format!(
             "max_iterations {max_iterations} must be within 1..=200"
         )));
     }
@@ -84,21 +84,21 @@ pub fn source_name(source: engine::ProposalSource) -> &'static str {
 
 /// The scale a request asks for: `scale`, else its `pixels_per_mm` over
 /// the templates' (`template_pixels_per_mm`), else 1.
-pub fn frame_scale(p: &api::FrameParams, template_pixels_per_mm: f64) -> Result<f32, ApiError> {
+pub fn frame_scale(p: &api::FrameParams, template_pixels_per_mm: f64) -> Result<f32, OpError> {
     match (p.scale, p.pixels_per_mm) {
         (Some(scale), _) => Ok(scale),
         (None, Some(ppm)) if ppm.is_finite() && ppm > 0.0 => {
             Ok((f64::from(ppm) / template_pixels_per_mm) as f32)
         }
-        (None, Some(ppm)) => Err(ApiError::invalid_params(format!("pixels_per_mm {ppm} must be positive"))),
+        (None, Some(ppm)) => Err(OpError::invalid_params(format!("pixels_per_mm {ppm} must be positive"))),
         (None, None) => Ok(1.0),
     }
 }
 
 /// `/v1/refine` parameters for the engine; `template_pixels_per_mm` is the models'.
-pub fn refine_params(p: &api::RefineParams, template_pixels_per_mm: f64) -> Result<RefineParams, ApiError> {
+pub fn refine_params(p: &api::RefineParams, template_pixels_per_mm: f64) -> Result<RefineParams, OpError> {
     let strategy =
-        match p.strategy.as_deref().unwrap_or("cem_warm").parse().map_err(ApiError::invalid_params)? {
+        match p.strategy.as_deref().unwrap_or("cem_warm").parse().map_err(OpError::invalid_params)? {
             api::RefineStrategyName::Cem => RefineStrategy::Cem,
             api::RefineStrategyName::CemWarm => RefineStrategy::CemWarm,
             api::RefineStrategyName::Reconstruction => RefineStrategy::Reconstruction,
@@ -107,14 +107,14 @@ pub fn refine_params(p: &api::RefineParams, template_pixels_per_mm: f64) -> Resu
     let crop = match p.crop.as_deref().unwrap_or("template_scale") {
         "template_scale" => CropMode::TemplateScale,
         "box" => CropMode::Box,
-        other => return Err(ApiError::invalid_params(format!("crop {other:?}: use template_scale or box"))),
+        other => return Err(OpError::invalid_params(format!("crop {other:?}: use template_scale or box"))),
     };
     let defaults = RefineParams::default();
     let warm_samples = p.samples.map_or(defaults.warm.samples, |s| s as usize);
     let cem = cem_params(p.samples, p.det_ratio, p.max_iterations, 150)?;
     let accept = p.accept_threshold.unwrap_or(defaults.accept_threshold);
     if !(-1.0..=1.0).contains(&accept) {
-        return Err(ApiError::invalid_params(format!("accept_threshold {accept} must be within -1..=1")));
+        return Err(OpError::invalid_params(format!("accept_threshold {accept} must be within -1..=1")));
     }
     Ok(RefineParams {
         strategy,
@@ -131,7 +131,7 @@ pub fn refine_params(p: &api::RefineParams, template_pixels_per_mm: f64) -> Resu
             Some(true) => {
                 let min_seal = p.peak_seal.unwrap_or(engine::PeakProposals::default().min_seal);
                 if !(-1.0..=1.0).contains(&min_seal) {
-                    return Err(ApiError::invalid_params(format!(
+                    return Err(OpError::invalid_params(format!(
                         "peak_seal {min_seal} must be within -1..=1"
                     )));
                 }
@@ -147,13 +147,13 @@ pub fn refine_params(p: &api::RefineParams, template_pixels_per_mm: f64) -> Resu
 pub fn update_params(
     p: &api::TemplateParams,
     template_pixels_per_mm: f64,
-) -> Result<(UpdateStrategy, UpdateParams, String), ApiError> {
+) -> Result<(UpdateStrategy, UpdateParams, String), OpError> {
     let name = p.strategy.clone().unwrap_or_else(|| "cem".to_string());
-    let strategy = match name.parse::<api::UpdateStrategyName>().map_err(ApiError::invalid_params)? {
+    let strategy = match name.parse::<api::UpdateStrategyName>().map_err(OpError::invalid_params)? {
         api::UpdateStrategyName::Cem => UpdateStrategy::Cem,
         api::UpdateStrategyName::CemWarm => {
             let previous = p.latent.ok_or_else(|| {
-                ApiError::invalid_params("strategy cem_warm starts from the current template: give latent")
+                OpError::invalid_params("strategy cem_warm starts from the current template: give latent")
             })?;
             UpdateStrategy::CemWarm { previous: engine::TemplateSpec::Latent(previous) }
         }
@@ -163,7 +163,7 @@ pub fn update_params(
     let warm_samples = p.samples.map_or(defaults.warm.samples, |s| s as usize);
     let threshold = p.threshold.unwrap_or(defaults.threshold);
     if !(-1.0..=1.0).contains(&threshold) {
-        return Err(ApiError::invalid_params(format!("threshold {threshold} must be within -1..=1")));
+        return Err(OpError::invalid_params(format!("threshold {threshold} must be within -1..=1")));
     }
     let params = UpdateParams {
         cem: cem_params(p.samples, p.det_ratio, p.max_iterations, 150)?,
@@ -180,8 +180,8 @@ pub fn update_params(
 pub fn match_params(
     p: &api::MatchParams,
     template_pixels_per_mm: f64,
-) -> Result<(engine::Latent, MatchParams), ApiError> {
-    let latent = p.latent.ok_or_else(|| ApiError::invalid_params("give latent: the template to match"))?;
+) -> Result<(engine::Latent, MatchParams), OpError> {
+    let latent = p.latent.ok_or_else(|| OpError::invalid_params("give latent: the template to match"))?;
     let defaults = MatchParams::default();
     let params = MatchParams {
         threshold: p.threshold.unwrap_or(defaults.threshold),
@@ -192,11 +192,11 @@ pub fn match_params(
 }
 
 /// `/v1/detect` parameters for the detector.
-pub fn detect_params(p: &api::DetectParams) -> Result<vision::DecodeParams, ApiError> {
+pub fn detect_params(p: &api::DetectParams) -> Result<vision::DecodeParams, OpError> {
     let defaults = vision::DecodeParams::default();
     let max = p.max_detections.map_or(defaults.max_detections, |m| m as usize);
     if !(1..=1000).contains(&max) {
-        return Err(ApiError::invalid_params(format!("max_detections {max} must be within 1..=1000")));
+        return Err(OpError::invalid_params(format!("max_detections {max} must be within 1..=1000")));
     }
     Ok(vision::DecodeParams {
         confidence: unit("confidence", p.confidence, defaults.confidence)?,
@@ -230,13 +230,13 @@ pub fn search_summary(strategy: String, u: &engine::UpdateOutcome) -> SearchSumm
 }
 
 /// A 64×64 gray template as PNG bytes.
-pub fn template_png(template: &kernels::image::GrayImage) -> Result<Vec<u8>, ApiError> {
+pub fn template_png(template: &kernels::image::GrayImage) -> Result<Vec<u8>, OpError> {
     let (w, h) = (template.width() as u32, template.height() as u32);
     let img = image::GrayImage::from_raw(w, h, template.to_luma8())
-        .ok_or_else(|| ApiError::internal("template buffer size"))?;
+        .ok_or_else(|| OpError::internal("template buffer size"))?;
     let mut out = Vec::new();
     img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
-        .map_err(|e| ApiError::internal(format!("PNG encoding: {e}")))?;
+        .map_err(|e| OpError::internal(format!("PNG encoding: {e}")))?;
     Ok(out)
 }
 

@@ -14,13 +14,12 @@
 
 use std::io::Cursor;
 
-use axum::http::StatusCode;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use serde_json::{Map, Value};
 use vision::frame::PixelFormat;
 
-use crate::error::ApiError;
+use crate::error::OpError;
 
 /// Bounds on what a request may make us decode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,17 +54,17 @@ pub struct OwnedFrame {
 
 impl OwnedFrame {
     /// A view for the engine.
-    pub fn view(&self) -> Result<vision::FrameView<'_>, ApiError> {
+    pub fn view(&self) -> Result<vision::FrameView<'_>, OpError> {
         vision::FrameView::new(self.width, self.height, self.format, &self.data)
-            .map_err(|e| ApiError::bad_request("invalid_image", e.to_string()))
+            .map_err(|e| OpError::bad_request("invalid_image", e.to_string()))
     }
 
     /// The part inside `roi` (xyxy, pixels, rounded outwards), with its top-left offset.
-    pub fn crop(&self, roi: [f32; 4]) -> Result<(OwnedFrame, (f32, f32)), ApiError> {
+    pub fn crop(&self, roi: [f32; 4]) -> Result<(OwnedFrame, (f32, f32)), OpError> {
         let [x1, y1, x2, y2] = roi;
         let (w, h) = (self.width as f32, self.height as f32);
         if !(0.0 <= x1 && x1 < x2 && x2 <= w && 0.0 <= y1 && y1 < y2 && y2 <= h) {
-            return Err(ApiError::invalid_params(format!(
+            return Err(OpError::invalid_params(format!(
                 "roi {roi:?} is not a box inside the {}x{} frame",
                 self.width, self.height
             )));
@@ -84,11 +83,11 @@ impl OwnedFrame {
 }
 
 /// A query string as a JSON object, each value typed by its look.
-pub fn query_object(query: Option<&str>) -> Result<Map<String, Value>, ApiError> {
+pub fn query_object(query: Option<&str>) -> Result<Map<String, Value>, OpError> {
     let mut object = Map::new();
     let Some(query) = query.filter(|q| !q.is_empty()) else { return Ok(object) };
     let pairs: Vec<(String, String)> = serde_urlencoded::from_str(query)
-        .map_err(|e| ApiError::bad_request("invalid_query", e.to_string()))?;
+        .map_err(|e| OpError::bad_request("invalid_query", e.to_string()))?;
     for (key, text) in pairs {
         let value = if let Ok(n) = text.parse::<i64>() {
             Value::from(n)
@@ -109,20 +108,20 @@ pub fn query_object(query: Option<&str>) -> Result<Map<String, Value>, ApiError>
 /// Reads typed parameters from a JSON object, rejecting keys the type does not know.
 pub fn typed_params<P: DeserializeOwned + Serialize + Default>(
     object: Map<String, Value>,
-) -> Result<P, ApiError> {
+) -> Result<P, OpError> {
     let known = match serde_json::to_value(P::default()) {
         Ok(Value::Object(fields)) => fields,
-        _ => return Err(ApiError::internal("parameter type is not an object")),
+        _ => return Err(OpError::internal("parameter type is not an object")),
     };
     if let Some(unknown) = object.keys().find(|k| !known.contains_key(*k)) {
         let mut names: Vec<_> = known.keys().map(String::as_str).collect();
         names.sort_unstable();
-        return Err(ApiError::invalid_params(format!(
+        return Err(OpError::invalid_params(format!(
             "unknown parameter {unknown:?}; known: {}",
             names.join(", ")
         )));
     }
-    serde_json::from_value(Value::Object(object)).map_err(|e| ApiError::invalid_params(e.to_string()))
+    serde_json::from_value(Value::Object(object)).map_err(|e| OpError::invalid_params(e.to_string()))
 }
 
 /// The media type of a `Content-Type` value, lower-cased, without parameters.
@@ -136,8 +135,8 @@ pub fn decode_encoded(
     bytes: &[u8],
     format: image::ImageFormat,
     limits: &Limits,
-) -> Result<OwnedFrame, ApiError> {
-    api::encoded::check_complete(bytes).map_err(|e| ApiError::bad_request("invalid_image", e.to_string()))?;
+) -> Result<OwnedFrame, OpError> {
+    api::encoded::check_complete(bytes).map_err(|e| OpError::bad_request("invalid_image", e.to_string()))?;
     let mut reader = image::ImageReader::with_format(Cursor::new(bytes), format);
     let mut decoder_limits = image::Limits::default();
     decoder_limits.max_image_width = Some(limits.max_side);
@@ -146,15 +145,15 @@ pub fn decode_encoded(
     reader.limits(decoder_limits);
     let decoded = reader.decode().map_err(|e| match e {
         image::ImageError::Limits(l) => {
-            ApiError::too_large("image_too_large", format!("image exceeds the decoding limits ({l})"))
+            OpError::too_large("image_too_large", format!("image exceeds the decoding limits ({l})"))
         }
         other => {
-            ApiError::bad_request("invalid_image", format!("cannot decode the {format:?} image: {other}"))
+            OpError::bad_request("invalid_image", format!("cannot decode the {format:?} image: {other}"))
         }
     })?;
     let (width, height) = (decoded.width() as usize, decoded.height() as usize);
     if (width as u64) * (height as u64) > limits.max_pixels {
-        return Err(ApiError::too_large(
+        return Err(OpError::too_large(
             "image_too_large",
             format!("{width}x{height} is above {} pixels", limits.max_pixels),
         ));
@@ -172,26 +171,24 @@ pub fn decode_raw_gray(
     bytes: &[u8],
     params: &Map<String, Value>,
     limits: &Limits,
-) -> Result<OwnedFrame, ApiError> {
-    let dim = |key: &str| -> Result<u64, ApiError> {
+) -> Result<OwnedFrame, OpError> {
+    let dim = |key: &str| -> Result<u64, OpError> {
         params.get(key).and_then(Value::as_u64).ok_or_else(|| {
-            ApiError::invalid_params(format!(
-                "a raw gray body needs the parameter {key} (a positive integer)"
-            ))
+            OpError::invalid_params(format!("a raw gray body needs the parameter {key} (a positive integer)"))
         })
     };
     let (width, height) = (dim("width")?, dim("height")?);
     if width == 0 || height == 0 {
-        return Err(ApiError::invalid_params("width and height must be positive"));
+        return Err(OpError::invalid_params("width and height must be positive"));
     }
     if width > u64::from(limits.max_side)
         || height > u64::from(limits.max_side)
         || width * height > limits.max_pixels
     {
-        return Err(ApiError::too_large("image_too_large", format!("{width}x{height} is above the limits")));
+        return Err(OpError::too_large("image_too_large", format!("{width}x{height} is above the limits")));
     }
     if bytes.len() as u64 != width * height {
-        return Err(ApiError::bad_request(
+        return Err(OpError::bad_request(
             "invalid_image",
             format!(
                 "a {width}x{height} gray image has {} bytes; the body has {}",
@@ -214,21 +211,17 @@ fn decode_image(
     bytes: &[u8],
     params: &Map<String, Value>,
     limits: &Limits,
-) -> Result<OwnedFrame, ApiError> {
+) -> Result<OwnedFrame, OpError> {
     if bytes.is_empty() {
-        return Err(ApiError::bad_request("invalid_image", "the image is empty"));
+        return Err(OpError::bad_request("invalid_image", "the image is empty"));
     }
     match media {
         "image/png" => decode_encoded(bytes, image::ImageFormat::Png, limits),
         "image/jpeg" | "image/jpg" => decode_encoded(bytes, image::ImageFormat::Jpeg, limits),
         "application/octet-stream" => decode_raw_gray(bytes, params, limits),
-        other => Err(ApiError::new(
-            StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            "unsupported_media_type",
-            format!(
-                "media type {other:?}: send image/png, image/jpeg, application/octet-stream (raw gray) or multipart/form-data"
-            ),
-        )),
+        other => Err(OpError::unsupported_media(format!(
+            "media type {other:?}: send image/png, image/jpeg, application/octet-stream (raw gray) or multipart/form-data"
+        ))),
     }
 }
 
@@ -236,12 +229,12 @@ fn decode_image(
 async fn read_multipart(
     content_type: &str,
     body: bytes::Bytes,
-) -> Result<(Option<(String, bytes::Bytes)>, Map<String, Value>), ApiError> {
+) -> Result<(Option<(String, bytes::Bytes)>, Map<String, Value>), OpError> {
     let boundary = multer::parse_boundary(content_type)
-        .map_err(|e| ApiError::bad_request("invalid_multipart", format!("no multipart boundary: {e}")))?;
+        .map_err(|e| OpError::bad_request("invalid_multipart", format!("no multipart boundary: {e}")))?;
     let stream = futures_util::stream::once(async move { Ok::<_, std::convert::Infallible>(body) });
     let mut multipart = multer::Multipart::new(stream, boundary);
-    let bad = |e: multer::Error| ApiError::bad_request("invalid_multipart", e.to_string());
+    let bad = |e: multer::Error| OpError::bad_request("invalid_multipart", e.to_string());
     let (mut image, mut params) = (None, Map::new());
     while let Some(field) = multipart.next_field().await.map_err(bad)? {
         match field.name() {
@@ -256,23 +249,23 @@ async fn read_multipart(
                 match serde_json::from_slice::<Value>(&text) {
                     Ok(Value::Object(object)) => params = object,
                     Ok(_) => {
-                        return Err(ApiError::bad_request(
+                        return Err(OpError::bad_request(
                             "invalid_json",
                             "the params part must be a JSON object",
                         ))
                     }
                     Err(e) => {
-                        return Err(ApiError::bad_request("invalid_json", format!("the params part: {e}")))
+                        return Err(OpError::bad_request("invalid_json", format!("the params part: {e}")))
                     }
                 }
             }
             Some(other) => {
-                return Err(ApiError::bad_request(
+                return Err(OpError::bad_request(
                     "invalid_multipart",
                     format!("unexpected part {other:?}; send image and params"),
                 ))
             }
-            None => return Err(ApiError::bad_request("invalid_multipart", "a part has no name")),
+            None => return Err(OpError::bad_request("invalid_multipart", "a part has no name")),
         }
     }
     Ok((image, params))
@@ -284,7 +277,7 @@ pub async fn decode_request<P: DeserializeOwned + Serialize + Default>(
     query: Option<&str>,
     body: bytes::Bytes,
     limits: &Limits,
-) -> Result<(OwnedFrame, P), ApiError> {
+) -> Result<(OwnedFrame, P), OpError> {
     decode_request_with(content_type, query, Map::new(), body, limits).await
 }
 
@@ -296,23 +289,21 @@ pub async fn decode_request_with<P: DeserializeOwned + Serialize + Default>(
     extra: Map<String, Value>,
     body: bytes::Bytes,
     limits: &Limits,
-) -> Result<(OwnedFrame, P), ApiError> {
+) -> Result<(OwnedFrame, P), OpError> {
     if body.len() > limits.max_body_bytes {
-        return Err(ApiError::too_large(
+        return Err(OpError::too_large(
             "payload_too_large",
             format!("body above {} bytes", limits.max_body_bytes),
         ));
     }
     let mut params = query_object(query)?;
     params.extend(extra);
-    let content_type = content_type.ok_or_else(|| {
-        ApiError::new(StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type", "no Content-Type header")
-    })?;
+    let content_type = content_type.ok_or_else(|| OpError::unsupported_media("no Content-Type header"))?;
     let media = media_type(content_type);
     let (media, bytes) = if media == "multipart/form-data" {
         let (image, part_params) = read_multipart(content_type, body).await?;
         params.extend(part_params);
-        image.ok_or_else(|| ApiError::bad_request("invalid_multipart", "no image part"))?
+        image.ok_or_else(|| OpError::bad_request("invalid_multipart", "no image part"))?
     } else {
         (media, body)
     };
@@ -322,13 +313,14 @@ pub async fn decode_request_with<P: DeserializeOwned + Serialize + Default>(
         decode_image(&media, &bytes, &params, &limits).map(|f| (f, params))
     })
     .await
-    .map_err(|_| ApiError::internal("the image decoder failed"))??;
+    .map_err(|_| OpError::internal("the image decoder failed"))??;
     Ok((frame, typed_params(params)?))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::ErrorKind;
 
     fn block_on<F: std::future::Future>(f: F) -> F::Output {
         tokio::runtime::Builder::new_current_thread().build().expect("runtime").block_on(f)
@@ -360,14 +352,14 @@ mod tests {
     fn unknown_and_mistyped_parameters_are_422() {
         let e = typed_params::<api::RefineParams>(query_object(Some("stratgy=cem")).expect("q"))
             .expect_err("typo");
-        assert_eq!((e.status, e.code), (StatusCode::UNPROCESSABLE_ENTITY, "invalid_params"));
+        assert_eq!((e.kind, e.code), (ErrorKind::InvalidParams, "invalid_params"));
         assert!(e.message.contains("stratgy"));
         let e = typed_params::<api::RefineParams>(query_object(Some("seed=-4")).expect("q"))
             .expect_err("negative");
-        assert_eq!(e.status, StatusCode::UNPROCESSABLE_ENTITY);
+        assert_eq!(e.kind, ErrorKind::InvalidParams);
         let e = typed_params::<api::MatchParams>(query_object(Some("latent=1,2,NaN,4")).expect("q"))
             .expect_err("nan");
-        assert_eq!(e.status, StatusCode::UNPROCESSABLE_ENTITY);
+        assert_eq!(e.kind, ErrorKind::InvalidParams);
     }
 
     #[test]
@@ -421,7 +413,7 @@ mod tests {
         assert_eq!(decode("image/png", &png).expect("whole PNG").0.height, 64);
         for cut in [jpeg.len() / 2, jpeg.len() - 2] {
             let err = decode("image/jpeg", &jpeg[..cut]).expect_err("a JPEG cut short");
-            assert_eq!((err.status, err.code), (StatusCode::BAD_REQUEST, "invalid_image"), "cut at {cut}");
+            assert_eq!((err.kind, err.code), (ErrorKind::Malformed, "invalid_image"), "cut at {cut}");
         }
         let err = decode("image/png", &png[..png.len() - 12]).expect_err("a PNG without IEND");
         assert_eq!(err.code, "invalid_image");
@@ -433,16 +425,13 @@ mod tests {
         let run = |ct: Option<&str>, q: Option<&str>, body: Vec<u8>| {
             block_on(decode_request::<api::DetectParams>(ct, q, body.into(), &limits)).expect_err("bad")
         };
-        assert_eq!(run(Some("image/png"), None, vec![0u8; 2000]).status, StatusCode::PAYLOAD_TOO_LARGE);
+        assert_eq!(run(Some("image/png"), None, vec![0u8; 2000]).kind, ErrorKind::TooLarge);
         assert_eq!(run(Some("image/png"), None, b"not a png".to_vec()).code, "invalid_image");
-        assert_eq!(run(Some("image/png"), None, png(101, 10)).status, StatusCode::PAYLOAD_TOO_LARGE);
-        assert_eq!(run(Some("image/png"), None, png(80, 80)).status, StatusCode::PAYLOAD_TOO_LARGE);
-        assert_eq!(run(Some("image/gif"), None, vec![1]).status, StatusCode::UNSUPPORTED_MEDIA_TYPE);
-        assert_eq!(run(None, None, vec![1]).status, StatusCode::UNSUPPORTED_MEDIA_TYPE);
-        assert_eq!(
-            run(Some("application/octet-stream"), None, vec![1; 8]).status,
-            StatusCode::UNPROCESSABLE_ENTITY
-        );
+        assert_eq!(run(Some("image/png"), None, png(101, 10)).kind, ErrorKind::TooLarge);
+        assert_eq!(run(Some("image/png"), None, png(80, 80)).kind, ErrorKind::TooLarge);
+        assert_eq!(run(Some("image/gif"), None, vec![1]).kind, ErrorKind::UnsupportedMedia);
+        assert_eq!(run(None, None, vec![1]).kind, ErrorKind::UnsupportedMedia);
+        assert_eq!(run(Some("application/octet-stream"), None, vec![1; 8]).kind, ErrorKind::InvalidParams);
         assert_eq!(
             run(Some("application/octet-stream"), Some("width=4&height=3"), vec![1; 8]).code,
             "invalid_image"
@@ -468,7 +457,7 @@ mod tests {
         for bad in
             [[0.0, 0.0, 5.0, 3.0], [2.0, 0.0, 1.0, 3.0], [-1.0, 0.0, 2.0, 2.0], [f32::NAN, 0.0, 2.0, 2.0]]
         {
-            assert_eq!(frame.crop(bad).expect_err("outside").status, StatusCode::UNPROCESSABLE_ENTITY);
+            assert_eq!(frame.crop(bad).expect_err("outside").kind, ErrorKind::InvalidParams);
         }
     }
 }

@@ -1,8 +1,10 @@
 //! latentpick's detection server: the engine behind HTTP.
 //!
-//! - [`routes`]: `/v1/refine`, `/v1/template`, `/v1/match`, `/v1/detect`,
+//! - [`http`]: `/v1/refine`, `/v1/template`, `/v1/match`, `/v1/detect`,
 //!   `/v1/template.png`, `/healthz`, `/readyz`, `/metrics`, `/openapi.json`.
-//! - [`ops`]: the operations both fronts share (decode, run on the workers, answer).
+//! - [`ops`]: the operations both fronts share (decode, run on the workers,
+//!   answer), with their own error type ([`error`]) that each front maps to
+//!   its codes.
 //! - [`input`]: body and query decoding with limits (pure; tested on its own).
 //! - [`workers`]: the bounded CPU pool; a full queue answers 503 at once.
 //! - [`state`]: the engine once loaded and warmed, API keys, metrics.
@@ -15,10 +17,10 @@ pub mod convert;
 pub mod error;
 pub mod grpc;
 pub mod healthcheck;
+pub mod http;
 pub mod input;
 pub mod metrics;
 pub mod ops;
-pub mod routes;
 pub mod state;
 pub mod workers;
 
@@ -117,18 +119,18 @@ impl ServeArgs {
 pub fn router(state: Arc<AppState>) -> Router {
     let limit = state.limits.max_body_bytes;
     Router::new()
-        .route("/v1/refine", post(routes::refine))
-        .route("/v1/template", post(routes::template))
-        .route("/v1/match", post(routes::match_latent))
-        .route("/v1/detect", post(routes::detect))
-        .route("/v1/template.png", get(routes::template_png))
-        .route("/healthz", get(routes::healthz))
-        .route("/readyz", get(routes::readyz))
-        .route("/metrics", get(routes::metrics))
-        .route("/openapi.json", get(routes::openapi))
-        .route_layer(axum::middleware::from_fn_with_state(Arc::clone(&state), routes::authenticate))
-        .route_layer(axum::middleware::from_fn_with_state(Arc::clone(&state), routes::observe))
-        .fallback(routes::not_found)
+        .route("/v1/refine", post(http::refine))
+        .route("/v1/template", post(http::template))
+        .route("/v1/match", post(http::match_latent))
+        .route("/v1/detect", post(http::detect))
+        .route("/v1/template.png", get(http::template_png))
+        .route("/healthz", get(http::healthz))
+        .route("/readyz", get(http::readyz))
+        .route("/metrics", get(http::metrics))
+        .route("/openapi.json", get(http::openapi))
+        .route_layer(axum::middleware::from_fn_with_state(Arc::clone(&state), http::authenticate))
+        .route_layer(axum::middleware::from_fn_with_state(Arc::clone(&state), http::observe))
+        .fallback(http::not_found)
         .layer(DefaultBodyLimit::max(limit.saturating_add(1)))
         .with_state(state)
 }

@@ -1,6 +1,8 @@
 //! The server's operations, shared by the HTTP routes and the gRPC
 //! service: decode a frame request, run the engine on the worker pool,
-//! answer with the wire types. Each front maps [`ApiError`] to its own codes.
+//! answer with the `api` response structs (plain data; neither front's
+//! encoding) and any PNGs as raw bytes ([`WithPngs`]). Errors are
+//! [`OpError`]s, which each front maps to its own codes.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -14,7 +16,7 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 
 use crate::convert::{self, ms, offset_box, wire_peak, wire_timings};
-use crate::error::ApiError;
+use crate::error::OpError;
 use crate::input::OwnedFrame;
 use crate::state::AppState;
 use crate::workers::Refusal;
@@ -27,8 +29,8 @@ struct Decoded<P> {
     decode_image: Duration,
 }
 
-pub(crate) fn engine_of(state: &AppState) -> Result<(Arc<engine::Engine>, api::ModelVersions), ApiError> {
-    state.engine().map(|(e, v)| (Arc::clone(e), v.clone())).ok_or_else(ApiError::not_ready)
+pub(crate) fn engine_of(state: &AppState) -> Result<(Arc<engine::Engine>, api::ModelVersions), OpError> {
+    state.engine().map(|(e, v)| (Arc::clone(e), v.clone())).ok_or_else(OpError::not_ready)
 }
 
 /// The raw parts of a frame request, from either front.
@@ -48,7 +50,7 @@ async fn decode<P>(
     state: &AppState,
     input: FrameInput,
     roi: impl Fn(&P) -> Option<[f32; 4]>,
-) -> Result<Decoded<P>, ApiError>
+) -> Result<Decoded<P>, OpError>
 where
     P: DeserializeOwned + Serialize + Default,
 {
@@ -73,19 +75,19 @@ async fn on_worker<T: Send + 'static>(
     state: &AppState,
     route: &str,
     deadline_ms: Option<u64>,
-    job: impl FnOnce() -> Result<T, ApiError> + Send + 'static,
-) -> Result<(T, Duration), ApiError> {
+    job: impl FnOnce() -> Result<T, OpError> + Send + 'static,
+) -> Result<(T, Duration), OpError> {
     let deadline = deadline_ms.map(Duration::from_millis);
     match state.pool.run(deadline, job).await {
         Ok(done) => {
             state.metrics.record_job(route, done.queued, done.compute);
             Ok((done.value?, done.queued))
         }
-        Err(Refusal::Overloaded) => Err(ApiError::overloaded()),
+        Err(Refusal::Overloaded) => Err(OpError::overloaded()),
         Err(Refusal::DeadlineExceeded { waited }) => {
-            Err(ApiError::deadline(ms(waited), deadline_ms.unwrap_or(0)))
+            Err(OpError::deadline(ms(waited), deadline_ms.unwrap_or(0)))
         }
-        Err(Refusal::Gone) => Err(ApiError::internal("the worker failed")),
+        Err(Refusal::Gone) => Err(OpError::internal("the worker failed")),
     }
 }
 
@@ -108,12 +110,23 @@ fn finish(mut timings: Timings, started: Instant, queued: Duration, decode_image
     timings
 }
 
-/// Each refined detection's template as base64 PNG (`None` without a latent),
+/// An answer and the PNGs it was asked for, as raw bytes: HTTP writes them
+/// into the JSON as base64, gRPC sends the bytes.
+#[derive(Debug, Clone)]
+pub struct WithPngs<T> {
+    /// The answer, its PNG fields unset.
+    pub response: T,
+    /// For refine, one per detection (`None` without a latent); for a
+    /// template update, at most one; empty unless asked for.
+    pub pngs: Vec<Option<Vec<u8>>>,
+}
+
+/// Each refined detection's template as PNG (`None` without a latent),
 /// decoded in one decoder call.
 fn template_pngs(
     engine: &engine::Engine,
     outcome: &engine::RefineOutcome,
-) -> Result<Vec<Option<String>>, ApiError> {
+) -> Result<Vec<Option<Vec<u8>>>, OpError> {
     let latents: Vec<engine::Latent> = outcome.detections.iter().filter_map(|d| d.latent).collect();
     let decoded = engine.models().decoder.decode(&latents).map_err(engine::EngineError::from)?;
     let mut next = 0;
@@ -125,17 +138,17 @@ fn template_pngs(
                 return Ok(None);
             }
             let view =
-                decoded.get(next).ok_or_else(|| ApiError::internal("decoder returned too few templates"))?;
+                decoded.get(next).ok_or_else(|| OpError::internal("decoder returned too few templates"))?;
             next += 1;
             let pixels = kernels::image::GrayImage::new(view.width(), view.height(), view.pixels().to_vec())
-                .map_err(|e| ApiError::internal(e.to_string()))?;
-            Ok(Some(convert::base64_png(&convert::template_png(&pixels)?)))
+                .map_err(|e| OpError::internal(e.to_string()))?;
+            Ok(Some(convert::template_png(&pixels)?))
         })
         .collect()
 }
 
-/// The work of `refine`, shared by the HTTP and gRPC fronts.
-pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<RefineResponse, ApiError> {
+/// `refine`: YOLO's proposals re-scored by adaptive templates.
+pub async fn refine(state: &Arc<AppState>, input: FrameInput) -> Result<WithPngs<RefineResponse>, OpError> {
     let started = Instant::now();
     let (engine, models) = engine_of(state)?;
     let d = decode::<api::RefineParams>(state, input, |p| p.frame.roi).await?;
@@ -154,8 +167,7 @@ pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<Ref
     let detections = outcome
         .detections
         .iter()
-        .enumerate()
-        .map(|(i, det)| RefinedDetection {
+        .map(|det| RefinedDetection {
             bbox: offset_box(&det.bbox, offset),
             yolo_confidence: det.yolo_confidence,
             match_score: det.match_score,
@@ -165,16 +177,20 @@ pub async fn refine_core(state: &Arc<AppState>, input: FrameInput) -> Result<Ref
             accepted: det.accepted,
             latent: det.latent,
             iterations: det.iterations as u32,
-            template_png: templates.get(i).cloned().flatten(),
+            template_png: None,
             source: Some(convert::source_name(det.source).to_string()),
         })
         .collect();
     let timings = finish(wire_timings(&outcome.timings), started, queued, d.decode_image);
-    Ok(RefineResponse { image, detections, partial: outcome.partial, timings, models })
+    let response = RefineResponse { image, detections, partial: outcome.partial, timings, models };
+    Ok(WithPngs { response, pngs: templates })
 }
 
-/// The work of `template`, shared by the HTTP and gRPC fronts.
-pub async fn template_core(state: &Arc<AppState>, input: FrameInput) -> Result<TemplateResponse, ApiError> {
+/// `template`: a template update on the frame.
+pub async fn template(
+    state: &Arc<AppState>,
+    input: FrameInput,
+) -> Result<WithPngs<TemplateResponse>, OpError> {
     let started = Instant::now();
     let (engine, models) = engine_of(state)?;
     let d = decode::<api::TemplateParams>(state, input, |p| p.frame.roi).await?;
@@ -186,11 +202,7 @@ pub async fn template_core(state: &Arc<AppState>, input: FrameInput) -> Result<T
     let image = size(&frame);
     let ((update, png), queued) = on_worker(state, "/v1/template", d.params.frame.deadline_ms, move || {
         let update = engine.update_template(&frame.view()?, &strategy, &params)?;
-        let png = if with_png {
-            Some(convert::base64_png(&convert::template_png(&update.template)?))
-        } else {
-            None
-        };
+        let png = if with_png { Some(convert::template_png(&update.template)?) } else { None };
         Ok((update, png))
     })
     .await?;
@@ -201,16 +213,16 @@ pub async fn template_core(state: &Arc<AppState>, input: FrameInput) -> Result<T
         best_score: update.best_score,
         detections: update.detections.iter().map(|p| wire_peak(p, offset)).collect(),
         search: convert::search_summary(name, &update),
-        template_png: png,
+        template_png: None,
         partial: update.partial,
         timings,
         models,
     };
-    Ok(response)
+    Ok(WithPngs { response, pngs: png.into_iter().map(Some).collect() })
 }
 
-/// The work of `match_latent`, shared by the HTTP and gRPC fronts.
-pub async fn match_core(state: &Arc<AppState>, input: FrameInput) -> Result<MatchResponse, ApiError> {
+/// `match`: full-frame matching of a given latent.
+pub async fn match_latent(state: &Arc<AppState>, input: FrameInput) -> Result<MatchResponse, OpError> {
     let started = Instant::now();
     let (engine, models) = engine_of(state)?;
     let d = decode::<api::MatchParams>(state, input, |p| p.frame.roi).await?;
@@ -232,8 +244,8 @@ pub async fn match_core(state: &Arc<AppState>, input: FrameInput) -> Result<Matc
     Ok(response)
 }
 
-/// The work of `detect`, shared by the HTTP and gRPC fronts.
-pub async fn detect_core(state: &Arc<AppState>, input: FrameInput) -> Result<DetectResponse, ApiError> {
+/// `detect`: YOLO alone.
+pub async fn detect(state: &Arc<AppState>, input: FrameInput) -> Result<DetectResponse, OpError> {
     let started = Instant::now();
     let (engine, models) = engine_of(state)?;
     let d = decode::<api::DetectParams>(state, input, |p| p.frame.roi).await?;
@@ -257,7 +269,7 @@ pub async fn detect_core(state: &Arc<AppState>, input: FrameInput) -> Result<Det
 }
 
 /// A latent decoded and encoded as PNG, on a worker.
-pub async fn render_core(state: &Arc<AppState>, latent: engine::Latent) -> Result<Vec<u8>, ApiError> {
+pub async fn render(state: &Arc<AppState>, latent: engine::Latent) -> Result<Vec<u8>, OpError> {
     let (engine, _) = engine_of(state)?;
     let (png, _) = on_worker(state, "/v1/template.png", None, move || {
         let mut t = engine::Timings::default();

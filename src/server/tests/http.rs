@@ -438,7 +438,7 @@ async fn a_real_socket_serves_and_graceful_shutdown_finishes_the_request_in_flig
 #[test]
 fn the_checked_in_openapi_document_is_current() {
     use utoipa::OpenApi;
-    let current = server::routes::ApiDoc::openapi().to_pretty_json().expect("json") + "\n";
+    let current = server::http::ApiDoc::openapi().to_pretty_json().expect("json") + "\n";
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../api/openapi.json");
     if std::env::var_os("LATENTPICK_UPDATE_OPENAPI").is_some() {
         std::fs::write(&path, &current).expect("write api/openapi.json");

@@ -21,6 +21,7 @@
 //! - [`look`]: the styles' random draws of camera, lights, floor, finishes, effects.
 //! - [`noise`]: procedural gradient noise for textures.
 //! - [`render`]: the paper style's shading, blur and sensor noise; dispatch.
+//! - [`rendered`]: the frame and part ids both renderers give.
 //! - [`shade`]: the styled renderer.
 //! - [`stereo`]: the right eye of a styled scene's ZED 2i.
 //! - [`photo`]: camera effects (lens, sensor, tone curve, JPEG).
@@ -36,6 +37,7 @@ pub mod occlusion;
 pub mod parts;
 pub mod photo;
 pub mod render;
+pub mod rendered;
 pub mod scene;
 pub mod shade;
 pub mod stereo;

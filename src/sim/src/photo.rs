@@ -166,22 +166,7 @@ mod tests {
     use super::*;
 
     fn flat() -> Effects {
-        Effects {
-            exposure: 1.0,
-            white_balance: [1.0; 3],
-            gamma: 1.0,
-            contrast: 1.0,
-            vignette: 0.0,
-            defocus_px: 0.0,
-            motion_px: 0.0,
-            motion_angle: 0.0,
-            shot_noise: 0.0,
-            read_noise: 0.0,
-            chromatic_px: 0.0,
-            monochrome: false,
-            sharpen: 0.0,
-            jpeg_quality: None,
-        }
+        Effects { gamma: 1.0, ..Effects::neutral() }
     }
 
     #[test]

@@ -11,24 +11,10 @@ use crate::geometry::Vec3;
 use crate::parts::{Hit, PartClass, PartKind, Surface};
 use crate::scene::Scene;
 
-/// Marks a pixel where no part is seen.
-pub const NO_PART: u32 = u32::MAX;
+pub use crate::rendered::{Rendered, NO_PART};
 
 /// Standard deviation of the sensor noise, in 8-bit levels.
 const NOISE_LEVELS: f64 = 2.0;
-
-/// A rendered frame with its per-pixel ground truth.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Rendered {
-    /// Width in pixels.
-    pub width: usize,
-    /// Height in pixels.
-    pub height: usize,
-    /// Interleaved 8-bit RGB.
-    pub rgb: Vec<u8>,
-    /// Index of the part seen at each pixel, or [`NO_PART`].
-    pub part_ids: Vec<u32>,
-}
 
 /// How a surface reflects light.
 struct Material {

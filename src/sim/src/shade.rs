@@ -23,9 +23,9 @@ use crate::look::{Finish, Look};
 use crate::noise::{cell_random, fbm};
 use crate::occlusion::{Occluders, Visits};
 use crate::parts::{PartClass, RayHit};
-use crate::render::{Rendered, NO_PART};
+use crate::rendered::{Rendered, NO_PART};
 use crate::scene::Scene;
-use crate::surface::{floor_material, relief, Material};
+use crate::surface::{floor_material, mix, relief, scaled, Material};
 
 /// Sky rays per pixel.
 const SKY_RAYS: usize = 8;
@@ -49,14 +49,6 @@ fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 
 fn mul(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] * b[0], a[1] * b[1], a[2] * b[2]]
-}
-
-pub(crate) fn scaled(a: [f64; 3], s: f64) -> [f64; 3] {
-    a.map(|v| v * s)
-}
-
-pub(crate) fn mix(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
-    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
 }
 
 fn cross(a: Vec3, b: Vec3) -> Vec3 {

@@ -6,7 +6,16 @@ use crate::geometry::Vec3;
 use crate::look::{Floor, FloorFamily, Look};
 use crate::noise::{cell_random, fbm, gradient_noise};
 use crate::parts::{PartKind, RayHit, Surface};
-use crate::shade::{mix, scaled};
+
+/// An RGB colour scaled by `s`.
+pub(crate) fn scaled(a: [f64; 3], s: f64) -> [f64; 3] {
+    a.map(|v| v * s)
+}
+
+/// The colour `t` of the way from `a` to `b`.
+pub(crate) fn mix(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
+    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
+}
 
 /// A surface point's material, in world coordinates.
 pub(crate) struct Material {

@@ -44,6 +44,49 @@ pub struct PartTruth {
     pub graspable: bool,
 }
 
+/// What a frame shows of one part.
+struct Seen {
+    bounds: Option<[usize; 4]>,
+    visible: usize,
+    silhouette: usize,
+    top_most: bool,
+}
+
+/// Part `index`'s truth from what the frame shows of it, its grasp point
+/// `top` (workspace mm) seen at `grasp_px` (NaN where the camera cannot).
+fn part_truth(
+    index: usize,
+    part: &Part,
+    seen: Seen,
+    grasp_px: [f64; 2],
+    top: crate::geometry::Vec3,
+) -> PartTruth {
+    let Seen { bounds, visible, silhouette, top_most } = seen;
+    let visible_fraction = if silhouette > 0 { visible as f64 / silhouette as f64 } else { 0.0 };
+    let tilt_deg = part.pose.tilt.to_degrees();
+    let class = part.kind.class();
+    PartTruth {
+        index,
+        class,
+        position_mm: [part.pose.position.x, part.pose.position.y, part.pose.position.z],
+        yaw_deg: part.pose.yaw.to_degrees(),
+        tilt_deg,
+        tilt_axis_deg: part.pose.tilt_axis.to_degrees(),
+        visible_box: bounds,
+        visible_pixels: visible,
+        silhouette_pixels: silhouette,
+        visible_fraction,
+        top_most,
+        grasp_px,
+        grasp_mm: [top.x, top.y, top.z],
+        graspable: class == PartClass::Nut
+            && top_most
+            && visible_fraction >= MIN_VISIBLE_FRACTION
+            && tilt_deg <= MAX_GRASP_TILT_DEG
+            && grasp_px.iter().all(|v| v.is_finite()),
+    }
+}
+
 /// Ground truth of every part of `scene` as `rendered` shows it. A styled
 /// scene is seen through its pinhole camera, and whether a part is
 /// top-most is asked of the pile itself (nothing above its face within
@@ -84,29 +127,8 @@ pub fn ground_truth(scene: &Scene, rendered: &Rendered) -> Vec<PartTruth> {
                     }
                 }
             }
-            let visible_fraction = if silhouette > 0 { visible as f64 / silhouette as f64 } else { 0.0 };
-            let tilt_deg = part.pose.tilt.to_degrees();
-            let top_most = !covered_near_grasp && visible > 0;
-            let class = part.kind.class();
-            PartTruth {
-                index,
-                class,
-                position_mm: [part.pose.position.x, part.pose.position.y, part.pose.position.z],
-                yaw_deg: part.pose.yaw.to_degrees(),
-                tilt_deg,
-                tilt_axis_deg: part.pose.tilt_axis.to_degrees(),
-                visible_box: bounds,
-                visible_pixels: visible,
-                silhouette_pixels: silhouette,
-                visible_fraction,
-                top_most,
-                grasp_px,
-                grasp_mm: [top.x, top.y, top.z],
-                graspable: class == PartClass::Nut
-                    && top_most
-                    && visible_fraction >= MIN_VISIBLE_FRACTION
-                    && tilt_deg <= MAX_GRASP_TILT_DEG,
-            }
+            let seen = Seen { bounds, visible, silhouette, top_most: !covered_near_grasp && visible > 0 };
+            part_truth(index, part, seen, grasp_px, top)
         })
         .collect()
 }
@@ -170,31 +192,9 @@ fn styled_truth(scene: &Scene, rendered: &Rendered) -> Vec<PartTruth> {
                     }
                 }
             }
-            let visible_fraction = if silhouette > 0 { visible as f64 / silhouette as f64 } else { 0.0 };
-            let tilt_deg = part.pose.tilt.to_degrees();
             let reach = part.kind.bounding_radius() * 0.8;
             let top_most = visible > 0 && !covered_near(&occluders, index, part, [top.x, top.y], reach);
-            let class = part.kind.class();
-            PartTruth {
-                index,
-                class,
-                position_mm: [part.pose.position.x, part.pose.position.y, part.pose.position.z],
-                yaw_deg: part.pose.yaw.to_degrees(),
-                tilt_deg,
-                tilt_axis_deg: part.pose.tilt_axis.to_degrees(),
-                visible_box: bounds,
-                visible_pixels: visible,
-                silhouette_pixels: silhouette,
-                visible_fraction,
-                top_most,
-                grasp_px,
-                grasp_mm: [top.x, top.y, top.z],
-                graspable: class == PartClass::Nut
-                    && top_most
-                    && visible_fraction >= MIN_VISIBLE_FRACTION
-                    && tilt_deg <= MAX_GRASP_TILT_DEG
-                    && grasp_px.iter().all(|v| v.is_finite()),
-            }
+            part_truth(index, part, Seen { bounds, visible, silhouette, top_most }, grasp_px, top)
         })
         .collect()
 }

@@ -1,5 +1,7 @@
 //! Rendered scenes against their ground truth.
 
+mod common;
+
 use sim::geometry::{Pose, Vec3};
 use sim::parts::{Part, PartClass, PartKind};
 use sim::render::{render, NO_PART};
@@ -23,16 +25,7 @@ fn visible_boxes_are_tight_around_each_mask() {
     let frame = render(&scene);
     let truth = ground_truth(&scene, &frame);
     for t in &truth {
-        let mut bounds: Option<[usize; 4]> = None;
-        let mut count = 0;
-        for (i, &id) in frame.part_ids.iter().enumerate() {
-            if id == t.index as u32 {
-                let (x, y) = (i % frame.width, i / frame.width);
-                let b = bounds.get_or_insert([x, y, x + 1, y + 1]);
-                *b = [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)];
-                count += 1;
-            }
-        }
+        let (bounds, count) = common::mask_bounds(&frame, t.index);
         assert_eq!(t.visible_box, bounds, "part {}", t.index);
         assert_eq!(t.visible_pixels, count);
         assert!(t.visible_fraction <= 1.0 && t.silhouette_pixels >= t.visible_pixels);

@@ -1,6 +1,8 @@
 //! Styled scenes (a pinhole camera, lights with shadows, drawn looks)
 //! against their ground truth and the physics of the picture.
 
+mod common;
+
 use sim::camera::Camera;
 use sim::export::{template_crops, to_gray, TEMPLATE_PIXELS_PER_MM};
 use sim::geometry::{Pose, Vec3};
@@ -12,26 +14,6 @@ use sim::truth::ground_truth;
 
 fn styled(preset: Preset, style: Style, seed: u64) -> Scene {
     Scene::generate(SceneConfig::styled(preset, style, seed))
-}
-
-/// A camera effect that changes nothing but quantisation.
-fn neutral() -> Effects {
-    Effects {
-        exposure: 1.0,
-        white_balance: [1.0; 3],
-        gamma: 2.2,
-        contrast: 1.0,
-        vignette: 0.0,
-        defocus_px: 0.0,
-        motion_px: 0.0,
-        motion_angle: 0.0,
-        shot_noise: 0.0,
-        read_noise: 0.0,
-        chromatic_px: 0.0,
-        monochrome: false,
-        sharpen: 0.0,
-        jpeg_quality: None,
-    }
 }
 
 #[test]
@@ -54,16 +36,7 @@ fn visible_boxes_are_tight_and_grasp_points_lie_on_their_nuts() {
         let frame = render(&scene);
         let truth = ground_truth(&scene, &frame);
         for t in &truth {
-            let mut bounds: Option<[usize; 4]> = None;
-            let mut count = 0;
-            for (i, &id) in frame.part_ids.iter().enumerate() {
-                if id == t.index as u32 {
-                    let (x, y) = (i % frame.width, i / frame.width);
-                    let b = bounds.get_or_insert([x, y, x + 1, y + 1]);
-                    *b = [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)];
-                    count += 1;
-                }
-            }
+            let (bounds, count) = common::mask_bounds(&frame, t.index);
             assert_eq!(t.visible_box, bounds, "part {}", t.index);
             assert_eq!(t.visible_pixels, count);
             assert!(t.silhouette_pixels >= t.visible_pixels);
@@ -144,7 +117,7 @@ fn a_light_from_one_side_casts_the_part_s_shadow_to_the_other() {
     let look = scene.look.as_mut().expect("styled");
     look.lights =
         vec![Light { direction: Vec3::new(1.0, 0.0, 1.0).normalized(), radius: 0.0, color: [1.0; 3] }];
-    look.effects = neutral();
+    look.effects = Effects::neutral();
     // A plain floor, so that only the light changes it.
     look.floor =
         Floor { family: FloorFamily::Foam, color: [0.3; 3], accent: [0.3; 3], bump: 0.0, ..look.floor };

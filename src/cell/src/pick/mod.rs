@@ -36,7 +36,6 @@ mod sense;
 
 use std::time::Instant;
 
-use image::GrayImage;
 use rand::SeedableRng;
 use tokio_util::sync::CancellationToken;
 
@@ -52,13 +51,14 @@ use crate::calibration::Calibration;
 use crate::camera::Camera;
 use crate::client::ServerClient;
 use crate::detector::Detector;
-use crate::dobot::RobotError;
 use crate::record::{LabelBox, Recorder};
 use crate::robot::Robot;
 use crate::seal::SealCalibration;
 use crate::status::{CellState, StatusBoard};
 use crate::threshold::ThresholdCalibration;
 use ask::Asked;
+use dobot::RobotError;
+use sense::Frame;
 
 /// Tells the loop how a pick went. In the simulator the bin knows; on a
 /// real cell without a sensor the outcome stays unverified for review.
@@ -94,7 +94,8 @@ struct Counters {
 pub struct PickLoop<C, R, D = ServerClient> {
     /// Settings.
     pub config: LoopConfig,
-    camera: C,
+    /// `None` only once a capture thread has failed and lost it.
+    camera: Option<C>,
     robot: R,
     detector: D,
     calibration: Calibration,
@@ -121,17 +122,6 @@ pub struct PickLoop<C, R, D = ServerClient> {
     stop: CancellationToken,
 }
 
-/// A captured workspace frame.
-struct Frame {
-    seq: u64,
-    image: GrayImage,
-    /// Both whole eyes, when the loop measures heights.
-    eyes: Option<(GrayImage, GrayImage)>,
-    captured_at: Instant,
-    motion_epoch: u64,
-    t_sense: f64,
-}
-
 impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// A loop; `recorder` keeps the data-engine records when given.
     #[allow(clippy::too_many_arguments)]
@@ -150,7 +140,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let spots = SpotMemory::new(&config.pick);
         Self {
             config,
-            camera,
+            camera: Some(camera),
             robot,
             detector,
             calibration,
@@ -185,8 +175,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         Self { heights: Some(heights), ..self }
     }
 
-    /// Gives back the camera, the arm and the detector.
-    pub fn into_parts(self) -> (C, R, D) {
+    /// Gives back the camera (unless a failed capture thread lost it), the
+    /// arm and the detector.
+    pub fn into_parts(self) -> (Option<C>, R, D) {
         (self.camera, self.robot, self.detector)
     }
 

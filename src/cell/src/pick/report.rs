@@ -6,7 +6,7 @@ use thiserror::Error;
 
 use crate::camera::CameraError;
 use crate::client::ClientError;
-use crate::dobot::RobotError;
+use dobot::RobotError;
 
 /// Why a trial stopped early.
 #[derive(Debug, Error)]

@@ -7,10 +7,21 @@ use std::time::Instant;
 use image::GrayImage;
 
 use super::report::CellError;
-use super::{Frame, PickLoop};
+use super::PickLoop;
 use crate::camera::{crop, Camera, CameraError};
 use crate::detector::Detector;
 use crate::robot::Robot;
+
+/// A captured workspace frame.
+pub(super) struct Frame {
+    pub(super) seq: u64,
+    pub(super) image: GrayImage,
+    /// Both whole eyes, when the loop measures heights.
+    pub(super) eyes: Option<(GrayImage, GrayImage)>,
+    pub(super) captured_at: Instant,
+    pub(super) motion_epoch: u64,
+    pub(super) t_sense: f64,
+}
 
 impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// The next workspace frame, retrying a failing camera up to
@@ -19,7 +30,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let mut failures = 0;
         loop {
             let started = Instant::now();
-            let e = match self.grab() {
+            let e = match self.grab().await {
                 Ok((image, eyes)) => return self.frame(image, eyes, started),
                 Err(e) => e,
             };
@@ -39,23 +50,22 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     }
 
     /// The cropped workspace image, and both whole eyes when the loop
-    /// measures heights.
-    #[allow(clippy::type_complexity)]
-    fn grab(&mut self) -> Result<(GrayImage, Option<(GrayImage, GrayImage)>), CameraError> {
-        if self.heights.is_none() {
-            let frame = self.camera.capture()?;
-            let image = match self.config.crop {
-                Some(rect) => crop(&frame, rect)?,
-                None => frame,
-            };
-            return Ok((image, None));
-        }
-        let eyes = self.camera.capture_stereo()?;
-        let image = match self.config.crop {
-            Some(rect) => crop(&eyes.0, rect)?,
-            None => eyes.0.clone(),
-        };
-        Ok((image, Some(eyes)))
+    /// measures heights. The capture runs on the blocking pool: it waits on
+    /// the device (or renders the simulated scene), which must not hold up
+    /// the runtime's threads.
+    async fn grab(&mut self) -> Result<Grabbed, CameraError> {
+        let lost = |message: String| CameraError::Device { source_name: "camera".into(), message };
+        let mut camera =
+            self.camera.take().ok_or_else(|| lost("lost with an earlier capture thread".into()))?;
+        let (rect, stereo) = (self.config.crop, self.heights.is_some());
+        let (camera, grabbed) = tokio::task::spawn_blocking(move || {
+            let grabbed = grab_from(&mut camera, rect, stereo);
+            (camera, grabbed)
+        })
+        .await
+        .map_err(|e| lost(format!("the capture thread failed: {e}")))?;
+        self.camera = Some(camera);
+        grabbed
     }
 
     /// A captured image as the trial's next frame, if it is the size the
@@ -86,4 +96,30 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             t_sense: started.elapsed().as_secs_f64(),
         })
     }
+}
+
+/// The cropped workspace image, and both whole eyes when asked for.
+type Grabbed = (GrayImage, Option<(GrayImage, GrayImage)>);
+
+/// One capture from `camera`: the frame cropped to `rect`, and both whole
+/// eyes when `stereo`.
+fn grab_from<C: Camera>(
+    camera: &mut C,
+    rect: Option<[u32; 4]>,
+    stereo: bool,
+) -> Result<Grabbed, CameraError> {
+    if !stereo {
+        let frame = camera.capture()?;
+        let image = match rect {
+            Some(rect) => crop(&frame, rect)?,
+            None => frame,
+        };
+        return Ok((image, None));
+    }
+    let eyes = camera.capture_stereo()?;
+    let image = match rect {
+        Some(rect) => crop(&eyes.0, rect)?,
+        None => eyes.0.clone(),
+    };
+    Ok((image, Some(eyes)))
 }

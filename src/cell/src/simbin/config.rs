@@ -1,4 +1,5 @@
-//! `[sim.bin]`: how the simulated bin is set up.
+//! `[sim]` and `[sim.bin]`: the simulated arm's speed and how the simulated
+//! bin is set up.
 
 use serde::{Deserialize, Serialize};
 use sim::look::Style;
@@ -70,5 +71,41 @@ impl SimBinConfig {
         let name = if self.style.is_empty() { "paper" } else { self.style.as_str() };
         Style::from_name(name)
             .ok_or_else(|| format!("unknown style {name:?}: use paper, randomized or held_out"))
+    }
+}
+
+/// `[sim]`: the simulated bin and arm (camera `sim`, robot port `sim`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSection {
+    /// The simulated bin.
+    pub bin: SimBinConfig,
+    /// The simulated arm runs this many times faster than real; robot
+    /// times are scaled back for picks per hour.
+    pub speedup: f64,
+}
+
+impl Default for SimSection {
+    fn default() -> Self {
+        Self { bin: SimBinConfig::default(), speedup: 20.0 }
+    }
+}
+
+impl SimSection {
+    /// Checks values that parse but cannot work; the preset and style only
+    /// when the cell is `simulated`.
+    pub fn validate(&self, simulated: bool) -> anyhow::Result<()> {
+        let travel = self.bin.cup_travel_mm;
+        if !(travel.is_finite() && travel >= 0.0) {
+            anyhow::bail!("sim.bin.cup_travel_mm {travel} must be 0 or more");
+        }
+        if self.speedup.is_nan() || self.speedup <= 0.0 {
+            anyhow::bail!("sim.speedup must be positive");
+        }
+        if simulated {
+            self.bin.preset().map_err(|e| anyhow::anyhow!("sim.bin.preset: {e}"))?;
+            self.bin.style().map_err(|e| anyhow::anyhow!("sim.bin.style: {e}"))?;
+        }
+        Ok(())
     }
 }

@@ -15,10 +15,10 @@ use sim::scene::{Scene, SceneConfig};
 use sim::truth::ground_truth;
 
 use crate::calibration::PointPair;
-use crate::dobot::simulated::Workcell;
+use dobot::simulated::Workcell;
 
 mod config;
-pub use config::{SimBinConfig, BELLOWS_TRAVEL_MM, SPRING_TRAVEL_MM};
+pub use config::{SimBinConfig, SimSection, BELLOWS_TRAVEL_MM, SPRING_TRAVEL_MM};
 
 /// Height of the table (the bin's floor) in robot z, mm.
 pub const TABLE_Z_MM: f64 = -55.0;

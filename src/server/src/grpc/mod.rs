@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use tonic::{Request, Response, Status};
 
-use crate::error::ApiError;
+use crate::error::{ErrorKind, OpError};
 use crate::ops::{self, FrameInput};
 use crate::state::AppState;
 
@@ -20,17 +20,20 @@ pub mod pb {
 
 use pb::latentpick_server::{Latentpick, LatentpickServer};
 
-/// An [`ApiError`] as a gRPC status; the message starts with the HTTP API's code.
-pub fn status_of(e: &ApiError) -> Status {
-    use axum::http::StatusCode as H;
+/// An [`OpError`] as a gRPC status; the message starts with the error's
+/// code, as the HTTP API's body names it.
+pub fn status_of(e: &OpError) -> Status {
     use tonic::Code;
-    let code = match e.status {
-        H::UNAUTHORIZED => Code::Unauthenticated,
-        H::SERVICE_UNAVAILABLE => Code::Unavailable,
-        H::GATEWAY_TIMEOUT => Code::DeadlineExceeded,
-        H::PAYLOAD_TOO_LARGE => Code::ResourceExhausted,
-        s if s.is_client_error() => Code::InvalidArgument,
-        _ => Code::Internal,
+    let code = match e.kind {
+        ErrorKind::Unauthorized => Code::Unauthenticated,
+        ErrorKind::Overloaded | ErrorKind::NotReady => Code::Unavailable,
+        ErrorKind::DeadlineExceeded => Code::DeadlineExceeded,
+        ErrorKind::TooLarge => Code::ResourceExhausted,
+        ErrorKind::Malformed | ErrorKind::InvalidParams | ErrorKind::UnsupportedMedia => {
+            Code::InvalidArgument
+        }
+        ErrorKind::NotFound => Code::Unimplemented,
+        ErrorKind::Internal => Code::Internal,
     };
     Status::new(code, format!("{}: {}", e.code, e.message))
 }
@@ -78,7 +81,7 @@ impl Service {
     ) -> Result<Response<T>, Status>
     where
         F: FnOnce(Arc<AppState>, FrameInput) -> Fut,
-        Fut: std::future::Future<Output = Result<T, ApiError>>,
+        Fut: std::future::Future<Output = Result<T, OpError>>,
     {
         let started = std::time::Instant::now();
         let _in_flight = self.state.metrics.enter();
@@ -137,9 +140,9 @@ fn peak(p: &api::MatchPeak) -> pb::MatchPeak {
     }
 }
 
-fn png_bytes(b64: Option<&String>) -> Vec<u8> {
-    use base64::Engine as _;
-    b64.and_then(|s| base64::engine::general_purpose::STANDARD.decode(s).ok()).unwrap_or_default()
+/// The `i`th PNG of an answer, empty when there is none.
+fn png_at(pngs: &[Option<Vec<u8>>], i: usize) -> Vec<u8> {
+    pngs.get(i).cloned().flatten().unwrap_or_default()
 }
 
 #[tonic::async_trait]
@@ -149,13 +152,14 @@ impl Latentpick for Service {
         request: Request<pb::RefineRequest>,
     ) -> Result<Response<pb::RefineResponse>, Status> {
         self.call("grpc Refine", request, params::refine, |state, input| async move {
-            let r = ops::refine_core(&state, input).await?;
+            let ops::WithPngs { response: r, pngs } = ops::refine(&state, input).await?;
             Ok(pb::RefineResponse {
                 image: Some(size(r.image)),
                 detections: r
                     .detections
                     .iter()
-                    .map(|d| pb::RefinedDetection {
+                    .enumerate()
+                    .map(|(i, d)| pb::RefinedDetection {
                         r#box: boxed(d.bbox),
                         yolo_confidence: d.yolo_confidence,
                         match_score: d.match_score,
@@ -165,7 +169,7 @@ impl Latentpick for Service {
                         accepted: d.accepted,
                         latent: d.latent.map(|z| z.to_vec()).unwrap_or_default(),
                         iterations: d.iterations,
-                        template_png: png_bytes(d.template_png.as_ref()),
+                        template_png: png_at(&pngs, i),
                         source: d.source.clone().unwrap_or_default(),
                     })
                     .collect(),
@@ -182,7 +186,7 @@ impl Latentpick for Service {
         request: Request<pb::TemplateRequest>,
     ) -> Result<Response<pb::TemplateResponse>, Status> {
         self.call("grpc UpdateTemplate", request, params::template, |state, input| async move {
-            let t = ops::template_core(&state, input).await?;
+            let ops::WithPngs { response: t, pngs } = ops::template(&state, input).await?;
             Ok(pb::TemplateResponse {
                 image: Some(size(t.image)),
                 latent: t.latent.to_vec(),
@@ -206,7 +210,7 @@ impl Latentpick for Service {
                         })
                         .collect(),
                 }),
-                template_png: png_bytes(t.template_png.as_ref()),
+                template_png: png_at(&pngs, 0),
                 timings: Some(timings(&t.timings)),
                 models: Some(models(&t.models)),
                 partial: t.partial,
@@ -220,7 +224,7 @@ impl Latentpick for Service {
         request: Request<pb::MatchRequest>,
     ) -> Result<Response<pb::MatchResponse>, Status> {
         self.call("grpc Match", request, params::matching, |state, input| async move {
-            let m = ops::match_core(&state, input).await?;
+            let m = ops::match_latent(&state, input).await?;
             Ok(pb::MatchResponse {
                 image: Some(size(m.image)),
                 detections: m.detections.iter().map(peak).collect(),
@@ -237,7 +241,7 @@ impl Latentpick for Service {
         request: Request<pb::DetectRequest>,
     ) -> Result<Response<pb::DetectResponse>, Status> {
         self.call("grpc Detect", request, params::detect, |state, input| async move {
-            let d = ops::detect_core(&state, input).await?;
+            let d = ops::detect(&state, input).await?;
             Ok(pb::DetectResponse {
                 image: Some(size(d.image)),
                 detections: d
@@ -264,7 +268,7 @@ impl Latentpick for Service {
         if latent.iter().any(|v| !v.is_finite()) {
             return Err(Status::invalid_argument("invalid_params: the latent must be finite"));
         }
-        let png = ops::render_core(&self.state, latent).await.map_err(|e| status_of(&e))?;
+        let png = ops::render(&self.state, latent).await.map_err(|e| status_of(&e))?;
         Ok(Response::new(pb::RenderTemplateResponse { png }))
     }
 }

@@ -234,6 +234,30 @@ pub struct Effects {
     pub jpeg_quality: Option<u8>,
 }
 
+impl Effects {
+    /// A camera that changes nothing but quantisation: exposure 1, neutral
+    /// white balance and contrast, the sRGB-like gamma 2.2, no vignetting,
+    /// blur, noise, aberration, sharpening or JPEG.
+    pub fn neutral() -> Self {
+        Self {
+            exposure: 1.0,
+            white_balance: [1.0; 3],
+            gamma: 2.2,
+            contrast: 1.0,
+            vignette: 0.0,
+            defocus_px: 0.0,
+            motion_px: 0.0,
+            motion_angle: 0.0,
+            shot_noise: 0.0,
+            read_noise: 0.0,
+            chromatic_px: 0.0,
+            monochrome: false,
+            sharpen: 0.0,
+            jpeg_quality: None,
+        }
+    }
+}
+
 /// Everything about a styled scene's appearance.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Look {

@@ -1,13 +1,16 @@
-//! The HTTP routes: handlers over [`crate::ops`], the auth and observation
-//! middleware, the OpenAPI document.
+//! The HTTP front: handlers over [`crate::ops`], the auth and observation
+//! middleware, the OpenAPI document; [`error`] maps an operation's error to
+//! an HTTP answer.
+
+pub mod error;
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use api::{DetectResponse, ErrorBody, MatchResponse, RefineResponse, TemplateResponse, Timings};
 use axum::body::Body;
-use axum::extract::{Query, RawQuery, Request, State};
-use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::extract::{Query, Request, State};
+use axum::http::{header, HeaderMap, HeaderValue};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use axum::Json;
@@ -15,8 +18,8 @@ use serde::{Deserialize, Serialize};
 use utoipa::OpenApi;
 
 use crate::convert::ms;
-use crate::error::ApiError;
-use crate::ops::{detect_core, engine_of, match_core, refine_core, render_core, template_core, FrameInput};
+use crate::error::{ErrorKind, OpError};
+use crate::ops::{self, engine_of, FrameInput, WithPngs};
 use crate::state::AppState;
 
 /// The OpenAPI document of these routes.
@@ -46,31 +49,54 @@ pub struct ApiDoc;
 #[derive(Debug, Clone)]
 pub struct Cell(pub String);
 
-async fn read_body(state: &AppState, headers: &HeaderMap, body: Body) -> Result<bytes::Bytes, ApiError> {
+async fn read_body(state: &AppState, headers: &HeaderMap, body: Body) -> Result<bytes::Bytes, OpError> {
     let limit = state.limits.max_body_bytes;
     let declared =
         headers.get(header::CONTENT_LENGTH).and_then(|v| v.to_str().ok()).and_then(|v| v.parse::<u64>().ok());
     let too_large =
-        || ApiError::too_large("payload_too_large", format!("the body is above the {limit}-byte limit"));
+        || OpError::too_large("payload_too_large", format!("the body is above the {limit}-byte limit"));
     if declared.is_some_and(|n| n > limit as u64) {
         return Err(too_large());
     }
     axum::body::to_bytes(body, limit).await.map_err(|_| too_large())
 }
 
-async fn http_input(
-    state: &AppState,
-    headers: &HeaderMap,
-    query: Option<String>,
-    body: Body,
-) -> Result<FrameInput, ApiError> {
-    let body = read_body(state, headers, body).await?;
-    let content_type = headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()).map(str::to_string);
-    Ok(FrameInput { content_type, query, extra: serde_json::Map::new(), body })
+/// A frame request as the operations read it: the body (within the size
+/// limit), its media type and the query string.
+pub struct FrameRequest(FrameInput);
+
+impl axum::extract::FromRequest<Arc<AppState>> for FrameRequest {
+    type Rejection = OpError;
+
+    async fn from_request(request: Request, state: &Arc<AppState>) -> Result<Self, OpError> {
+        let (parts, body) = request.into_parts();
+        let body = read_body(state, &parts.headers, body).await?;
+        let header = |name| parts.headers.get(name).and_then(|v: &HeaderValue| v.to_str().ok());
+        let content_type = header(header::CONTENT_TYPE).map(str::to_string);
+        let query = parts.uri.query().map(str::to_string);
+        Ok(Self(FrameInput { content_type, query, extra: serde_json::Map::new(), body }))
+    }
 }
 
-/// Finishes timings and answers with JSON and a `Server-Timing` header.
-fn answer<T: Serialize>(body: T, timings: &Timings) -> Response {
+/// An operation's answer, which carries its timings.
+trait Timed: Serialize {
+    fn timings(&self) -> &Timings;
+}
+
+macro_rules! timed {
+    ($($t:ty),*) => {$(
+        impl Timed for $t {
+            fn timings(&self) -> &Timings {
+                &self.timings
+            }
+        }
+    )*};
+}
+timed!(RefineResponse, TemplateResponse, MatchResponse, DetectResponse);
+
+/// Answers with JSON and a `Server-Timing` header.
+fn answer<T: Timed>(body: T) -> Result<Response, OpError> {
+    let timings = *body.timings();
     let mut response = Json(body).into_response();
     let header_value = format!(
         "queue;dur={:.1}, image;dur={:.1}, detect;dur={:.1}, decode;dur={:.1}, encode;dur={:.1}, match;dur={:.1}, total;dur={:.1}",
@@ -80,7 +106,12 @@ fn answer<T: Serialize>(body: T, timings: &Timings) -> Response {
     if let Ok(v) = HeaderValue::from_str(&header_value) {
         response.headers_mut().insert("server-timing", v);
     }
-    response
+    Ok(response)
+}
+
+/// A PNG as the JSON's base64 field.
+fn base64_of(png: Option<Vec<u8>>) -> Option<String> {
+    png.map(|p| crate::convert::base64_png(&p))
 }
 
 /// The hybrid (paper §4.2): YOLO proposals re-scored by adaptive templates.
@@ -91,14 +122,13 @@ fn answer<T: Serialize>(body: T, timings: &Timings) -> Response {
         (status = 415, body = ErrorBody), (status = 422, body = ErrorBody), (status = 503, body = ErrorBody), (status = 504, body = ErrorBody)))]
 pub async fn refine(
     State(state): State<Arc<AppState>>,
-    headers: HeaderMap,
-    RawQuery(query): RawQuery,
-    body: Body,
-) -> Result<Response, ApiError> {
-    let input = http_input(&state, &headers, query, body).await?;
-    let response = refine_core(&state, input).await?;
-    let timings = response.timings;
-    Ok(answer(response, &timings))
+    FrameRequest(input): FrameRequest,
+) -> Result<Response, OpError> {
+    let WithPngs { mut response, pngs } = ops::refine(&state, input).await?;
+    for (detection, png) in response.detections.iter_mut().zip(pngs) {
+        detection.template_png = base64_of(png);
+    }
+    answer(response)
 }
 
 /// Template update on the frame (paper §3.5).
@@ -109,14 +139,11 @@ pub async fn refine(
         (status = 415, body = ErrorBody), (status = 422, body = ErrorBody), (status = 503, body = ErrorBody), (status = 504, body = ErrorBody)))]
 pub async fn template(
     State(state): State<Arc<AppState>>,
-    headers: HeaderMap,
-    RawQuery(query): RawQuery,
-    body: Body,
-) -> Result<Response, ApiError> {
-    let input = http_input(&state, &headers, query, body).await?;
-    let response = template_core(&state, input).await?;
-    let timings = response.timings;
-    Ok(answer(response, &timings))
+    FrameRequest(input): FrameRequest,
+) -> Result<Response, OpError> {
+    let WithPngs { mut response, pngs } = ops::template(&state, input).await?;
+    response.template_png = base64_of(pngs.into_iter().next().flatten());
+    answer(response)
 }
 
 /// Full-frame matching of a given latent (paper §4.1).
@@ -127,14 +154,9 @@ pub async fn template(
         (status = 415, body = ErrorBody), (status = 422, body = ErrorBody), (status = 503, body = ErrorBody), (status = 504, body = ErrorBody)))]
 pub async fn match_latent(
     State(state): State<Arc<AppState>>,
-    headers: HeaderMap,
-    RawQuery(query): RawQuery,
-    body: Body,
-) -> Result<Response, ApiError> {
-    let input = http_input(&state, &headers, query, body).await?;
-    let response = match_core(&state, input).await?;
-    let timings = response.timings;
-    Ok(answer(response, &timings))
+    FrameRequest(input): FrameRequest,
+) -> Result<Response, OpError> {
+    answer(ops::match_latent(&state, input).await?)
 }
 
 /// YOLO alone.
@@ -145,14 +167,9 @@ pub async fn match_latent(
         (status = 415, body = ErrorBody), (status = 422, body = ErrorBody), (status = 503, body = ErrorBody), (status = 504, body = ErrorBody)))]
 pub async fn detect(
     State(state): State<Arc<AppState>>,
-    headers: HeaderMap,
-    RawQuery(query): RawQuery,
-    body: Body,
-) -> Result<Response, ApiError> {
-    let input = http_input(&state, &headers, query, body).await?;
-    let response = detect_core(&state, input).await?;
-    let timings = response.timings;
-    Ok(answer(response, &timings))
+    FrameRequest(input): FrameRequest,
+) -> Result<Response, OpError> {
+    answer(ops::detect(&state, input).await?)
 }
 
 /// Query of `GET /v1/template.png`.
@@ -168,14 +185,14 @@ pub struct LatentQuery {
 pub async fn template_png(
     State(state): State<Arc<AppState>>,
     query: Result<Query<LatentQuery>, axum::extract::rejection::QueryRejection>,
-) -> Result<Response, ApiError> {
+) -> Result<Response, OpError> {
     engine_of(&state)?;
-    let Query(q) = query.map_err(|e| ApiError::invalid_params(format!("give z=a,b,c,d: {e}")))?;
+    let Query(q) = query.map_err(|e| OpError::invalid_params(format!("give z=a,b,c,d: {e}")))?;
     let object = serde_json::json!({ "latent": q.z });
     let params: api::MatchParams =
-        serde_json::from_value(object).map_err(|e| ApiError::invalid_params(e.to_string()))?;
-    let latent = params.latent.ok_or_else(|| ApiError::invalid_params("give z=a,b,c,d"))?;
-    let png = render_core(&state, latent).await?;
+        serde_json::from_value(object).map_err(|e| OpError::invalid_params(e.to_string()))?;
+    let latent = params.latent.ok_or_else(|| OpError::invalid_params("give z=a,b,c,d"))?;
+    let png = ops::render(&state, latent).await?;
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
 }
 
@@ -187,8 +204,8 @@ pub async fn healthz() -> &'static str {
 
 /// Ready: the models are loaded and warmed.
 #[utoipa::path(get, path = "/readyz", responses((status = 200, description = "ready"), (status = 503, body = ErrorBody)))]
-pub async fn readyz(State(state): State<Arc<AppState>>) -> Result<&'static str, ApiError> {
-    state.engine().map(|_| "ready\n").ok_or_else(ApiError::not_ready)
+pub async fn readyz(State(state): State<Arc<AppState>>) -> Result<&'static str, OpError> {
+    state.engine().map(|_| "ready\n").ok_or_else(OpError::not_ready)
 }
 
 /// Prometheus metrics.
@@ -211,8 +228,8 @@ pub async fn openapi() -> Response {
 }
 
 /// JSON 404 for unknown paths.
-pub async fn not_found() -> ApiError {
-    ApiError::new(StatusCode::NOT_FOUND, "not_found", "no such route; see /openapi.json")
+pub async fn not_found() -> OpError {
+    OpError::new(ErrorKind::NotFound, "not_found", "no such route; see /openapi.json")
 }
 
 /// Checks the bearer token on `/v1` routes when keys are configured, and names the cell.
@@ -227,13 +244,9 @@ pub async fn authenticate(State(state): State<Arc<AppState>>, mut request: Reque
         match token.and_then(|t| state.keys.cell_of(t)) {
             Some(cell) => cell.to_string(),
             None => {
-                let mut response = ApiError::new(
-                    StatusCode::UNAUTHORIZED,
-                    "unauthorized",
-                    "a valid bearer token is required",
-                )
-                .into_response();
-                response.headers_mut().insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+                let mut response =
+                    OpError::new(ErrorKind::Unauthorized, "unauthorized", "a valid bearer token is required")
+                        .into_response();
                 response.extensions_mut().insert(Cell("unauthenticated".to_string()));
                 return response;
             }

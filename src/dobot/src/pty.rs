@@ -1,5 +1,5 @@
 //! The simulated Magician on a pseudo-terminal: a real tty device that the
-//! driver opens with [`crate::daemon::open_serial`], as it opens the arm's
+//! driver opens with `cell::daemon::open_serial`, as it opens the arm's
 //! USB serial port, and that any other Dobot client (pydobotplus, DobotStudio
 //! under Wine, a serial terminal) can open too.
 
