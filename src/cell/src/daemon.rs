@@ -112,13 +112,7 @@ pub async fn run_trials(
         if stop.is_cancelled() {
             break;
         }
-        #[allow(unused_mut)]
-        let mut this = config.clone();
-        #[cfg(feature = "sim")]
-        {
-            this.sim.bin.seed = config.sim.bin.seed.wrapping_add(u64::from(i));
-        }
-        let trial = run_trial(&this, Arc::clone(&board), stop.clone()).await?;
+        let trial = run_trial(&nth_trial(config, i), Arc::clone(&board), stop.clone()).await?;
         on_trial(i, &trial);
         let failed = trial.error.is_some() && !stop.is_cancelled();
         if forever {
@@ -131,6 +125,22 @@ pub async fn run_trials(
         }
     }
     Ok(trials)
+}
+
+/// Trial `i`'s configuration: a simulated cell's bin seed is `sim.bin.seed
+/// + i`, a fresh pile each trial; a real cell's is `config` as it is.
+fn nth_trial(config: &CellConfig, i: u32) -> CellConfig {
+    #[cfg(feature = "sim")]
+    {
+        let mut nth = config.clone();
+        nth.sim.bin.seed = config.sim.bin.seed.wrapping_add(u64::from(i));
+        nth
+    }
+    #[cfg(not(feature = "sim"))]
+    {
+        let _ = i;
+        config.clone()
+    }
 }
 
 /// What a trial's loop gets, whatever its camera and arm.
