@@ -276,7 +276,14 @@ impl CellConfig {
     pub fn load(path: &Path) -> anyhow::Result<CellConfig> {
         let text = std::fs::read_to_string(path)
             .map_err(|e| anyhow::anyhow!("cannot read the config {}: {e}", path.display()))?;
-        Self::parse(&text).map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))
+        Self::parse(&text).map_err(|e| {
+            let hint = if !cfg!(feature = "sim") && e.message().contains("unknown field `sim`") {
+                "\n(the [sim] sections need a latentpick-cell built with the simulator, cargo feature `sim`)"
+            } else {
+                ""
+            };
+            anyhow::anyhow!("config {}: {e}{hint}", path.display())
+        })
     }
 
     /// Parses TOML text.
