@@ -356,6 +356,45 @@ async fn a_calibrated_hybrid_loop_asks_for_the_lowest_threshold_and_judges_boxes
     assert!((r.trial.report.threshold.expect("reported") - 0.3).abs() < 1e-6);
 }
 
+#[tokio::test]
+async fn a_hybrid_frame_without_boxes_picks_a_template_peak_that_reaches_template_modes_threshold() {
+    let (free, covered, weak) = ([100.0, 100.0], [300.0, 200.0], [500.0, 400.0]);
+    let no_boxes = || Scripted::Refine(Ok(api::RefineResponse::default()));
+    let peaks = [peak(covered, 0.85, 0.6), peak(free, 0.75, 0.99), peak(weak, 0.6, 0.99)];
+    let mut script = vec![no_boxes(), template(&peaks)];
+    for _ in 0..5 {
+        script.extend([no_boxes(), template(&[peak(weak, 0.6, 0.99)])]);
+    }
+    // A sweep is left but never due (the seal floor stands while sweeps
+    // are left), so every frame is the fallback's.
+    let hybrid = |fallback: Option<f32>| {
+        policy(|p| {
+            (p.mode, p.threshold, p.max_attempts) = (Mode::Hybrid, Some(0.5), 5);
+            (p.min_seal_score, p.fallback_pick_threshold) = (0.95, fallback);
+            (p.max_sweeps, p.sweep_after) = (u32::from(fallback.is_some()), 0);
+        })
+    };
+    let r =
+        run(hybrid(Some(cell::pick::config::FALLBACK_PICK_THRESHOLD)), script, vec![], Default::default())
+            .await;
+    assert!(r.trial.error.is_none(), "{:?}", r.trial.error);
+    let picks: Vec<[f64; 2]> = r.arm.picks().iter().map(|t| [t[0], t[1]]).collect();
+    assert_eq!(
+        picks,
+        vec![robot_xy(free)],
+        "the free nut: not the covered one (seal), nor the one under 0.68"
+    );
+    assert_eq!(r.trial.report.stopped, "5 frames in a row below threshold");
+    let searches = r.detector.asked.iter().filter(|a| matches!(a, Asked::Template(_))).count();
+    assert_eq!(searches, 6, "a template search on every frame without a box, though no sweep is left");
+
+    // Without fallback picks, and with no sweep left, only refine is asked
+    // and nothing is picked.
+    let r = run(hybrid(None), (0..5).map(|_| no_boxes()).collect(), vec![], Default::default()).await;
+    assert!(r.arm.picks().is_empty(), "{:?}", r.arm.log());
+    assert!(r.detector.asked.iter().all(|a| matches!(a, Asked::Refine(_))), "{:?}", r.detector.asked);
+}
+
 /// A stacked simulated bin, its calibration from markers, and the loop's
 /// heights from its camera's stereo pair.
 fn stacked_bin(seed: u64) -> (Arc<Mutex<cell::simbin::SimBin>>, Calibration, cell::pick::Heights) {

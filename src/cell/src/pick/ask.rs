@@ -104,32 +104,39 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .or(self.latent);
         let server_ms = r.timings.total_ms;
         let (threshold, floor) = (self.threshold(&candidates), self.seal_floor(&candidates));
-        if candidates.iter().any(|c| c.pickable(threshold, floor)) || !self.sweeps_left() {
+        let search = self.sweeps_left() || self.config.pick.fallback_pick_threshold.is_some();
+        if candidates.iter().any(|c| c.pickable(threshold, floor)) || !search {
             return Ok(Answer { candidates, latent, updated: false, best_score, server_ms });
         }
-        let mut answer = self.sweep_aims(image, latent).await?;
+        let mut answer = self.fallback_search(image, latent).await?;
         answer.best_score = best_score;
         answer.server_ms += server_ms;
         Ok(answer)
     }
 
     /// Hybrid mode with no box to pick: YOLO proposes none (the nuts left
-    /// are covered or tilted, which it was trained to pass over) or every
-    /// box fails the seal check. A full-frame template search, warm from
-    /// `latent`, shows where the nuts lie, so a sweep can free them; its
-    /// peaks are aims only, never picks.
-    async fn sweep_aims(
+    /// are covered or tilted, which it was trained to pass over, or it
+    /// misses them) or every box fails the seal check. A full-frame
+    /// template search, warm from `latent`, shows where the nuts lie, so a
+    /// sweep can free them; its peaks are aims only, unless
+    /// `pick.fallback_pick_threshold` is set and they reach it.
+    async fn fallback_search(
         &mut self,
         image: &GrayImage,
         latent: Option<api::Latent>,
     ) -> Result<Answer, ClientError> {
         // Below any threshold the calibration could set.
         let below = self.request_threshold() - f32::EPSILON;
+        let pick_from = self.config.pick.fallback_pick_threshold;
         let aims = self.template_search(image, latent, SWEEP_HINT_SCORE).await?;
         let candidates = aims
             .detections
             .iter()
-            .map(|p| Candidate { score: p.score.min(below), ..Candidate::from_peak(p) })
+            .map(|p| {
+                let peak = Candidate::from_peak(p);
+                let picks = pick_from.is_some_and(|t| peak.score >= t);
+                Candidate { score: if picks { peak.score } else { peak.score.min(below) }, ..peak }
+            })
             .collect();
         Ok(Answer {
             candidates,

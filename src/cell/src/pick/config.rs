@@ -135,6 +135,13 @@ pub struct PickSettings {
     /// so the server matches its templates at this camera's scale; unset:
     /// measured from the calibration (the usual case).
     pub pixels_per_mm: Option<f64>,
+    /// Hybrid mode, a frame where no box can be picked (YOLO proposes none,
+    /// or none passes): the full-frame template search runs even with no
+    /// sweep left, and its peaks at or above this score (template mode's
+    /// threshold, fixed: [`FALLBACK_PICK_THRESHOLD`]) are picked, subject
+    /// to the seal floor, as template mode would; weaker ones only aim
+    /// sweeps. `None`: its peaks only aim sweeps.
+    pub fallback_pick_threshold: Option<f32>,
 }
 
 impl Default for PickSettings {
@@ -160,6 +167,7 @@ impl Default for PickSettings {
             calibrate_seal: true,
             seal_margin: crate::seal::DEFAULT_MARGIN,
             pixels_per_mm: None,
+            fallback_pick_threshold: None,
         }
     }
 }
@@ -180,6 +188,7 @@ impl PickSettings {
         self.max_sweeps = 0;
         self.min_seal_score = 0.0;
         self.calibrate_seal = false;
+        self.fallback_pick_threshold = None;
     }
 }
 
@@ -249,6 +258,12 @@ pub fn pixels_per_mm_to_send(configured: Option<f64>, calibrated: f64) -> Option
 
 /// How many of the strongest weak matches successive sweeps aim at in turn.
 pub const SWEEP_AIMS: usize = 3;
+
+/// The score a hybrid frame's fallback template peak needs to be picked
+/// (`pick.fallback_pick_threshold`): template mode's tuned 0.68, not
+/// scaled by the calibration, since in the randomized style a full-frame
+/// match of a tilted or covered nut, or of the bare floor, reaches 0.5-0.6.
+pub const FALLBACK_PICK_THRESHOLD: f32 = 0.68;
 
 /// Weak peaks down to this score come back with an answer, to aim sweeps.
 pub const SWEEP_HINT_SCORE: f32 = 0.3;

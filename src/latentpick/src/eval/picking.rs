@@ -66,6 +66,11 @@ pub struct PickingArgs {
     /// styled bin only) instead of at the fixed table-plane Z.
     #[arg(long)]
     pub stereo: bool,
+    /// Hybrid mode: pick the fallback template search's peaks that reach
+    /// template mode's threshold when no box can be picked
+    /// (`pick.fallback_pick_threshold`); unset: the cell's default.
+    #[arg(long)]
+    pub fallback_picks: Option<bool>,
     /// Run no trials: redraw the score-per-cycle plot from the picking.json
     /// already in `--out`.
     #[arg(long)]
@@ -165,6 +170,9 @@ fn trial_config(
     config.pick.calibrate_seal = !args.fixed_seal;
     config.pick.seal_margin = args.seal_margin;
     config.pick.calibrate_threshold = args.calibrate_threshold;
+    if let Some(on) = args.fallback_picks {
+        config.pick.fallback_pick_threshold = on.then_some(cell::pick::config::FALLBACK_PICK_THRESHOLD);
+    }
     if args.paper_loop {
         config.pick.paper_loop();
     }
