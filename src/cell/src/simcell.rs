@@ -27,23 +27,24 @@ impl SimCamera {
     pub fn new(bin: Arc<Mutex<SimBin>>) -> Self {
         Self { bin }
     }
+
+    /// The bin, locked for a capture.
+    fn bin(&self) -> Result<std::sync::MutexGuard<'_, SimBin>, CameraError> {
+        self.bin.lock().map_err(|_| CameraError::Device {
+            source_name: "sim".into(),
+            message: "the simulated bin's lock is poisoned".into(),
+        })
+    }
 }
 
 impl Camera for SimCamera {
     fn capture(&mut self) -> Result<GrayImage, CameraError> {
-        let mut bin = self.bin.lock().map_err(|_| CameraError::Device {
-            source_name: "sim".into(),
-            message: "the simulated bin's lock is poisoned".into(),
-        })?;
-        Ok(bin.capture())
+        Ok(self.bin()?.capture())
     }
 
     fn capture_stereo(&mut self) -> Result<(GrayImage, GrayImage), CameraError> {
-        let mut bin = self.bin.lock().map_err(|_| CameraError::Device {
-            source_name: "sim".into(),
-            message: "the simulated bin's lock is poisoned".into(),
-        })?;
-        bin.capture_stereo()
+        self.bin()?
+            .capture_stereo()
             .ok_or_else(|| CameraError::NoRightEye("sim (the paper style's overhead camera)".into()))
     }
 
