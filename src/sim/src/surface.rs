@@ -242,6 +242,27 @@ pub(crate) fn floor_material(f: &Floor, x: f64, y: f64) -> Material {
             let fibre = gradient_noise(u / 0.3, v / 0.3, seed ^ 23) * 0.1;
             plain(mix(f.accent, f.color, (h0 / (0.15 * sc) + fibre).clamp(0.0, 1.0)), n)
         }
+        FloorFamily::Felt => {
+            // Matted fibres: fine relief and short streaks in every direction.
+            let h = |x: f64, y: f64| fbm(x / sc, y / sc, seed, 3, 0.6) * sc * 0.4;
+            let (n, h0) = bumped(&h, f.bump);
+            let streaks = gradient_noise(u / 0.15, v / 1.5, seed ^ 29) * 0.5
+                + gradient_noise(v / 0.15, u / 1.5, seed ^ 31) * 0.5;
+            plain(mix(f.accent, f.color, (0.6 + h0 / sc + 0.2 * streaks).clamp(0.0, 1.0)), n)
+        }
+        FloorFamily::PaintedSteel => {
+            // Enamel over steel, chipped in blotches and scratched along
+            // the grain, where the bare steel shows.
+            let chip = fbm(x / sc, y / sc, seed, 4, 0.55);
+            let scratch = gradient_noise(u / 60.0, v / 0.04, seed ^ 37).abs();
+            if chip > 0.42 || scratch < 0.02 {
+                Material { albedo: f.accent, f0: [0.5; 3], roughness: 0.35, normal: up }
+            } else {
+                let orange_peel = |x: f64, y: f64| fbm(x / 0.8, y / 0.8, seed ^ 41, 2, 0.5) * 0.1;
+                let (n, _) = bumped(&orange_peel, f.bump);
+                plain(scaled(f.color, 1.0 + 0.08 * fbm(x / 40.0, y / 40.0, seed ^ 43, 2, 0.5)), n)
+            }
+        }
         FloorFamily::CuttingMat => {
             // Thin printed lines every 10 mm, bold ones every 50 mm, over
             // the mat's faint knife scores and mottle.

@@ -34,15 +34,17 @@ impl Look {
         let held_out = style == Style::HeldOut;
         let (camera, bin_mm) = draw_camera(held_out, width, height, rng);
         let lights = if held_out {
-            led_panels(rng)
-        } else if rng.random_bool(0.25) {
-            ring_light(rng)
+            dome_light(rng)
         } else {
-            draw_lights(rng)
+            match rng.random_range(0..20) {
+                0..=4 => ring_light(rng),
+                5..=7 => led_panels(rng),
+                _ => draw_lights(rng),
+            }
         };
         let room = draw_room(held_out, rng);
         let floor = draw_floor(held_out, rng);
-        let nut = if held_out { galvanised(rng) } else { nut_finish(rng) };
+        let nut = if held_out { polished_stainless(rng) } else { nut_finish(rng) };
         let coin = match rng.random_range(0..3) {
             0 => Finish { albedo: tinted(rng, 0.35, 0.03), f0: tinted(rng, 0.65, 0.03), ..steel(rng) },
             1 => Finish { albedo: [0.35, 0.22, 0.08], f0: [0.85, 0.62, 0.3], ..steel(rng) },
@@ -159,8 +161,9 @@ fn ring_light(rng: &mut impl Rng) -> Vec<Light> {
         .collect()
 }
 
-/// The held-out light: two diffuse panels of machine-vision LEDs, both
-/// of one saturated colour (red, green or blue), 40–80° up on either side.
+/// Two diffuse panels of machine-vision LEDs, both of one saturated
+/// colour (red, green or blue), 40–80° up on either side (the third
+/// held-out family's light, in the training style since).
 fn led_panels(rng: &mut impl Rng) -> Vec<Light> {
     let colour = [[1.0, 0.03, 0.01], [0.03, 1.0, 0.04], [0.02, 0.12, 1.0]][rng.random_range(0..3)];
     let azimuth = rng.random_range(0.0..std::f64::consts::TAU);
@@ -176,10 +179,36 @@ fn led_panels(rng: &mut impl Rng) -> Vec<Light> {
         .collect()
 }
 
+/// The held-out light: a machine-vision dome, as five to seven large,
+/// soft, white lamps (each 23–34° in radius) around and above the bin,
+/// 35–90° up, nearly shadowless.
+fn dome_light(rng: &mut impl Rng) -> Vec<Light> {
+    let lamps = rng.random_range(5..=7);
+    let white = color_temperature(rng.random_range(5000.0..6500.0));
+    let strength = rng.random_range(0.8..1.3) / f64::from(lamps);
+    let phase = rng.random_range(0.0..std::f64::consts::TAU);
+    (0..lamps)
+        .map(|k| Light {
+            direction: if k == 0 {
+                from_angles(rng.random_range(80f64.to_radians()..90f64.to_radians()), phase)
+            } else {
+                from_angles(
+                    rng.random_range(35f64.to_radians()..60f64.to_radians()),
+                    phase + f64::from(k) * std::f64::consts::TAU / f64::from(lamps - 1),
+                )
+            },
+            radius: rng.random_range(0.4..0.6),
+            color: white.map(|c| c * strength),
+        })
+        .collect()
+}
+
 fn draw_room(held_out: bool, rng: &mut impl Rng) -> Room {
     let warmth = color_temperature(rng.random_range(3000.0..8000.0));
-    let level = if held_out { rng.random_range(0.03..0.08) } else { log_uniform(rng, 0.04, 0.35) };
-    let panels = if held_out { 0 } else { rng.random_range(0..=4) };
+    // The held-out dome's inside is bright all round, and the polished
+    // nuts mirror it.
+    let level = if held_out { rng.random_range(0.25..0.45) } else { log_uniform(rng, 0.03, 0.35) };
+    let panels = if held_out { rng.random_range(6..=10) } else { rng.random_range(0..=4) };
     Room {
         zenith: scale(warmth, level),
         horizon: scale(warmth, level * rng.random_range(0.3..0.9)),
@@ -316,6 +345,32 @@ fn draw_floor(held_out: bool, rng: &mut impl Rng) -> Floor {
             roughness: rng.random_range(0.2..0.4),
             ..base
         },
+        FloorFamily::Felt => {
+            let c =
+                hsv(rng.random_range(0.0..360.0), rng.random_range(0.0..0.12), rng.random_range(0.3..0.6));
+            Floor {
+                color: c,
+                accent: scale(c, rng.random_range(0.75..0.92)),
+                scale_mm: rng.random_range(0.4..1.2),
+                bump: rng.random_range(0.1..0.4),
+                f0: 0.03,
+                roughness: 0.95,
+                ..base
+            }
+        }
+        FloorFamily::PaintedSteel => {
+            // Safety yellow, orange or green enamel, chipped to the steel.
+            let hue = [52.0, 28.0, 135.0][rng.random_range(0..3)] + rng.random_range(-6.0..6.0);
+            Floor {
+                color: hsv(hue, rng.random_range(0.7..0.95), rng.random_range(0.35..0.7)),
+                accent: grey(rng, 0.15, 0.3, 0.03),
+                scale_mm: rng.random_range(6.0..20.0),
+                bump: rng.random_range(0.02..0.08),
+                f0: 0.05,
+                roughness: rng.random_range(0.12..0.3),
+                ..base
+            }
+        }
         FloorFamily::RubberStuds => Floor {
             color: grey(rng, 0.02, 0.12, 0.08),
             accent: grey(rng, 0.02, 0.12, 0.08),
@@ -363,13 +418,15 @@ fn draw_floor(held_out: bool, rng: &mut impl Rng) -> Floor {
     }
 }
 
-/// A nut's finish in the training style: half bright or dull steel and
-/// zinc, a sixth yellow zinc, a sixth blue-passivated zinc, a sixth black oxide.
+/// A nut's finish in the training style: three in seven bright or dull
+/// steel and zinc, a seventh each yellow zinc, blue-passivated zinc, black
+/// oxide and matte hot-dip galvanised.
 fn nut_finish(rng: &mut impl Rng) -> Finish {
-    match rng.random_range(0..6) {
+    match rng.random_range(0..7) {
         0 => yellow_zinc(rng),
         1 => Finish { f0: [0.5, 0.58, 0.72].map(|c| c * rng.random_range(0.8..1.1)), ..steel(rng) },
         2 => black_oxide(rng),
+        3 => galvanised(rng),
         _ => steel(rng),
     }
 }
@@ -396,7 +453,7 @@ fn yellow_zinc(rng: &mut impl Rng) -> Finish {
     }
 }
 
-/// The held-out finish: hot-dip galvanised, matte grey zinc.
+/// Hot-dip galvanised, matte grey zinc (the third held-out family's finish).
 fn galvanised(rng: &mut impl Rng) -> Finish {
     Finish {
         albedo: grey(rng, 0.2, 0.35, 0.03),
@@ -404,6 +461,17 @@ fn galvanised(rng: &mut impl Rng) -> Finish {
         roughness: rng.random_range(0.6..0.9),
         grime: rng.random_range(0.3..0.7),
         variation: rng.random_range(0.1..0.4),
+    }
+}
+
+/// The held-out finish: mirror-polished stainless steel, clean.
+fn polished_stainless(rng: &mut impl Rng) -> Finish {
+    Finish {
+        albedo: grey(rng, 0.03, 0.08, 0.02),
+        f0: grey(rng, 0.55, 0.75, 0.02),
+        roughness: rng.random_range(0.015..0.045),
+        grime: rng.random_range(0.0..0.15),
+        variation: rng.random_range(0.0..0.15),
     }
 }
 
@@ -419,15 +487,17 @@ fn black_oxide(rng: &mut impl Rng) -> Finish {
 }
 
 fn draw_effects(held_out: bool, rng: &mut impl Rng) -> Effects {
+    // The held-out camera: bright, soft focus, no compression, aberration
+    // or sharpening.
     let jpeg = if held_out {
-        rng.random_bool(0.5).then(|| rng.random_range(60..=90))
+        None
     } else if rng.random_bool(0.7) {
         Some(rng.random_range(25..=95))
     } else {
         None
     };
     Effects {
-        exposure: if held_out { rng.random_range(0.4..0.7) } else { log_uniform(rng, 0.55, 1.6) },
+        exposure: if held_out { rng.random_range(1.1..1.5) } else { log_uniform(rng, 0.4, 1.6) },
         white_balance: {
             // Auto white balance errs along the amber–blue axis, a little along green–magenta.
             let (warm, green) = (rng.random_range(-0.12..0.12), rng.random_range(-0.03..0.03));
@@ -435,12 +505,12 @@ fn draw_effects(held_out: bool, rng: &mut impl Rng) -> Effects {
         },
         gamma: rng.random_range(1.8..2.6),
         contrast: rng.random_range(0.8..1.25),
-        vignette: if held_out { rng.random_range(0.5..0.7) } else { rng.random_range(0.0..0.45) },
-        defocus_px: rng.random_range(0.3..1.4),
-        motion_px: if rng.random_bool(0.25) { rng.random_range(1.0..4.0) } else { 0.0 },
+        vignette: if held_out { rng.random_range(0.0..0.15) } else { rng.random_range(0.0..0.7) },
+        defocus_px: if held_out { rng.random_range(1.6..2.4) } else { rng.random_range(0.3..1.4) },
+        motion_px: if !held_out && rng.random_bool(0.25) { rng.random_range(1.0..4.0) } else { 0.0 },
         motion_angle: rng.random_range(0.0..std::f64::consts::PI),
         shot_noise: log_uniform(rng, 0.0003, 0.004),
-        read_noise: if held_out { rng.random_range(0.02..0.04) } else { log_uniform(rng, 0.002, 0.015) },
+        read_noise: log_uniform(rng, 0.002, if held_out { 0.015 } else { 0.04 }),
         chromatic_px: if !held_out && rng.random_bool(0.35) { rng.random_range(0.3..1.6) } else { 0.0 },
         monochrome: !held_out && rng.random_bool(0.2),
         sharpen: if !held_out && rng.random_bool(0.3) { rng.random_range(0.3..1.5) } else { 0.0 },

@@ -6,28 +6,34 @@
 //! disjoint sets:
 //!
 //! - [`Style::Randomized`], the training style: 1–4 lights of random
-//!   direction (10–88° up), size, colour temperature and strength, or a
-//!   ring light of 6–16 lamps around the lens, over a lit room; floors of
-//!   foam, cardboard, a steel tray, wood, a plastic bin, perforated steel,
-//!   terrazzo, diamond tread plate or a gridded cutting mat; bright or dull
-//!   steel and zinc, yellow and blue zinc, black oxide; barrel to
+//!   direction (10–88° up), size, colour temperature and strength, a
+//!   ring light of 6–16 lamps around the lens, or two saturated LED
+//!   panels, over a lit room; floors of foam, cardboard, a steel tray,
+//!   wood, a plastic bin, perforated steel, terrazzo, diamond tread plate,
+//!   a gridded cutting mat, a studded rubber mat or a woven belt; bright or
+//!   dull steel and zinc, yellow and blue zinc, black oxide, matte
+//!   galvanised; barrel to
 //!   pincushion distortion; exposure, white balance, gamma, vignetting,
 //!   defocus, motion blur, chromatic aberration, shot and read noise,
 //!   colour or monochrome sensors, the camera's sharpening and JPEG down
 //!   to quality 25.
 //! - [`Style::HeldOut`], never trained or tuned on, and chosen before any
-//!   model saw the training style's present range: machine-vision
-//!   lighting (two diffuse panels of saturated red, green or blue LEDs),
-//!   studded rubber mats and coarse woven belts, matte hot-dip galvanised
-//!   nuts, heavy vignetting and an underexposed, noisy sensor.
+//!   model saw the training style's present range (the fourth such
+//!   family): a machine-vision dome (five to seven large soft white lamps
+//!   and a bright room, nearly shadowless), pale felt and chipped
+//!   safety-painted steel floors, mirror-polished stainless nuts, and a
+//!   bright, soft-focus camera without compression.
 //!
 //! Each held-out family serves once. The first (a ring light, perforated
 //! steel and terrazzo, yellow zinc, strong barrel distortion, chromatic
-//! aberration, heavy JPEG) and the second (one low raking light, tread
-//! plate and cutting mat, black oxide, pincushion, a monochrome sensor with
-//! sharpening) measured models that had not seen them, and then joined the
-//! training style: a family the models failed on marks what the training
-//! style must cover, and stops being a fair test once it is covered.
+//! aberration, heavy JPEG), the second (one low raking light, tread plate
+//! and cutting mat, black oxide, pincushion, a monochrome sensor with
+//! sharpening) and the third (two panels of saturated red, green or blue
+//! LEDs, studded rubber mats and woven belts, matte galvanised nuts, heavy
+//! vignetting, an underexposed noisy sensor) measured models that had not
+//! seen them, and then joined the training style: a family the models
+//! failed on marks what the training style must cover, and stops being a
+//! fair test once it is covered.
 
 //! Every draw comes from the scene's seed, so a style and a seed give one
 //! look.
@@ -125,15 +131,19 @@ pub enum FloorFamily {
     TreadPlate,
     /// A self-healing cutting mat with its printed grid.
     CuttingMat,
-    /// A rubber mat with round studs (held out).
+    /// A rubber mat with round studs.
     RubberStuds,
-    /// A coarse woven belt (held out).
+    /// A coarse woven belt.
     WovenBelt,
+    /// Pale felt (held out).
+    Felt,
+    /// Glossy safety-painted steel, chipped (held out).
+    PaintedSteel,
 }
 
 impl FloorFamily {
     /// The floors the training style draws from.
-    pub const TRAINING: [FloorFamily; 9] = [
+    pub const TRAINING: [FloorFamily; 11] = [
         FloorFamily::Foam,
         FloorFamily::Cardboard,
         FloorFamily::SteelTray,
@@ -143,9 +153,11 @@ impl FloorFamily {
         FloorFamily::Terrazzo,
         FloorFamily::TreadPlate,
         FloorFamily::CuttingMat,
+        FloorFamily::RubberStuds,
+        FloorFamily::WovenBelt,
     ];
     /// The floors only the held-out style has.
-    pub const HELD_OUT: [FloorFamily; 2] = [FloorFamily::RubberStuds, FloorFamily::WovenBelt];
+    pub const HELD_OUT: [FloorFamily; 2] = [FloorFamily::Felt, FloorFamily::PaintedSteel];
 }
 
 /// The bin floor.
@@ -370,18 +382,23 @@ mod tests {
         };
         for l in &training {
             assert!(FloorFamily::TRAINING.contains(&l.floor.family));
-            assert!(
-                l.lights.iter().all(|light| saturation(light.color) < 0.93),
-                "lamps, 2700 K at the warmest"
-            );
-            assert!(l.nut.roughness <= 0.55 && l.effects.vignette <= 0.45 && l.effects.read_noise <= 0.015);
+            assert!(l.lights.iter().all(|light| light.radius <= 0.3), "lamps to softboxes, no dome");
+            assert!(l.nut.roughness >= 0.06, "no mirror polish");
+            assert!(l.effects.exposure <= 1.6 && l.effects.defocus_px <= 1.4);
         }
         for l in &held {
             assert!(FloorFamily::HELD_OUT.contains(&l.floor.family));
-            assert_eq!(l.lights.len(), 2, "two LED panels");
-            assert!(l.lights.iter().all(|light| saturation(light.color) > 0.95), "saturated LEDs");
-            assert!(l.nut.roughness >= 0.6 && l.effects.vignette >= 0.5 && l.effects.read_noise >= 0.02);
+            assert!((5..=7).contains(&l.lights.len()), "a dome of large lamps");
+            assert!(l.lights.iter().all(|light| light.radius >= 0.4 && saturation(light.color) < 0.5));
+            assert!(l.nut.roughness < 0.05, "mirror-polished");
+            assert!(l.effects.defocus_px >= 1.6 && l.effects.jpeg_quality.is_none());
         }
+        // The third held-out family, in the training style since.
+        assert!(training
+            .iter()
+            .any(|l| l.lights.len() == 2 && l.lights.iter().all(|x| saturation(x.color) > 0.95)));
+        assert!(training.iter().any(|l| l.nut.roughness >= 0.6));
+        assert!(training.iter().any(|l| l.effects.vignette > 0.5 && l.effects.exposure < 0.55));
         let families: std::collections::HashSet<_> =
             training.iter().map(|l| format!("{:?}", l.floor.family)).collect();
         assert_eq!(families.len(), FloorFamily::TRAINING.len(), "every training floor is drawn");
