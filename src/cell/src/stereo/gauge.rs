@@ -96,6 +96,12 @@ impl MarkerPlane {
 }
 
 /// The heights a grasp point may have above the markers' plane, mm.
+///
+/// The default lowest height is the thinnest nut's, lying flat, below
+/// markers that stand at an M8 nut's top (6.5 mm; the thinnest nuts are
+/// 5 mm thick, 1.5 mm under them), less 2 mm for the error of the measure
+/// (its 95th percentile at graspable nuts is under 1.8 mm): a height below
+/// it is a bad match, and picking there presses the cup into the part.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HeightLimits {
     /// Lowest (a flat part lies a little under the markers' plane when it
@@ -107,7 +113,7 @@ pub struct HeightLimits {
 
 impl Default for HeightLimits {
     fn default() -> Self {
-        Self { lowest_mm: -10.0, highest_mm: 40.0 }
+        Self { lowest_mm: -3.5, highest_mm: 40.0 }
     }
 }
 

@@ -166,11 +166,14 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
         }
     }
     let command = command_line();
+    let limits = cell::stereo::HeightLimits::default();
     let md = format!(
         "# Depth at graspable nuts from the stereo pair\n\n`{command}`\n\nThe simulated ZED 2i (120 mm baseline; 640×480 crops of each eye, about 1100 px focal length), \
-         each graspable nut's grasp point moved by a detection error of σ = {} px, measured by the cell's height gauge (the disparity search bounded to heights of −10 to 40 mm above the calibration markers' plane, the plane found from the cell's own hand-eye calibration); \
+         each graspable nut's grasp point moved by a detection error of σ = {} px, measured by the cell's height gauge (the disparity search bounded to heights of {} to {} mm above the calibration markers' plane, the plane found from the cell's own hand-eye calibration); \
          depth error = measured − true depth of the nut's top-face centre along the left eye's axis; height error = measured − true height of that point above the markers' plane, what the pick's Z is made of.\n\n{table}",
-        args.grasp_jitter_px
+        args.grasp_jitter_px,
+        limits.lowest_mm,
+        limits.highest_mm,
     );
     print!("{md}");
     write(&args.common.out, "depth.md", &md)?;

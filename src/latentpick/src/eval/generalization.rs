@@ -4,17 +4,18 @@
 //! Conditions, each with coins and with washers:
 //! - in style: the paper presets (`paper`) and the randomized style
 //!   (`randomized`), both generated on other seeds than training's;
-//! - out of style: our held-out family (`held_out`: saturated LED panels,
-//!   studded rubber and woven-belt floors, matte galvanised nuts, heavy
-//!   vignetting, an underexposed noisy sensor; see `sim::look`), never
+//! - out of style: our held-out family (`held_out`: a machine-vision dome,
+//!   pale felt and chipped safety-painted steel floors, mirror-polished
+//!   stainless nuts, a bright soft-focus camera; see `sim::look`), never
 //!   trained or tuned on, and
 //!   scenes from another renderer (`blender`: Cycles path tracing, rigid-body
 //!   piles, committed under `models/eval/blender/` by
 //!   `models/blender_bins.py`).
 //!
 //! Methods: YOLO alone (accepting at confidence 0.5), reconstruction, the
-//! hybrid (CEM warm start), and the hybrid with extra proposals from the
-//! peaks of a full-frame template search. Every frame is matched at the
+//! hybrid (CEM warm start), the hybrid's boxes ranked by match score ×
+//! YOLO's confidence, and the hybrid with extra proposals from the peaks
+//! of a full-frame template search. Every frame is matched at the
 //! scale its camera gives (pixels per millimetre on the table, as a cell's
 //! calibration measures it, over the templates').
 
@@ -56,13 +57,17 @@ enum Method {
     Yolo,
     Reconstruction,
     Hybrid,
+    /// The hybrid's accepted boxes ranked by match score × YOLO's
+    /// confidence (no search of its own: it re-ranks the hybrid's).
+    HybridTimesConfidence,
     HybridWithPeaks,
 }
 
-const METHODS: [(Method, &str); 4] = [
+const METHODS: [(Method, &str); 5] = [
     (Method::Yolo, "YOLO alone"),
     (Method::Reconstruction, "reconstruction"),
     (Method::Hybrid, "hybrid (warm start)"),
+    (Method::HybridTimesConfidence, "hybrid, ranked by match × confidence"),
     (Method::HybridWithPeaks, "hybrid + template-peak proposals"),
 ];
 
@@ -112,9 +117,12 @@ struct Figures {
 }
 
 /// One accepted box.
+#[derive(Clone)]
 struct Accepted {
     bbox: BBox,
     score: f32,
+    /// YOLO's confidence in the box (0 for a template-peak proposal).
+    confidence: f32,
     /// The seal-disk ZNCC at its grasp point (re-scoring methods).
     seal: Option<f32>,
 }
@@ -131,7 +139,7 @@ fn detect(
     let strategy = match method {
         Method::Yolo => RefineStrategy::None,
         Method::Reconstruction => RefineStrategy::Reconstruction,
-        Method::Hybrid | Method::HybridWithPeaks => RefineStrategy::CemWarm,
+        Method::Hybrid | Method::HybridTimesConfidence | Method::HybridWithPeaks => RefineStrategy::CemWarm,
     };
     let peak_proposals = (method == Method::HybridWithPeaks)
         .then_some(PeakProposals { min_seal: peak_seal, ..PeakProposals::default() });
@@ -141,7 +149,7 @@ fn detect(
     Ok(outcome
         .accepted()
         .iter()
-        .map(|d| Accepted { bbox: d.bbox, score: d.score, seal: d.seal_score })
+        .map(|d| Accepted { bbox: d.bbox, score: d.score, confidence: d.yolo_confidence, seal: d.seal_score })
         .collect())
 }
 
@@ -150,7 +158,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     let trials = args.common.trials(10, 3);
     let engine = load_engine(&args.common)?;
     let mut table = String::from(
-        "| condition | style | in style? | scenes | graspable nuts | YOLO alone | reconstruction | hybrid (warm) | hybrid + peaks | proposal ceiling | hybrid − YOLO | accepted on distractors (YOLO / hybrid) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| condition | style | in style? | scenes | graspable nuts | YOLO alone | reconstruction | hybrid (warm) | hybrid, match × confidence | hybrid + peaks | proposal ceiling | hybrid − YOLO | accepted on distractors (YOLO / hybrid) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut json_rows = Vec::new();
     let mut seal_table = String::from(
@@ -166,12 +174,20 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
             for (k, scene) in scenes.iter().enumerate() {
                 let seed = args.common.seed + k as u64;
                 graspable += scene.truth.len();
+                let mut hybrid = Vec::new();
                 for (m, (method, _)) in METHODS.iter().enumerate() {
                     let started = Instant::now();
-                    let accepted = detect(&engine, scene, *method, seed, args.peak_seal)?;
+                    let accepted = match method {
+                        Method::HybridTimesConfidence => hybrid
+                            .iter()
+                            .map(|a: &Accepted| Accepted { score: a.score * a.confidence, ..a.clone() })
+                            .collect(),
+                        _ => detect(&engine, scene, *method, seed, args.peak_seal)?,
+                    };
                     let ms = started.elapsed().as_secs_f64() * 1e3;
                     if *method == Method::Hybrid {
                         seals.note(scene, &accepted);
+                        hybrid.clone_from(&accepted);
                     }
                     let detections = accepted.iter().map(|a| (a.bbox, a.score)).collect();
                     let result = ImageResult { detections, ground_truth: scene.truth.clone() };
@@ -201,7 +217,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
             let means: Vec<f64> = figures.iter().map(|f| mean_sd(&f.ap).0).collect();
             let (ceiling_mean, _) = mean_sd(&ceilings);
             table.push_str(&format!(
-                "| {} | {style} | {} | {} | {graspable} | {} | {} | {} | {} | {ceiling_mean:.3} | {:+.3} | {} / {} |\n",
+                "| {} | {style} | {} | {} | {graspable} | {} | {} | {} | {} | {} | {ceiling_mean:.3} | {:+.3} | {} / {} |\n",
                 preset.name(),
                 if in_style(style) { "yes" } else { "**no**" },
                 scenes.len(),
@@ -209,6 +225,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
                 cell(&figures[1]),
                 cell(&figures[2]),
                 cell(&figures[3]),
+                cell(&figures[4]),
                 means[2] - means[0],
                 figures[0].on_distractors,
                 figures[2].on_distractors,
@@ -230,7 +247,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     }
     let command = command_line();
     let md = format!(
-        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained or tuned on: our held-out family and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}\n## Seal scores of the hybrid's accepted boxes\n\nThe seal score (the template's ZNCC over the suction cup's disk at the grasp point) by what the box lies on: the cell's seal check must keep the first and pass over the second, in every style.\n\n{seal_table}"
+        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained or tuned on: our held-out family and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The hybrid ranked by match × confidence keeps the hybrid's accepted boxes and orders them by their match score times YOLO's confidence. The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}\n## Seal scores of the hybrid's accepted boxes\n\nThe seal score (the template's ZNCC over the suction cup's disk at the grasp point) by what the box lies on: the cell's seal check must keep the first and pass over the second, in every style.\n\n{seal_table}"
     );
     print!("{md}");
     write(&args.common.out, "generalization.md", &md)?;
