@@ -66,6 +66,10 @@ pub struct PickingArgs {
     /// styled bin only) instead of at the fixed table-plane Z.
     #[arg(long)]
     pub stereo: bool,
+    /// With `--stereo`: the lowest plausible height above the markers'
+    /// plane, mm (`stereo.lowest_mm`; unset: the cell's default).
+    #[arg(long, allow_negative_numbers = true)]
+    pub stereo_lowest_mm: Option<f64>,
     /// Hybrid mode: pick the fallback template search's peaks that reach
     /// template mode's threshold when no box can be picked
     /// (`pick.fallback_pick_threshold`); unset: the cell's default.
@@ -181,6 +185,9 @@ fn trial_config(
     config.sim.bin.style = args.style.name().to_string();
     config.sim.bin.cup_travel_mm = args.cup_travel_mm;
     config.stereo.enabled = args.stereo;
+    if let Some(lowest) = args.stereo_lowest_mm {
+        config.stereo.lowest_mm = lowest;
+    }
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
     config.record.dir = Some(records.join(condition).join(strategy.to_string().replace(':', "-")));
@@ -330,9 +337,12 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         format!("our loop (retry memory, stuck spots, {seal}, {threshold} and pile sweeps on)")
     };
     let z = if args.stereo {
-        "picking each nut at its height from the stereo pair (the fixed Z where no height is had)"
+        format!(
+            "picking each nut at its height from the stereo pair (plausible from {} mm; the fixed Z where no height is had)",
+            args.stereo_lowest_mm.unwrap_or(cell::stereo::HeightLimits::default().lowest_mm)
+        )
     } else {
-        "picking at the fixed table-plane Z"
+        "picking at the fixed table-plane Z".to_string()
     };
     let cup = format!("a suction cup that gives {} mm, {z}", args.cup_travel_mm);
     let md = format!(
