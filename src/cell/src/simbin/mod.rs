@@ -18,6 +18,7 @@ use crate::calibration::PointPair;
 use dobot::simulated::Workcell;
 
 mod config;
+pub mod reach;
 pub use config::{SimBinConfig, SimSection, BELLOWS_TRAVEL_MM, SPRING_TRAVEL_MM};
 
 /// Height of the table (the bin's floor) in robot z, mm.
@@ -199,12 +200,15 @@ impl SimBin {
         workspace_to_robot(self.scene.bin_mm, self.pixel_to_workspace(pixel))
     }
 
-    /// The bin's floor in robot XY, mm (corners in order): the workspace
-    /// an integrator gives the calibration, reaching past the markers,
-    /// which sit inset from the bin's walls.
+    /// The bin's floor in robot XY, mm (corners in order), cut to the
+    /// arm's reach ([`reach::clip_to_reach`]): the workspace an integrator
+    /// gives the calibration, reaching past the markers, which sit inset
+    /// from the bin's walls.
     pub fn floor_polygon(&self) -> Vec<[f64; 2]> {
         let (w, h) = self.scene.bin_mm;
-        [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]].map(|c| workspace_to_robot(self.scene.bin_mm, c)).to_vec()
+        let floor =
+            [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]].map(|c| workspace_to_robot(self.scene.bin_mm, c));
+        reach::clip_to_reach(&floor)
     }
 
     /// Calibration markers on a `grid`×`grid` lattice inset `inset_px` from
