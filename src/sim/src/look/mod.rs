@@ -39,6 +39,8 @@
 //! look.
 
 mod draw;
+mod draws;
+mod floors;
 
 use crate::camera::Pinhole;
 use crate::geometry::Vec3;
