@@ -380,18 +380,23 @@ fn bad_requests_are_errors_not_panics() {
 fn windows_at_template_scale_fit_the_vae_better_than_resized_boxes() {
     // The VAE learned fixed-scale grasp-centred crops (a nut is ~44 of 64
     // pixels); resizing the box to 64x64 (the paper's rule) magnifies the nut
-    // and the templates no longer fit it.
+    // and the templates no longer fit it. The median over the proposals
+    // near graspable nuts: a few score low under either crop (with the
+    // round-3 detector, 2 of 13 here at 0.28 and 0.44, 0.12 and 0.36 boxed).
     let shot = shot(Preset::Poses, 4);
-    let mean_nut_score = |crop: CropMode| {
+    let median_nut_score = |crop: CropMode| {
         let params =
             RefineParams { strategy: RefineStrategy::Reconstruction, crop, ..RefineParams::default() };
         let outcome = ENGINE.refine(&shot.view(), &params).expect("refine");
         let nuts = proposals_on_graspable(&shot, &outcome);
         assert!(!nuts.is_empty());
-        nuts.iter().filter_map(|&i| outcome.detections[i].match_score).sum::<f32>() / nuts.len() as f32
+        let mut scores: Vec<f32> = nuts.iter().filter_map(|&i| outcome.detections[i].match_score).collect();
+        scores.sort_by(f32::total_cmp);
+        scores[scores.len() / 2]
     };
-    let (template_scale, boxed) = (mean_nut_score(CropMode::TemplateScale), mean_nut_score(CropMode::Box));
-    assert!(template_scale > 0.9, "template-scale windows score {template_scale}");
+    let (template_scale, boxed) =
+        (median_nut_score(CropMode::TemplateScale), median_nut_score(CropMode::Box));
+    assert!(template_scale > 0.9, "template-scale windows score {template_scale} (boxes {boxed})");
     assert!(template_scale > boxed + 0.2, "template scale {template_scale} vs resized boxes {boxed}");
 }
 
