@@ -254,6 +254,28 @@ async fn sweeps_aim_at_weak_matches_and_the_halt_rule_counts_afresh_after_each()
 }
 
 #[tokio::test]
+async fn a_frame_that_shows_nothing_is_swept_where_the_last_weak_match_was_seen_once() {
+    // A weak match on the first frame, then nothing (a part the frame's
+    // edge cuts, which the detector drops between frames).
+    let weak = [peak([300.0, 200.0], 0.5, 0.99)];
+    let config = policy(|p| (p.sweep_after, p.max_sweeps, p.halt_after) = (2, 5, 3));
+    let mut script = vec![template(&weak)];
+    for _ in 1..6 {
+        script.extend([matched(&[]), template(&[])]);
+    }
+    let r = run(config, script, vec![], Default::default()).await;
+    // Frame 2: the sweep through the remembered aim; frames 3–5 show
+    // nothing and the aim is spent, so no second sweep before the halt.
+    assert_eq!(r.trial.report.stopped, "3 frames in a row below threshold");
+    assert_eq!((r.trial.report.frames, r.trial.report.sweeps), (5, 1));
+    let log = r.arm.log();
+    let [Motion::Sweep(from, to)] = log.as_slice() else { panic!("{log:?}") };
+    let mid = [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0];
+    let aim = robot_xy([300.0, 200.0]);
+    assert!((mid[0] - aim[0]).abs() < 1e-6 && (mid[1] - aim[1]).abs() < 1e-6, "{mid:?}");
+}
+
+#[tokio::test]
 async fn hybrid_picks_an_accepted_box_at_its_grasp_point() {
     let grasp = [210.0, 130.0];
     let accepted = api::RefinedDetection {

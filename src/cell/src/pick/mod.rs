@@ -114,6 +114,9 @@ pub struct PickLoop<C, R, D = ServerClient> {
     /// Sweeps made this trial (the report's count, kept here because the
     /// seal floor and the hybrid fallback read it mid-trial).
     sweeps: u64,
+    /// Weak matches of the last frame that showed any: sweep aims for a
+    /// frame that shows none ([`PickLoop::plan_sweep`]).
+    remembered_aims: Vec<Candidate>,
     counters: Counters,
     rng: rand_chacha::ChaCha8Rng,
     /// Heights from the stereo pair, when the loop picks at them.
@@ -155,6 +158,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             seal_calibration: SealCalibration::default(),
             threshold_calibration: ThresholdCalibration::default(),
             sweeps: 0,
+            remembered_aims: Vec::new(),
             counters: Counters::default(),
             rng,
             heights: None,
@@ -192,6 +196,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     pub async fn run(&mut self) -> Trial {
         let started = Instant::now();
         self.sweeps = 0;
+        self.remembered_aims.clear();
         self.counters = Counters::default();
         self.seal_calibration = SealCalibration::default();
         self.threshold_calibration = ThresholdCalibration::default();
@@ -323,7 +328,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         if !(due && self.sweeps_left()) {
             return Ok(None);
         }
-        let Some((from, to)) = self.sweep_stroke(answer, self.sweeps) else { return Ok(None) };
+        let Some((from, to)) = self.plan_sweep(answer) else { return Ok(None) };
         self.motion_epoch += 1;
         let robot_started = Instant::now();
         let swept = self.robot.sweep(from, to).await;
@@ -394,18 +399,6 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         match moved {
             Ok(()) => Ok(()),
             Err(e) => Err(self.stopped_after(e).await),
-        }
-    }
-
-    /// How the pick went: a robot error, else what the judge says.
-    fn judge_pick(&mut self, moved: &Result<(), RobotError>) -> (Outcome, String) {
-        match moved {
-            Err(e) => (Outcome::RobotError, e.to_string()),
-            Ok(()) => match self.judge.outcome() {
-                Some((true, d)) => (Outcome::Success, d),
-                Some((false, d)) => (Outcome::Failure, d),
-                None => (Outcome::Unverified, "no grasp sensor: awaiting review".into()),
-            },
         }
     }
 

@@ -230,7 +230,45 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         report.refused_targets += refused;
         report.depth_ms += depth_ms;
         self.update_status(|s| s.refused_targets += refused);
+        if !answer.candidates.is_empty() {
+            let chosen = pick.as_ref().map(|c| c.index);
+            self.remembered_aims = (0..answer.candidates.len())
+                .filter(|i| Some(*i) != chosen)
+                .map(|i| answer.candidates[i])
+                .collect();
+        }
         pick
+    }
+
+    /// How the pick went: a robot error, else what the judge says.
+    pub(super) fn judge_pick(&mut self, moved: &Result<(), dobot::RobotError>) -> (Outcome, String) {
+        match moved {
+            Err(e) => (Outcome::RobotError, e.to_string()),
+            Ok(()) => match self.judge.outcome() {
+                Some((true, d)) => (Outcome::Success, d),
+                Some((false, d)) => (Outcome::Failure, d),
+                None => (Outcome::Unverified, "no grasp sensor: awaiting review".into()),
+            },
+        }
+    }
+
+    /// The sweep for a frame with nothing to pick: through its weak
+    /// matches ([`PickLoop::sweep_stroke`]), or, when it shows none, through
+    /// those of the last frame that did, each once. Parts the frame's edge
+    /// cuts (a stacked pair against the wall) or that the detector drops
+    /// between frames stop showing, and a sweep where they were last seen
+    /// moves them; a bin that is clear has few such aims left to spend.
+    pub(super) fn plan_sweep(&mut self, answer: &Answer) -> Option<([f64; 3], [f64; 3])> {
+        if !answer.candidates.is_empty() {
+            return self.sweep_stroke(&answer.candidates, self.sweeps);
+        }
+        while !self.remembered_aims.is_empty() {
+            let aim = self.remembered_aims.remove(0);
+            if let Some(stroke) = self.sweep_stroke(&[aim], self.sweeps) {
+                return Some(stroke);
+            }
+        }
+        None
     }
 
     /// Candidate `index` picked at `z` and robot `xy` (when its 3-D point
@@ -264,9 +302,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// each time, shortened until both ends lie in the calibrated
     /// workspace, or else from the match towards the middle of the
     /// workspace. `None` when there is nothing to aim at.
-    pub(super) fn sweep_stroke(&self, answer: &Answer, done: u64) -> Option<([f64; 3], [f64; 3])> {
-        let aims = answer.candidates.len().min(SWEEP_AIMS);
-        let aim = answer.candidates.get(done as usize % aims.max(1))?;
+    pub(super) fn sweep_stroke(&self, candidates: &[Candidate], done: u64) -> Option<([f64; 3], [f64; 3])> {
+        let aims = candidates.len().min(SWEEP_AIMS);
+        let aim = candidates.get(done as usize % aims.max(1))?;
         let [cx, cy] = self.calibration.pixel_to_robot([f64::from(aim.center[0]), f64::from(aim.center[1])]);
         let angle = (done as f64 * 67.0).to_radians();
         let z = self.config.pick_z_mm;
