@@ -257,6 +257,12 @@ pub struct RefineParams {
     pub max_iterations: Option<u32>,
     /// Return each detection's template as a base64 PNG.
     pub return_templates: Option<bool>,
+    /// How accepted boxes are ranked, what `score` holds:
+    /// `match_times_confidence` (default: the match score times YOLO's
+    /// confidence, which ranked at or above YOLO alone in every style we
+    /// measured) or `match` (the paper's). Acceptance is by the match score
+    /// either way.
+    pub rank: Option<String>,
 }
 
 /// One refined proposal.
@@ -283,9 +289,11 @@ pub struct RefinedDetection {
     /// for strategy `none` and from servers before it was added.
     #[serde(default)]
     pub seal_score: Option<f32>,
-    /// The deciding score.
+    /// The ranking score (`rank`): the match score, times YOLO's
+    /// confidence by default; YOLO's confidence for strategy `none`.
     pub score: f32,
-    /// Whether `score` reaches the acceptance threshold.
+    /// Whether the match score (YOLO's confidence for strategy `none`)
+    /// reaches the acceptance threshold.
     pub accepted: bool,
     /// The template's latent.
     #[schema(value_type = Option<Vec<f32>>)]

@@ -23,7 +23,8 @@ pub mod update;
 pub use error::EngineError;
 pub use matching::{MatchDetection, MatchOutcome, MatchParams, TemplateSpec};
 pub use refine::{
-    CropMode, PeakProposals, ProposalSource, RefineOutcome, RefineParams, RefineStrategy, RefinedDetection,
+    CropMode, PeakProposals, ProposalSource, Ranking, RefineOutcome, RefineParams, RefineStrategy,
+    RefinedDetection,
 };
 pub use timing::Timings;
 pub use update::{UpdateOutcome, UpdateParams, UpdateStrategy, WarmStart};

@@ -5,8 +5,8 @@
 use std::sync::LazyLock;
 
 use engine::{
-    CropMode, Engine, FrameView, MatchParams, RefineParams, RefineStrategy, TemplateSpec, UpdateParams,
-    UpdateStrategy,
+    CropMode, Engine, FrameView, MatchParams, Ranking, RefineParams, RefineStrategy, TemplateSpec,
+    UpdateParams, UpdateStrategy,
 };
 use kernels::boxes::{BBox, Detection};
 use kernels::image::GrayImage;
@@ -278,6 +278,24 @@ fn an_injected_coin_proposal_is_rejected_and_true_nut_boxes_are_accepted() {
     let yolo_only = ENGINE.refine_proposals(&shot.view(), &boxes, &none).expect("none");
     assert!(yolo_only.detections.iter().zip(&proposals).all(|(d, p)| d.accepted == (p.0.score >= 0.5)));
     assert_eq!(yolo_only.decoder_calls, 0);
+}
+
+#[test]
+fn ranking_by_match_times_confidence_reorders_the_same_accepted_boxes() {
+    let shot = shot(Preset::Poses, 4);
+    let run = |ranking| {
+        ENGINE
+            .refine(&shot.view(), &RefineParams { ranking, seed: 3, ..RefineParams::default() })
+            .expect("refine")
+    };
+    let (by_match, by_product) = (run(Ranking::Match), run(Ranking::MatchTimesConfidence));
+    assert_eq!(by_match.detections.len(), by_product.detections.len());
+    for (m, p) in by_match.detections.iter().zip(&by_product.detections) {
+        assert_eq!((m.bbox, m.match_score, m.accepted), (p.bbox, p.match_score, p.accepted));
+        let product = m.match_score.expect("match score") * m.yolo_confidence;
+        assert!((p.score - product).abs() < 1e-6, "{} vs {product}", p.score);
+    }
+    assert!(by_product.accepted().len() >= 3, "a scene with several accepted nuts");
 }
 
 #[test]

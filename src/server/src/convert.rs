@@ -109,6 +109,15 @@ pub fn refine_params(p: &api::RefineParams, template_pixels_per_mm: f64) -> Resu
         "box" => CropMode::Box,
         other => return Err(OpError::invalid_params(format!("crop {other:?}: use template_scale or box"))),
     };
+    let ranking = match p.rank.as_deref().unwrap_or("match_times_confidence") {
+        "match_times_confidence" => engine::Ranking::MatchTimesConfidence,
+        "match" => engine::Ranking::Match,
+        other => {
+            return Err(OpError::invalid_params(format!(
+                "rank {other:?}: use match_times_confidence or match"
+            )))
+        }
+    };
     let defaults = RefineParams::default();
     let warm_samples = p.samples.map_or(defaults.warm.samples, |s| s as usize);
     let cem = cem_params(p.samples, p.det_ratio, p.max_iterations, 150)?;
@@ -139,6 +148,7 @@ pub fn refine_params(p: &api::RefineParams, template_pixels_per_mm: f64) -> Resu
             }
             _ => None,
         },
+        ranking,
         ..defaults
     })
 }

@@ -89,6 +89,20 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
         .into_inner();
     assert!(!right.detections.is_empty());
     assert!(right.detections.iter().all(|d| d.match_score.is_some() && d.r#box[0] >= 320.0));
+    // The default rank is the match times YOLO's confidence; RANK_MATCH the match alone.
+    let product = |d: &server::grpc::pb::RefinedDetection| d.match_score.expect("match") * d.yolo_confidence;
+    assert!(right.detections.iter().all(|d| (d.score - product(d)).abs() < 1e-6));
+    let by_match = client
+        .refine(RefineRequest {
+            frame: Some(Frame { roi: vec![320.0, 0.0, 640.0, 480.0], ..frame().expect("frame") }),
+            strategy: RefineStrategy::Reconstruction as i32,
+            rank: server::grpc::pb::Rank::Match as i32,
+            ..RefineRequest::default()
+        })
+        .await
+        .expect("refine")
+        .into_inner();
+    assert!(by_match.detections.iter().all(|d| Some(d.score) == d.match_score));
     assert!(right.models.expect("models").decoder.len() == 12);
 
     let png = client
@@ -106,6 +120,11 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
             refine(RefineRequest { strategy: 17, ..RefineRequest::default() }),
             tonic::Code::InvalidArgument,
             "invalid_params: strategy 17",
+        ),
+        (
+            refine(RefineRequest { rank: 9, ..RefineRequest::default() }),
+            tonic::Code::InvalidArgument,
+            "invalid_params: rank 9",
         ),
         (
             refine(RefineRequest { accept_threshold: Some(3.0), ..RefineRequest::default() }),

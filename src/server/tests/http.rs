@@ -94,6 +94,33 @@ async fn refine_answers_with_scored_detections_timings_and_model_versions() {
 }
 
 #[tokio::test]
+async fn refine_ranks_by_match_times_confidence_unless_asked_for_the_match_alone() {
+    let state = ready_state();
+    let score_of = |v: &Value| -> Vec<(f64, f64, f64)> {
+        v["detections"]
+            .as_array()
+            .expect("detections")
+            .iter()
+            .map(|d| {
+                let num = |k: &str| d[k].as_f64().unwrap_or_else(|| panic!("{k} in {d}"));
+                (num("score"), num("match_score"), num("yolo_confidence"))
+            })
+            .collect()
+    };
+    let (status, v) = json(&state, post("/v1/refine?seed=2", "image/png", png())).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    for (score, matched, confidence) in score_of(&v) {
+        assert!((score - matched * confidence).abs() < 1e-5, "default: {score} vs {matched} x {confidence}");
+    }
+    let (status, v) = json(&state, post("/v1/refine?seed=2&rank=match", "image/png", png())).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    assert!(score_of(&v).iter().all(|(score, matched, _)| score == matched));
+    let (status, v) = json(&state, post("/v1/refine?rank=confidence", "image/png", png())).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(v.to_string().contains("match_times_confidence"), "{v}");
+}
+
+#[tokio::test]
 async fn raw_gray_and_multipart_bodies_give_the_same_answer_as_png_of_the_same_pixels() {
     let state = ready_state();
     let gray = FRAME.1.clone();

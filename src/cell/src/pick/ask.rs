@@ -81,6 +81,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             frame: self.frame_params(),
             strategy: Some(self.config.pick.refine_strategy.to_string()),
             accept_threshold: Some(asked),
+            // The loop's thresholds and calibrations are in match units.
+            rank: Some("match".into()),
             ..Default::default()
         };
         let r = self.detector.refine(image, &params).await?;

@@ -8,20 +8,27 @@
 //! target there is refused by the calibration (a clear error) instead of
 //! raising the arm's limit alarm, which stops the cell.
 
-/// The arm's reachable XY radius, mm (the simulated Magician's, less a
-/// margin of 3 mm on each side for the calibration's error).
-pub const REACH_MM: (f64, f64) = (133.0, 317.0);
+/// Margin kept inside the arm's reach on each side, mm: the calibration's error.
+pub const REACH_MARGIN_MM: f64 = 3.0;
+
+/// The arm's reachable XY radius, mm: the simulated Magician's
+/// ([`dobot::simulated::SimArmConfig`]'s `reach_mm`) less
+/// [`REACH_MARGIN_MM`] on each side.
+pub fn reach_mm() -> (f64, f64) {
+    let (inner, outer) = dobot::simulated::SimArmConfig::default().reach_mm;
+    (f64::from(inner) + REACH_MARGIN_MM, f64::from(outer) - REACH_MARGIN_MM)
+}
 
 /// Corners of the polygon inscribed in the outer reach circle.
 const CIRCLE_SIDES: usize = 96;
 
 /// `polygon` (convex, in order) clipped to the arm's reach: inside the
 /// polygon inscribed in the outer circle, and in front of the line
-/// `x = REACH_MM.0`, beyond which every point clears the inner circle
+/// `x =` the inner radius, beyond which every point clears the inner circle
 /// (the bin lies in front of the arm, along +x).
 pub fn clip_to_reach(polygon: &[[f64; 2]]) -> Vec<[f64; 2]> {
     let mut clipped = polygon.to_vec();
-    let outer = REACH_MM.1;
+    let (inner, outer) = reach_mm();
     let corner = |k: usize| {
         let a = k as f64 * std::f64::consts::TAU / CIRCLE_SIDES as f64;
         [outer * a.cos(), outer * a.sin()]
@@ -29,7 +36,7 @@ pub fn clip_to_reach(polygon: &[[f64; 2]]) -> Vec<[f64; 2]> {
     for k in 0..CIRCLE_SIDES {
         clipped = clip_by_edge(&clipped, corner(k), corner(k + 1));
     }
-    clip_by_edge(&clipped, [REACH_MM.0, 1.0], [REACH_MM.0, 0.0])
+    clip_by_edge(&clipped, [inner, 1.0], [inner, 0.0])
 }
 
 /// Sutherland–Hodgman: the part of `polygon` left of the directed line
@@ -63,7 +70,7 @@ mod tests {
         assert!(cut.len() > 4);
         for p in &cut {
             let r = p[0].hypot(p[1]);
-            assert!(r <= REACH_MM.1 + 1e-9 && p[0] >= REACH_MM.0 - 1e-9, "{p:?} at {r}");
+            assert!(r <= reach_mm().1 + 1e-9 && p[0] >= reach_mm().0 - 1e-9, "{p:?} at {r}");
         }
         assert!(
             cut.iter().any(|p| (p[0] - 315.0).abs() < 1e-9 && p[1].abs() < 50.0),

@@ -48,6 +48,19 @@ pub enum CropMode {
     Box,
 }
 
+/// How the accepted boxes are ranked: what [`RefinedDetection::score`]
+/// holds. Acceptance is decided by the match score either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ranking {
+    /// By the match score (the paper's; the engine's default).
+    Match,
+    /// By the match score times YOLO's confidence: the detector's evidence
+    /// breaks near-ties of the template's. A template peak's box, which
+    /// YOLO gave no confidence, counts at the proposal threshold (the least
+    /// a YOLO proposal has).
+    MatchTimesConfidence,
+}
+
 /// Settings of a refinement.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RefineParams {
@@ -80,6 +93,8 @@ pub struct RefineParams {
     /// Also propose where a full-frame template search peaks and no YOLO
     /// box lies (`None`: YOLO's proposals only, the paper's method).
     pub peak_proposals: Option<PeakProposals>,
+    /// How the accepted boxes are ranked.
+    pub ranking: Ranking,
 }
 
 /// Proposals beyond YOLO's: the template of the best accepted box (or, when
@@ -132,6 +147,7 @@ impl Default for RefineParams {
             seed: 0,
             deadline: None,
             peak_proposals: None,
+            ranking: Ranking::Match,
         }
     }
 }
@@ -182,7 +198,8 @@ pub struct RefinedDetection {
     /// ([`crate::SEAL_RADIUS_PX`] around `grasp_point`): low when another
     /// part lies over the grasp point. `None` for [`RefineStrategy::None`].
     pub seal_score: Option<f32>,
-    /// The score that decides: the match score, or YOLO's confidence without one.
+    /// The ranking score ([`Ranking`]): the match score (times YOLO's
+    /// confidence when so ranked), or YOLO's confidence without one.
     pub score: f32,
     /// Whether `score` reaches the acceptance threshold.
     pub accepted: bool,

@@ -42,6 +42,9 @@ impl Engine {
                 outcome.detections.extend(more.detections.into_iter().map(|mut d| {
                     d.source = ProposalSource::TemplatePeak;
                     d.accepted &= d.seal_score.is_some_and(|s| s >= peaks.min_seal);
+                    if params.ranking == Ranking::MatchTimesConfidence {
+                        d.score = d.match_score.unwrap_or(d.score) * params.proposal_threshold;
+                    }
                     d
                 }));
             }
@@ -135,7 +138,11 @@ impl Engine {
             .iter()
             .enumerate()
             .map(|(i, p)| {
-                let score = scores[i].map_or(p.score, |s| s.score);
+                let decides = scores[i].map_or(p.score, |s| s.score);
+                let score = match (scores[i], params.ranking) {
+                    (Some(s), Ranking::MatchTimesConfidence) => s.score * p.score,
+                    _ => decides,
+                };
                 RefinedDetection {
                     bbox: p.bbox,
                     yolo_confidence: p.score,
@@ -143,7 +150,7 @@ impl Engine {
                     grasp_point: scores[i].map(|s| s.grasp),
                     seal_score: scores[i].map(|s| s.seal),
                     score,
-                    accepted: score >= params.accept_threshold,
+                    accepted: decides >= params.accept_threshold,
                     latent: latents[i],
                     iterations: iterations[i],
                     source: ProposalSource::Detector,

@@ -58,7 +58,9 @@ enum Method {
     Reconstruction,
     Hybrid,
     /// The hybrid's accepted boxes ranked by match score × YOLO's
-    /// confidence (no search of its own: it re-ranks the hybrid's).
+    /// confidence, as `/v1/refine` ranks them by default
+    /// ([`engine::Ranking::MatchTimesConfidence`]; no search of its own:
+    /// it re-ranks the hybrid's, which the same seed makes the same).
     HybridTimesConfidence,
     HybridWithPeaks,
 }
@@ -158,7 +160,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     let trials = args.common.trials(10, 3);
     let engine = load_engine(&args.common)?;
     let mut table = String::from(
-        "| condition | style | in style? | scenes | graspable nuts | YOLO alone | reconstruction | hybrid (warm) | hybrid, match × confidence | hybrid + peaks | proposal ceiling | hybrid − YOLO | accepted on distractors (YOLO / hybrid) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| condition | style | in style? | scenes | graspable nuts | YOLO alone | reconstruction | hybrid (warm), by match | hybrid, by match × confidence (the server's default) | hybrid + peaks | proposal ceiling | hybrid − YOLO (by match / by match × confidence) | accepted on distractors (YOLO / hybrid) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut json_rows = Vec::new();
     let mut seal_table = String::from(
@@ -217,7 +219,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
             let means: Vec<f64> = figures.iter().map(|f| mean_sd(&f.ap).0).collect();
             let (ceiling_mean, _) = mean_sd(&ceilings);
             table.push_str(&format!(
-                "| {} | {style} | {} | {} | {graspable} | {} | {} | {} | {} | {} | {ceiling_mean:.3} | {:+.3} | {} / {} |\n",
+                "| {} | {style} | {} | {} | {graspable} | {} | {} | {} | {} | {} | {ceiling_mean:.3} | {:+.3} / {:+.3} | {} / {} |\n",
                 preset.name(),
                 if in_style(style) { "yes" } else { "**no**" },
                 scenes.len(),
@@ -227,6 +229,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
                 cell(&figures[3]),
                 cell(&figures[4]),
                 means[2] - means[0],
+                means[3] - means[0],
                 figures[0].on_distractors,
                 figures[2].on_distractors,
             ));
@@ -247,7 +250,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     }
     let command = command_line();
     let md = format!(
-        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained or tuned on: our held-out family and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The hybrid ranked by match × confidence keeps the hybrid's accepted boxes and orders them by their match score times YOLO's confidence. The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}\n## Seal scores of the hybrid's accepted boxes\n\nThe seal score (the template's ZNCC over the suction cup's disk at the grasp point) by what the box lies on: the cell's seal check must keep the first and pass over the second, in every style.\n\n{seal_table}"
+        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained or tuned on: our held-out family and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The hybrid by match is the paper's ranking (and the cell's); by match × confidence keeps the same accepted boxes and orders them by their match score times YOLO's confidence, as `/v1/refine` does by default (`rank`). The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}\n## Seal scores of the hybrid's accepted boxes\n\nThe seal score (the template's ZNCC over the suction cup's disk at the grasp point) by what the box lies on: the cell's seal check must keep the first and pass over the second, in every style.\n\n{seal_table}"
     );
     print!("{md}");
     write(&args.common.out, "generalization.md", &md)?;

@@ -118,6 +118,15 @@ fn crop(value: i32) -> Result<Option<String>, String> {
     }
 }
 
+fn rank(value: i32) -> Result<Option<String>, String> {
+    match pb::Rank::try_from(value) {
+        Ok(pb::Rank::Unspecified) => Ok(None),
+        Ok(pb::Rank::MatchTimesConfidence) => Ok(Some("match_times_confidence".into())),
+        Ok(pb::Rank::Match) => Ok(Some("match".into())),
+        Err(_) => Err(unknown("rank", value, "Rank")),
+    }
+}
+
 fn update_strategy(value: i32, library_templates: Option<u32>) -> Result<Option<String>, String> {
     use api::UpdateStrategyName as N;
     let name = match (pb::UpdateStrategy::try_from(value), library_templates) {
@@ -149,6 +158,7 @@ pub(super) fn refine(r: pb::RefineRequest) -> Result<FrameInput, Status> {
     f.number("det_ratio", r.det_ratio);
     f.set("max_iterations", r.max_iterations);
     f.set("return_templates", r.return_templates);
+    f.name("rank", rank(r.rank));
     f.finish(frame)
 }
 
