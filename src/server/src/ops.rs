@@ -27,6 +27,8 @@ struct Decoded<P> {
     offset: (f32, f32),
     params: P,
     decode_image: Duration,
+    /// Held while the frame is: [`AppState::frames`].
+    _permit: tokio::sync::OwnedSemaphorePermit,
 }
 
 pub(crate) fn engine_of(state: &AppState) -> Result<(Arc<engine::Engine>, api::ModelVersions), OpError> {
@@ -55,6 +57,7 @@ where
     P: DeserializeOwned + Serialize + Default,
 {
     let started = Instant::now();
+    let permit = Arc::clone(&state.frames).try_acquire_owned().map_err(|_| OpError::overloaded())?;
     let (frame, params) = crate::input::decode_request_with::<P>(
         input.content_type.as_deref(),
         input.query.as_deref(),
@@ -67,7 +70,7 @@ where
         Some(r) => frame.crop(r)?,
         None => (frame, (0.0, 0.0)),
     };
-    Ok(Decoded { frame, offset, params, decode_image: started.elapsed() })
+    Ok(Decoded { frame, offset, params, decode_image: started.elapsed(), _permit: permit })
 }
 
 /// Runs an engine call on the worker pool, recording queue and compute time.

@@ -74,12 +74,29 @@ pub struct AppState {
     pub keys: ApiKeys,
     /// Counters and histograms.
     pub metrics: Metrics,
+    /// Frames being decoded or held for the engine
+    /// ([`AppState::frame_permits`]): a request that finds none left is
+    /// refused at once, so decoded images, up to `limits.max_pixels`
+    /// each, do not pile up without bound.
+    pub frames: Arc<tokio::sync::Semaphore>,
 }
+
+/// Frames the server holds at once per place in the worker pool (its
+/// workers and its queue): twice what the pool can take, so the pool's own
+/// full-queue answer is what ordinary overload meets.
+pub const FRAMES_PER_POOL_PLACE: usize = 2;
 
 impl AppState {
     /// State with no engine yet: `/readyz` answers 503 until [`AppState::install`].
     pub fn new(pool: WorkerPool, limits: Limits, keys: ApiKeys) -> Arc<Self> {
-        Arc::new(Self { engine: OnceLock::new(), pool, limits, keys, metrics: Metrics::default() })
+        let frames = Arc::new(tokio::sync::Semaphore::new(Self::frame_permits(&pool)));
+        Arc::new(Self { engine: OnceLock::new(), pool, limits, keys, metrics: Metrics::default(), frames })
+    }
+
+    /// How many frames may be decoded or held at once:
+    /// [`FRAMES_PER_POOL_PLACE`] per worker and queue place.
+    pub fn frame_permits(pool: &WorkerPool) -> usize {
+        FRAMES_PER_POOL_PLACE * (pool.workers() + pool.capacity()).max(1)
     }
 
     /// Makes a loaded and warmed engine available; the server is ready from here on.

@@ -121,6 +121,22 @@ async fn refine_ranks_by_match_times_confidence_unless_asked_for_the_match_alone
 }
 
 #[tokio::test]
+async fn a_frame_beyond_what_the_server_may_hold_is_refused_at_once_and_the_next_one_served() {
+    let state = state_with(1, 1, Limits::default(), ApiKeys::default());
+    // 1 worker and 1 queue place: 4 frames may be held at once.
+    let permits = AppState::frame_permits(&state.pool);
+    assert_eq!(permits, 4);
+    let held = Arc::clone(&state.frames).try_acquire_many_owned(permits as u32).expect("every permit");
+    let (status, v) = json(&state, post("/v1/detect", "image/png", png())).await;
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{v}");
+    assert!(v.to_string().contains("overloaded"), "{v}");
+    drop(held);
+    let (status, v) = json(&state, post("/v1/detect", "image/png", png())).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    assert_eq!(state.frames.available_permits(), permits, "each request gives its permit back");
+}
+
+#[tokio::test]
 async fn raw_gray_and_multipart_bodies_give_the_same_answer_as_png_of_the_same_pixels() {
     let state = ready_state();
     let gray = FRAME.1.clone();
