@@ -241,14 +241,7 @@ async fn sweeps_aim_at_weak_matches_and_the_halt_rule_counts_afresh_after_each()
     let r = run(config, script, vec![], Default::default()).await;
     assert_eq!(r.trial.report.stopped, "3 frames in a row below threshold");
     assert_eq!((r.trial.report.frames, r.trial.report.sweeps), (5, 1));
-    let log = r.arm.log();
-    let [Motion::Sweep(from, to)] = log.as_slice() else { panic!("{log:?}") };
-    let mid = [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0];
-    let aim = robot_xy([320.0, 240.0]);
-    assert!(
-        (mid[0] - aim[0]).abs() < 1e-6 && (mid[1] - aim[1]).abs() < 1e-6,
-        "through the weak match: {mid:?}"
-    );
+    assert_one_sweep_through(&r.arm, [320.0, 240.0]);
     let Asked::Match(m) = &r.detector.asked[1] else { panic!() };
     assert_eq!(m.threshold, Some(0.3), "weak peaks are asked for to aim sweeps");
 }
@@ -268,11 +261,16 @@ async fn a_frame_that_shows_nothing_is_swept_where_the_last_weak_match_was_seen_
     // nothing and the aim is spent, so no second sweep before the halt.
     assert_eq!(r.trial.report.stopped, "3 frames in a row below threshold");
     assert_eq!((r.trial.report.frames, r.trial.report.sweeps), (5, 1));
-    let log = r.arm.log();
+    assert_one_sweep_through(&r.arm, [300.0, 200.0]);
+}
+
+/// The arm made one motion, a sweep whose stroke is centred on `pixel`'s robot XY.
+fn assert_one_sweep_through(arm: &LoggingArm, pixel: [f32; 2]) {
+    let log = arm.log();
     let [Motion::Sweep(from, to)] = log.as_slice() else { panic!("{log:?}") };
     let mid = [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0];
-    let aim = robot_xy([300.0, 200.0]);
-    assert!((mid[0] - aim[0]).abs() < 1e-6 && (mid[1] - aim[1]).abs() < 1e-6, "{mid:?}");
+    let aim = robot_xy(pixel);
+    assert!((mid[0] - aim[0]).abs() < 1e-6 && (mid[1] - aim[1]).abs() < 1e-6, "through {pixel:?}: {mid:?}");
 }
 
 #[tokio::test]
