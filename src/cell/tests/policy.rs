@@ -534,3 +534,79 @@ async fn with_stereo_a_candidate_without_a_height_waits_for_those_with_one_then_
     assert_eq!((trial.report.stereo_heights, trial.report.height_fallbacks), (0, 1), "{:?}", trial.report);
     assert_eq!(alone.picks()[0][2], template_loop().pick_z_mm, "alone, it is picked at the fixed Z");
 }
+
+#[tokio::test]
+async fn with_stereo_a_nut_measured_tilted_is_passed_over_while_a_sweep_is_left() {
+    // The first stacked bin with a top-most nut in full view that is
+    // tilted past the gripper's limit and measured so, and a graspable one.
+    let (bin, calibration, heights, tilted, flat) = (21..40)
+        .find_map(|seed| {
+            let (bin, calibration, mut heights) = stacked_bin(seed);
+            heights.policy.max_tilt_deg = 25.0;
+            let (tilted, flat) = {
+                let mut b = bin.lock().expect("bin");
+                let (l, r) = b.capture_stereo().expect("two eyes");
+                let truth = sim::truth::ground_truth(b.scene(), &sim::render::render(b.scene()));
+                let px = |t: &sim::truth::PartTruth| [t.grasp_px[0] as f32, t.grasp_px[1] as f32];
+                let measured = |t: &sim::truth::PartTruth| {
+                    heights.gauge.height_and_tilt_at(&l, &r, px(t)).ok().and_then(|h| h.tilt_deg)
+                };
+                let limit = heights.policy.max_tilt_deg;
+                let tilted = truth.iter().find(|t| {
+                    t.top_most
+                        && t.visible_fraction >= sim::truth::MIN_VISIBLE_FRACTION
+                        && t.tilt_deg > sim::truth::MAX_GRASP_TILT_DEG
+                        && measured(t).is_some_and(|m| m > limit)
+                })?;
+                let flat = truth.iter().find(|t| t.graspable && measured(t).is_some_and(|m| m < limit))?;
+                (px(tilted), px(flat))
+            };
+            Some((bin, calibration, heights, tilted, flat))
+        })
+        .expect("a stacked bin with a tilted nut in seeds 21-39");
+    let script = || vec![template(&[peak(tilted, 0.95, 0.99), peak(flat, 0.8, 0.99)])];
+    let camera = || cell::simcell::SimCamera::new(Arc::clone(&bin));
+    // Nearer the one than the other (a raised nut's robot XY is its 3-D
+    // point's, off its pixel's map on the table).
+    let near = |target: [f64; 3], px: [f32; 2]| {
+        let off = |p: [f32; 2]| {
+            let [x, y] = calibration.pixel_to_robot([f64::from(p[0]), f64::from(p[1])]);
+            (target[0] - x).hypot(target[1] - y)
+        };
+        let other = if px == tilted { flat } else { tilted };
+        off(px) < off(other)
+    };
+    // With a sweep left, the tilted nut (the better match) is passed over.
+    let arm = LoggingArm::default();
+    let config = policy(|p| (p.max_attempts, p.max_sweeps) = (1, 5));
+    let trial =
+        stereo_trial(config, camera(), arm.clone(), script(), calibration.clone(), heights.clone()).await;
+    assert_eq!(trial.report.tilt_refusals, 1, "{:?}", trial.report);
+    assert!(near(arm.picks()[0], flat), "the flat nut: {:?}", arm.picks());
+    // With none left, it is tried like any other.
+    let arm = LoggingArm::default();
+    let config = policy(|p| (p.max_attempts, p.max_sweeps) = (1, 0));
+    let trial = stereo_trial(config, camera(), arm.clone(), script(), calibration.clone(), heights).await;
+    assert_eq!(trial.report.tilt_refusals, 0, "{:?}", trial.report);
+    assert!(near(arm.picks()[0], tilted), "the tilted nut: {:?}", arm.picks());
+}
+
+#[tokio::test]
+async fn with_stereo_and_fixed_z_after_sweeps_a_candidate_without_a_height_waits_for_a_sweep() {
+    let (bin, calibration, mut heights) = stacked_bin(21);
+    heights.policy.fallback = cell::stereo::HeightFallback::FixedZAfterSweeps;
+    // In the frame's corner the ring leaves the frame: no height there.
+    let corner = peak([3.0, 3.0], 0.99, 0.99);
+    let config = policy(|p| (p.max_attempts, p.max_sweeps, p.sweep_after, p.halt_after) = (1, 1, 1, 5));
+    let camera = cell::simcell::SimCamera::new(Arc::clone(&bin));
+    let arm = LoggingArm::default();
+    // The first frame is searched for a template, the next matched with it.
+    let script = vec![template(&[corner]), matched(&[corner])];
+    let trial = stereo_trial(config, camera, arm.clone(), script, calibration, heights).await;
+    // The first frame sweeps where the candidate is instead of picking it;
+    // with no sweep left, the next one picks it at the fixed Z.
+    let log = arm.log();
+    assert!(matches!(log.first(), Some(Motion::Sweep(..))), "{log:?}");
+    assert_eq!((trial.report.sweeps, trial.report.height_fallbacks), (1, 1), "{:?}", trial.report);
+    assert_eq!(arm.picks()[0][2], template_loop().pick_z_mm, "then at the fixed Z");
+}

@@ -170,3 +170,45 @@ async fn a_cell_with_stereo_refuses_to_start_without_a_calibration_for_its_frame
     let later = start(Some("SN2.conf")).await.expect("no frames");
     assert!(!later.contains("stereo") && later.contains("no-frames"), "{later}");
 }
+
+#[test]
+fn the_gauge_measures_the_tilt_of_flat_and_tilted_nuts() {
+    use cell::simbin::{SimBin, SimBinConfig};
+    let (mut flat_errors, mut steep) = (Vec::new(), Vec::new());
+    for seed in 21..27 {
+        let config = SimBinConfig {
+            preset: "poses".into(),
+            style: "randomized".into(),
+            seed,
+            ..SimBinConfig::default()
+        };
+        let mut bin = SimBin::new(config).expect("bin");
+        let calibration = cell::simcell::calibrate(&bin).expect("calibrates");
+        let gauge = cell::simcell::height_gauge(&bin, &calibration, &Default::default(), None)
+            .expect("two eyes")
+            .expect("gauge");
+        let (left, right) = bin.capture_stereo().expect("two eyes");
+        let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+        for nut in truth.iter().filter(|t| {
+            t.class == sim::parts::PartClass::Nut
+                && t.top_most
+                && t.visible_fraction >= sim::truth::MIN_VISIBLE_FRACTION
+        }) {
+            let at = [nut.grasp_px[0] as f32, nut.grasp_px[1] as f32];
+            let Some(tilt) = gauge.height_and_tilt_at(&left, &right, at).ok().and_then(|h| h.tilt_deg) else {
+                continue;
+            };
+            if nut.tilt_deg <= 10.0 {
+                flat_errors.push((tilt - nut.tilt_deg).abs());
+            } else if nut.tilt_deg >= 35.0 {
+                steep.push(tilt);
+            }
+        }
+    }
+    flat_errors.sort_by(f64::total_cmp);
+    steep.sort_by(f64::total_cmp);
+    eprintln!("flat errors {flat_errors:?}\nsteep measured {steep:?}");
+    assert!(flat_errors.len() >= 10 && steep.len() >= 3, "{} flat, {} steep", flat_errors.len(), steep.len());
+    assert!(flat_errors[flat_errors.len() / 2] < 4.0, "flat nuts' tilt errors {flat_errors:?}");
+    assert!(steep[steep.len() / 2] > 25.0, "nuts tilted 35° or more measured at {steep:?}");
+}

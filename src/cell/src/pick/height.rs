@@ -9,7 +9,12 @@
 //! height falls back as [`HeightFallback`] says: `fixed_z` picks it at
 //! `robot.pick_z_mm`, but only once no candidate of the frame with a
 //! height can be picked (at a fixed Z a stock cup presses a stacked nut
-//! past its travel); `skip` never picks it.
+//! past its travel); `fixed_z_after_sweeps` waits, besides, until no sweep
+//! is left; `skip` never picks it. Before a candidate with a
+//! height is picked, its top face's tilt is measured too
+//! ([`HeightGauge::height_and_tilt_at`]); while a sweep can still change
+//! the pile, one tilted past `stereo.max_tilt_deg` is passed over (a
+//! suction cup does not seal on it, and a sweep may lay it flat).
 
 use std::time::Instant;
 
@@ -42,6 +47,9 @@ pub struct PickHeight {
     /// takes instead of the pixel map's (right only on the markers' plane).
     #[serde(default)]
     pub robot_xy_mm: Option<[f64; 2]>,
+    /// The top face's tilt from the markers' plane, degrees, when measured.
+    #[serde(default)]
+    pub tilt_deg: Option<f64>,
     /// Milliseconds spent measuring heights on this frame.
     pub depth_ms: f64,
 }
@@ -105,8 +113,19 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let (Some(heights), Some(eyes)) = (self.heights.as_ref(), eyes) else {
             return ZChoice::At(self.config.pick_z_mm, None, None);
         };
+        let check_tilt = heights.policy.max_tilt_deg < 90.0 && self.sweeps_left();
+        let measured_tilt = matches!(&r.height, Some(Ok(h)) if h.tilt_deg.is_some());
+        if check_tilt && !measured_tilt && !matches!(&r.height, Some(Err(_))) {
+            r.height = Some(measure_with_tilt(&heights.gauge, eyes, r.candidate.center, depth_ms));
+        }
         let height =
             r.height.get_or_insert_with(|| measure(&heights.gauge, eyes, r.candidate.center, depth_ms));
+        if let (true, Ok(GraspHeight { tilt_deg: Some(tilt), .. })) = (check_tilt, &*height) {
+            if *tilt > heights.policy.max_tilt_deg {
+                tracing::info!("passed over {:?}: its face is tilted {tilt:.0}°", r.candidate.center);
+                return ZChoice::Tilted;
+            }
+        }
         match height {
             Ok(h) => ZChoice::At(
                 self.config.pick_z_mm + h.height_mm,
@@ -117,20 +136,27 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                     uniqueness: Some(h.depth.uniqueness),
                     refused: None,
                     robot_xy_mm: Some(h.robot_xy),
+                    tilt_deg: h.tilt_deg,
                     depth_ms: *depth_ms,
                 }),
             ),
             Err(e) => {
                 tracing::info!("no height at {:?}: {e}", r.candidate.center);
+                let defer =
+                    heights.policy.fallback == HeightFallback::FixedZAfterSweeps && self.sweeps_left();
                 match heights.policy.fallback {
-                    HeightFallback::FixedZ => ZChoice::Fallback(PickHeight {
-                        height_mm: None,
-                        depth_score: None,
-                        uniqueness: None,
-                        refused: Some(e.to_string()),
-                        robot_xy_mm: None,
-                        depth_ms: *depth_ms,
-                    }),
+                    HeightFallback::FixedZAfterSweeps if defer => ZChoice::Skip,
+                    HeightFallback::FixedZ | HeightFallback::FixedZAfterSweeps => {
+                        ZChoice::Fallback(PickHeight {
+                            height_mm: None,
+                            depth_score: None,
+                            uniqueness: None,
+                            refused: Some(e.to_string()),
+                            robot_xy_mm: None,
+                            tilt_deg: None,
+                            depth_ms: *depth_ms,
+                        })
+                    }
                     HeightFallback::Skip => ZChoice::Skip,
                 }
             }
@@ -148,6 +174,8 @@ pub(super) enum ZChoice {
     Fallback(PickHeight),
     /// Not at all.
     Skip,
+    /// Not now: its face is tilted past `stereo.max_tilt_deg`.
+    Tilted,
 }
 
 /// One candidate's height, timed into `depth_ms`.
@@ -159,6 +187,19 @@ fn measure(
 ) -> Result<GraspHeight, DepthRefusal> {
     let started = Instant::now();
     let height = gauge.height_at(left, right, at);
+    *depth_ms += started.elapsed().as_secs_f64() * 1e3;
+    height
+}
+
+/// One candidate's height and tilt, timed into `depth_ms`.
+fn measure_with_tilt(
+    gauge: &HeightGauge,
+    (left, right): &(image::GrayImage, image::GrayImage),
+    at: [f32; 2],
+    depth_ms: &mut f64,
+) -> Result<GraspHeight, DepthRefusal> {
+    let started = Instant::now();
+    let height = gauge.height_and_tilt_at(left, right, at);
     *depth_ms += started.elapsed().as_secs_f64() * 1e3;
     height
 }

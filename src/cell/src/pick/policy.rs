@@ -214,6 +214,10 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                     continue;
                 }
                 ZChoice::Skip => continue,
+                ZChoice::Tilted => {
+                    report.tilt_refusals += 1;
+                    continue;
+                }
             };
             pick = self.target_of((r.index, r.candidate), xy, z, height, &mut refused);
             if pick.is_some() {

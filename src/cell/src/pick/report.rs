@@ -159,6 +159,10 @@ pub struct TrialReport {
     /// Attempts picked at the fallback Z (no height could be had).
     #[serde(default)]
     pub height_fallbacks: u64,
+    /// Candidates passed over because the stereo pair measured their face
+    /// tilted past `stereo.max_tilt_deg`.
+    #[serde(default)]
+    pub tilt_refusals: u64,
     /// Milliseconds spent measuring heights, all frames together.
     #[serde(default)]
     pub depth_ms: f64,

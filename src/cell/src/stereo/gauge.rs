@@ -18,7 +18,7 @@
 use image::GrayImage;
 
 use super::calibration::{cross, dot, mul, norm, unit, Intrinsics, Rectified, StereoError};
-use super::matching::{depth_at, DepthParams, DepthRefusal, GraspDepth};
+use super::matching::{depth_at, DepthParams, DepthRefusal, FaceFit, GraspDepth};
 use super::table::TablePlane;
 use crate::calibration::{fit_matrix, MapKind, PointPair};
 
@@ -124,6 +124,9 @@ pub struct GraspHeight {
     pub height_mm: f64,
     /// The point's robot XY, mm ([`MarkerPlane::robot_xy`]).
     pub robot_xy: [f64; 2],
+    /// The top face's tilt from the markers' plane, degrees (`None` when
+    /// the depth had no face normal).
+    pub tilt_deg: Option<f64>,
     /// The depth it came from.
     pub depth: GraspDepth,
 }
@@ -181,12 +184,32 @@ impl HeightGauge {
     }
 
     /// The height at `grasp_px` of the workspace crop, from the raw left
-    /// and right frames.
+    /// and right frames (with the face's tilt when the settings fit it).
     pub fn height_at(
         &self,
         left: &GrayImage,
         right: &GrayImage,
         grasp_px: [f32; 2],
+    ) -> Result<GraspHeight, DepthRefusal> {
+        self.measure(left, right, grasp_px, self.params.fit_face)
+    }
+
+    /// The height at `grasp_px` with the top face's tilt.
+    pub fn height_and_tilt_at(
+        &self,
+        left: &GrayImage,
+        right: &GrayImage,
+        grasp_px: [f32; 2],
+    ) -> Result<GraspHeight, DepthRefusal> {
+        self.measure(left, right, grasp_px, true)
+    }
+
+    fn measure(
+        &self,
+        left: &GrayImage,
+        right: &GrayImage,
+        grasp_px: [f32; 2],
+        fit_face: bool,
     ) -> Result<GraspHeight, DepthRefusal> {
         let raw =
             [f64::from(grasp_px[0]) + self.crop_origin[0], f64::from(grasp_px[1]) + self.crop_origin[1]];
@@ -201,6 +224,7 @@ impl HeightGauge {
         let params = DepthParams {
             min_depth_mm: near.min(far) - 2.0,
             max_depth_mm: near.max(far) + 2.0,
+            fit_face,
             ..self.params
         };
         let depth = depth_at(&self.rect, left, right, raw, &params)?;
@@ -208,7 +232,11 @@ impl HeightGauge {
         if !(self.limits.lowest_mm..=self.limits.highest_mm).contains(&height_mm) {
             return Err(DepthRefusal::Implausible { height_mm });
         }
-        Ok(GraspHeight { height_mm, robot_xy: self.markers.robot_xy(depth.point_mm), depth })
+        let tilt_deg = depth.face.map(|FaceFit { normal: n, .. }| {
+            let m = self.markers.plane.normal;
+            (n[0] * m[0] + n[1] * m[1] + n[2] * m[2]).abs().min(1.0).acos().to_degrees()
+        });
+        Ok(GraspHeight { height_mm, robot_xy: self.markers.robot_xy(depth.point_mm), tilt_deg, depth })
     }
 }
 

@@ -26,6 +26,10 @@ use image::GrayImage;
 
 use super::calibration::Rectified;
 
+mod tilt;
+
+pub use tilt::FaceFit;
+
 /// The search's settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DepthParams {
@@ -55,6 +59,8 @@ pub struct DepthParams {
     pub min_uniqueness: f32,
     /// Largest left-right disagreement, pixels.
     pub max_left_right_px: f64,
+    /// Fit the top face's plane too ([`GraspDepth::face`]; about 3 ms more).
+    pub fit_face: bool,
 }
 
 impl Default for DepthParams {
@@ -69,6 +75,7 @@ impl Default for DepthParams {
             min_texture: 2.0,
             min_uniqueness: 0.02,
             max_left_right_px: 1.0,
+            fit_face: false,
         }
     }
 }
@@ -88,6 +95,10 @@ pub struct GraspDepth {
     pub uniqueness: f32,
     /// The left ring's gray-level standard deviation.
     pub texture: f32,
+    /// The top face's plane, from the ring matched with a disparity slope
+    /// ([`tilt`]); `None` unless [`DepthParams::fit_face`], or when the
+    /// ring left the right strip at every slope.
+    pub face: Option<FaceFit>,
 }
 
 /// Why no depth was given: the loop falls back on the table-plane Z.
@@ -434,5 +445,30 @@ pub fn depth_at(
     search.left_right_check(left, &right_strip, (ul, vl), d_best)?;
     let disparity = d_best as f64 - offset;
     let point_mm = rect.point(ul, vl, disparity);
-    Ok(GraspDepth { point_mm, depth_mm: point_mm[2], disparity_px: disparity, score, uniqueness, texture })
+    let strided = template.strided(tilt::PIXEL_STRIDE);
+    let face = params
+        .fit_face
+        .then(|| {
+            tilt::Matched {
+                rect,
+                ring,
+                template: strided.0,
+                template_norm: strided.1,
+                right_strip: &right_strip,
+                centre: (ul, vl),
+                d_hi,
+                s_best: s_best as f64 + offset,
+            }
+            .face()
+        })
+        .flatten();
+    Ok(GraspDepth {
+        point_mm,
+        depth_mm: point_mm[2],
+        disparity_px: disparity,
+        score,
+        uniqueness,
+        texture,
+        face,
+    })
 }

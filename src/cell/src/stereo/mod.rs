@@ -23,6 +23,6 @@ pub mod table;
 
 pub use calibration::{Intrinsics, Rectified, StereoCalibration, StereoError};
 pub use gauge::{GraspHeight, HeightGauge, HeightLimits, MarkerPlane};
-pub use matching::{depth_at, DepthParams, DepthRefusal, GraspDepth};
+pub use matching::{depth_at, DepthParams, DepthRefusal, FaceFit, GraspDepth};
 pub use settings::{HeightFallback, HeightPolicy, StereoSection};
 pub use table::TablePlane;

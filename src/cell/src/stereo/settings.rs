@@ -19,6 +19,11 @@ pub enum HeightFallback {
     /// of the frame with a height can be picked.
     #[default]
     FixedZ,
+    /// Pass it over while a sweep can still change the pile (which moves
+    /// a part off the frame's edge or out of a mismatch), then as
+    /// `fixed_z`: for a cup without a compensator, which a fixed Z presses
+    /// into a stacked part.
+    FixedZAfterSweeps,
     /// Pass it over for the next candidate.
     Skip,
 }
@@ -37,7 +42,8 @@ pub struct StereoSection {
     /// when unset.
     pub calibration: Option<PathBuf>,
     /// A candidate without a height: `fixed_z` (picked at
-    /// `robot.pick_z_mm` once no candidate with a height can be) or `skip`
+    /// `robot.pick_z_mm` once no candidate with a height can be),
+    /// `fixed_z_after_sweeps` (the same once no sweep is left) or `skip`
     /// (never picked).
     pub fallback: HeightFallback,
     /// Candidates scoring within this much of the best are taken top-most
@@ -47,6 +53,11 @@ pub struct StereoSection {
     pub lowest_mm: f64,
     /// Highest plausible height (the tallest pile), mm.
     pub highest_mm: f64,
+    /// A candidate whose top face the stereo pair measures tilted more than
+    /// this from the markers' plane, degrees, is passed over while a sweep
+    /// can still change the pile (a suction cup does not seal on it); 90:
+    /// never.
+    pub max_tilt_deg: f64,
 }
 
 impl Default for StereoSection {
@@ -59,6 +70,7 @@ impl Default for StereoSection {
             prefer_top_within: 0.05,
             lowest_mm: limits.lowest_mm,
             highest_mm: limits.highest_mm,
+            max_tilt_deg: DEFAULT_MAX_TILT_DEG,
         }
     }
 }
@@ -70,7 +82,17 @@ pub struct HeightPolicy {
     pub fallback: HeightFallback,
     /// The score band taken top-most first.
     pub prefer_top_within: f32,
+    /// Steepest measured tilt picked while sweeps are left, degrees.
+    pub max_tilt_deg: f64,
 }
+
+/// The default steepest tilt, degrees: 90, no tilt check. On the tuning
+/// seeds (stacked bins, randomized, stock cup, seeds 300 000–300 004) a
+/// check at 25° gave 89.1 ± 7.1 % success and one at 30° 87.2 ± 10.3 %,
+/// against 88.8 ± 8.8 % without: the measure finds nuts tilted 35° or
+/// more, but reads some of the 25–35° ones that fail at 13–23°, and it
+/// triples the depth time per attempt (4 → 14 ms).
+pub const DEFAULT_MAX_TILT_DEG: f64 = 90.0;
 
 impl StereoSection {
     /// Checks values that parse but cannot work.
@@ -84,6 +106,9 @@ impl StereoSection {
                 self.lowest_mm, self.highest_mm
             ));
         }
+        if !(self.max_tilt_deg.is_finite() && self.max_tilt_deg > 0.0 && self.max_tilt_deg <= 90.0) {
+            return Err(format!("stereo.max_tilt_deg {} must lie in (0, 90]", self.max_tilt_deg));
+        }
         Ok(())
     }
 
@@ -94,7 +119,11 @@ impl StereoSection {
 
     /// How the loop uses heights.
     pub fn policy(&self) -> HeightPolicy {
-        HeightPolicy { fallback: self.fallback, prefer_top_within: self.prefer_top_within }
+        HeightPolicy {
+            fallback: self.fallback,
+            prefer_top_within: self.prefer_top_within,
+            max_tilt_deg: self.max_tilt_deg,
+        }
     }
 
     /// The gauge of a camera whose eyes give frames of `eye_size`, from

@@ -13,7 +13,9 @@
 //! measured height above the markers' plane minus the true one (what the
 //! pick's Z is made of). In style (`randomized`, the training style) and
 //! out of style (`held_out`, never trained or tuned on); the stereo
-//! settings were chosen on randomized scenes of other seeds.
+//! settings were chosen on randomized scenes of other seeds. A second
+//! table gives the top face's tilt ([`cell::stereo::FaceFit`]) at the same
+//! nuts and at the nuts the gripper cannot take only for their tilt.
 
 use std::time::Instant;
 
@@ -45,7 +47,14 @@ pub struct DepthArgs {
     /// Lowest match score the search accepts (the cell's default unless set).
     #[arg(long)]
     pub min_score: Option<f32>,
+    /// The tilt past which the loop passes a nut over, degrees, for the
+    /// tilt table's counts (the cell's `stereo.max_tilt_deg` unless set).
+    #[arg(long)]
+    pub max_tilt_deg: Option<f64>,
 }
+
+/// A nut's true tilt and the one measured (if any), degrees.
+type TiltPair = (f64, Option<f64>);
 
 /// What one style and condition measured.
 #[derive(Debug, Default)]
@@ -57,6 +66,11 @@ struct Tally {
     /// Each refusal as the cell would log it.
     refused: Vec<String>,
     millis: Vec<f64>,
+    /// (true tilt, measured tilt) at every top-most nut seen enough,
+    /// graspable or tilted past the gripper's limit, degrees.
+    tilts: Vec<TiltPair>,
+    /// Milliseconds per height with its tilt.
+    tilt_millis: Vec<f64>,
 }
 
 /// The `q` quantile (0–1) of sorted `v`, nearest rank.
@@ -88,10 +102,21 @@ fn measure(
     let left = sim::render::render(scene);
     let right = sim::stereo::render_right(scene).context("no right eye")?;
     let (l, r) = (cell::simbin::gray_frame(&left), cell::simbin::gray_frame(&right));
-    for nut in sim::truth::ground_truth(scene, &left)
-        .iter()
-        .filter(|t| t.graspable && t.class == sim::parts::PartClass::Nut)
-    {
+    let truths = sim::truth::ground_truth(scene, &left);
+    // Nuts the gripper could take but for their tilt: the tilt measure's
+    // other half (it should find them too steep).
+    for nut in truths.iter().filter(|t| {
+        t.class == sim::parts::PartClass::Nut
+            && !t.graspable
+            && t.top_most
+            && t.visible_fraction >= sim::truth::MIN_VISIBLE_FRACTION
+            && t.tilt_deg > sim::truth::MAX_GRASP_TILT_DEG
+    }) {
+        let at = [nut.grasp_px[0] + jitter.sample(rng), nut.grasp_px[1] + jitter.sample(rng)];
+        let got = gauge.height_and_tilt_at(&l, &r, [at[0] as f32, at[1] as f32]);
+        tally.tilts.push((nut.tilt_deg, got.ok().and_then(|h| h.tilt_deg)));
+    }
+    for nut in truths.iter().filter(|t| t.graspable && t.class == sim::parts::PartClass::Nut) {
         tally.nuts += 1;
         let [x, y, z] = nut.grasp_mm;
         let truth = rig.depth_mm(sim::geometry::Vec3::new(x, y, z));
@@ -101,6 +126,10 @@ fn measure(
         tally.millis.push(started.elapsed().as_secs_f64() * 1e3);
         match got {
             Ok(h) => {
+                let started = Instant::now();
+                let tilted = gauge.height_and_tilt_at(&l, &r, [at[0] as f32, at[1] as f32]);
+                tally.tilt_millis.push(started.elapsed().as_secs_f64() * 1e3);
+                tally.tilts.push((nut.tilt_deg, tilted.ok().and_then(|t| t.tilt_deg)));
                 tally.errors.push(h.depth.depth_mm - truth);
                 tally.height_errors.push(h.height_mm - (z - cell::simbin::MARKER_HEIGHT_MM));
             }
@@ -119,6 +148,11 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
     let jitter = Normal::new(0.0, args.grasp_jitter_px.max(0.0)).context("--grasp-jitter-px")?;
     let mut table = String::from(
         "| style | in style? | condition | scenes | graspable nuts | depth given | median abs error | 95th percentile | worst | mean error (bias) | height: median abs error | height: 95th percentile | height: worst | refused (why) | ms per depth (median, one core) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let limit = args.max_tilt_deg.unwrap_or(cell::stereo::settings::DEFAULT_MAX_TILT_DEG);
+    let mut tilt_table = format!(
+        "| style | in style? | condition | graspable nuts measured | tilt: median abs error | 95th percentile | graspable measured over {limit}° (passed over) | nuts tilted past {max}° (top-most, in view) | of them measured over {limit}° | of them without a height | ms per height with its tilt (median, one core) |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        max = sim::truth::MAX_GRASP_TILT_DEG,
     );
     let mut rows = Vec::new();
     for style_name in &args.styles {
@@ -158,10 +192,28 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
                 100.0 * given as f64 / tally.nuts.max(1) as f64,
                 if refused.is_empty() { "none".to_string() } else { refused.join(", ") },
             ));
+            let (flat, steep): (Vec<TiltPair>, Vec<TiltPair>) =
+                tally.tilts.iter().copied().partition(|(truth, _)| *truth <= sim::truth::MAX_GRASP_TILT_DEG);
+            let mut tilt_abs: Vec<f64> = flat.iter().filter_map(|(t, m)| m.map(|m| (m - t).abs())).collect();
+            tilt_abs.sort_by(f64::total_cmp);
+            let mut tilt_ms = tally.tilt_millis.clone();
+            tilt_ms.sort_by(f64::total_cmp);
+            let over = |v: &[TiltPair]| v.iter().filter(|(_, m)| m.is_some_and(|m| m > limit)).count();
+            tilt_table.push_str(&format!(
+                "| {style_name} | {in_style} | {condition} | {} | {:.1}° | {:.1}° | {} | {} | {} | {} | {:.1} |\n",
+                tilt_abs.len(),
+                quantile(&tilt_abs, 0.5),
+                quantile(&tilt_abs, 0.95),
+                over(&flat),
+                steep.len(),
+                over(&steep),
+                steep.iter().filter(|(_, m)| m.is_none()).count(),
+                quantile(&tilt_ms, 0.5),
+            ));
             rows.push(json!({
                 "style": style_name, "condition": condition, "scenes": scenes, "nuts": tally.nuts,
                 "errors_mm": tally.errors, "height_errors_mm": tally.height_errors, "height_median_abs_mm": h_median, "height_p95_abs_mm": h_p95, "refusals": tally.refusals, "refused": tally.refused, "median_abs_mm": median, "p95_abs_mm": p95,
-                "bias_mm": bias, "ms_per_depth": tally.millis,
+                "bias_mm": bias, "ms_per_depth": tally.millis, "tilts_deg": tally.tilts, "ms_per_height_with_tilt": tally.tilt_millis,
             }));
         }
     }
@@ -170,10 +222,14 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
     let md = format!(
         "# Depth at graspable nuts from the stereo pair\n\n`{command}`\n\nThe simulated ZED 2i (120 mm baseline; 640×480 crops of each eye, about 1100 px focal length), \
          each graspable nut's grasp point moved by a detection error of σ = {} px, measured by the cell's height gauge (the disparity search bounded to heights of {} to {} mm above the calibration markers' plane, the plane found from the cell's own hand-eye calibration); \
-         depth error = measured − true depth of the nut's top-face centre along the left eye's axis; height error = measured − true height of that point above the markers' plane, what the pick's Z is made of.\n\n{table}",
+         depth error = measured − true depth of the nut's top-face centre along the left eye's axis; height error = measured − true height of that point above the markers' plane, what the pick's Z is made of.\n\n{table}\n\n\
+         ## The top face's tilt\n\nThe same nuts' tilt from the markers' plane, measured by matching the grasp ring with a disparity slope (the loop measures it only for the candidate it is about to pick, and passes over one tilted past `stereo.max_tilt_deg` while a sweep is left), against the truth; \
+         and the nuts the gripper cannot take only for their tilt (top-most, at least {visible:.0} % in view, tilted past {max}°), which the measure should find too steep.\n\n{tilt_table}",
         args.grasp_jitter_px,
         limits.lowest_mm,
         limits.highest_mm,
+        visible = 100.0 * sim::truth::MIN_VISIBLE_FRACTION,
+        max = sim::truth::MAX_GRASP_TILT_DEG,
     );
     print!("{md}");
     write(&args.common.out, "depth.md", &md)?;

@@ -70,6 +70,16 @@ pub struct PickingArgs {
     /// plane, mm (`stereo.lowest_mm`; unset: the cell's default).
     #[arg(long, allow_negative_numbers = true)]
     pub stereo_lowest_mm: Option<f64>,
+    /// With `--stereo`: the steepest measured face tilt picked while sweeps
+    /// are left, degrees (`stereo.max_tilt_deg`; 90: no tilt check; unset:
+    /// the cell's default).
+    #[arg(long)]
+    pub max_tilt_deg: Option<f64>,
+    /// With `--stereo`: what a candidate without a height gets
+    /// (`stereo.fallback`: fixed_z, fixed_z_after_sweeps, skip; unset: the
+    /// cell's default).
+    #[arg(long, value_parser = parse_fallback)]
+    pub stereo_fallback: Option<cell::stereo::HeightFallback>,
     /// Hybrid mode: pick the fallback template search's peaks that reach
     /// template mode's threshold when no box can be picked
     /// (`pick.fallback_pick_threshold`); unset: the cell's default.
@@ -143,12 +153,19 @@ struct PickTrial {
     first_attempt_frame: Option<u64>,
     /// The match threshold in force at the end of the trial.
     threshold: Option<f32>,
-    /// Attempts picked at a height from the stereo pair, and at the fallback Z.
-    heights: (u64, u64),
+    /// Attempts picked at a height from the stereo pair, at the fallback
+    /// Z, and candidates passed over for their measured tilt.
+    heights: (u64, u64, u64),
     /// Milliseconds measuring heights per attempt.
     depth_ms_per_attempt: Option<f64>,
     /// (score of the chosen candidate, whether that frame was updated) per attempt.
     cycles: Vec<(f64, bool)>,
+}
+
+/// `--stereo-fallback`'s value, by the cell's config names.
+fn parse_fallback(name: &str) -> Result<cell::stereo::HeightFallback, String> {
+    serde_json::from_value(serde_json::Value::String(name.into()))
+        .map_err(|_| format!("{name:?}: one of fixed_z, fixed_z_after_sweeps, skip"))
 }
 
 /// The cell's settings for one trial: `strategy` on a `condition` bin of
@@ -188,6 +205,12 @@ fn trial_config(
     if let Some(lowest) = args.stereo_lowest_mm {
         config.stereo.lowest_mm = lowest;
     }
+    if let Some(tilt) = args.max_tilt_deg {
+        config.stereo.max_tilt_deg = tilt;
+    }
+    if let Some(fallback) = args.stereo_fallback {
+        config.stereo.fallback = fallback;
+    }
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
     config.record.dir = Some(records.join(condition).join(strategy.to_string().replace(':', "-")));
@@ -225,7 +248,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     let addr = crate::demo::start_server(args.common.models.clone()).await?;
     let url = format!("http://{addr}");
     let mut table = format!(
-        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) | Z from stereo / fallback (all trials) | depth ms per attempt (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) | Z from stereo / fallback / passed over tilted (all trials) | depth ms per attempt (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     let mut plotted = Vec::new();
@@ -266,7 +289,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                     updates: r.template_updates,
                     first_attempt_frame: r.first_attempt_frame,
                     threshold: r.threshold,
-                    heights: (r.stereo_heights, r.height_fallbacks),
+                    heights: (r.stereo_heights, r.height_fallbacks, r.tilt_refusals),
                     depth_ms_per_attempt: (r.attempts > 0).then(|| r.depth_ms / r.attempts as f64),
                     cycles,
                 });
@@ -292,9 +315,11 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 (Some(lo), Some(hi)) => format!("{lo:.2}–{hi:.2}"),
                 _ => "–".to_string(),
             };
-            let (stereo, fallback) =
-                results.iter().fold((0, 0), |(s, f), t| (s + t.heights.0, f + t.heights.1));
-            let heights = if args.stereo { format!("{stereo} / {fallback}") } else { "–".to_string() };
+            let (stereo, fallback, tilted) = results
+                .iter()
+                .fold((0, 0, 0), |(s, f, r), t| (s + t.heights.0, f + t.heights.1, r + t.heights.2));
+            let heights =
+                if args.stereo { format!("{stereo} / {fallback} / {tilted}") } else { "–".to_string() };
             let (depth_ms, _) = stat(&|t| t.depth_ms_per_attempt);
             let depth_ms = if args.stereo { format!("{depth_ms:.1}") } else { "–".to_string() };
             table.push_str(&format!(
@@ -311,6 +336,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 "threshold": results.iter().map(|t| t.threshold).collect::<Vec<_>>(),
                 "z_from_stereo": results.iter().map(|t| t.heights.0).collect::<Vec<_>>(),
                 "z_fallback": results.iter().map(|t| t.heights.1).collect::<Vec<_>>(),
+                "tilt_refusals": results.iter().map(|t| t.heights.2).collect::<Vec<_>>(),
                 "depth_ms_per_attempt": results.iter().map(|t| t.depth_ms_per_attempt).collect::<Vec<_>>(),
                 "score_per_cycle_first_trial": results.first().map(|t| t.cycles.clone()),
             }));
@@ -337,9 +363,22 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         format!("our loop (retry memory, stuck spots, {seal}, {threshold} and pile sweeps on)")
     };
     let z = if args.stereo {
+        let fallback = match args.stereo_fallback.unwrap_or_default() {
+            cell::stereo::HeightFallback::FixedZ => "the fixed Z where no height is had",
+            cell::stereo::HeightFallback::FixedZAfterSweeps => {
+                "a candidate without a height passed over while sweeps are left, then picked at the fixed Z"
+            }
+            cell::stereo::HeightFallback::Skip => "a candidate without a height never picked",
+        };
+        let tilt = args.max_tilt_deg.unwrap_or(cell::stereo::settings::DEFAULT_MAX_TILT_DEG);
+        let tilt = if tilt < 90.0 {
+            format!("; a face measured tilted more than {tilt}° passed over while sweeps are left")
+        } else {
+            String::new()
+        };
         format!(
-            "picking each nut at its height from the stereo pair (plausible from {} mm; the fixed Z where no height is had)",
-            args.stereo_lowest_mm.unwrap_or(cell::stereo::HeightLimits::default().lowest_mm)
+            "picking each nut at its height from the stereo pair (plausible from {} mm; {fallback}{tilt})",
+            args.stereo_lowest_mm.unwrap_or(cell::stereo::HeightLimits::default().lowest_mm),
         )
     } else {
         "picking at the fixed table-plane Z".to_string()
