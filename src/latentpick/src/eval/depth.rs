@@ -87,6 +87,7 @@ fn measure(
     args: &DepthArgs,
     jitter: &Normal<f64>,
     rng: &mut rand_chacha::ChaCha8Rng,
+    tilt_rng: &mut rand_chacha::ChaCha8Rng,
     tally: &mut Tally,
 ) -> anyhow::Result<()> {
     let scene = bin.scene();
@@ -112,7 +113,8 @@ fn measure(
             && t.visible_fraction >= sim::truth::MIN_VISIBLE_FRACTION
             && t.tilt_deg > sim::truth::MAX_GRASP_TILT_DEG
     }) {
-        let at = [nut.grasp_px[0] + jitter.sample(rng), nut.grasp_px[1] + jitter.sample(rng)];
+        // Their own random stream, so the depth table's draws are as before.
+        let at = [nut.grasp_px[0] + jitter.sample(tilt_rng), nut.grasp_px[1] + jitter.sample(tilt_rng)];
         let got = gauge.height_and_tilt_at(&l, &r, [at[0] as f32, at[1] as f32]);
         tally.tilts.push((nut.tilt_deg, got.ok().and_then(|h| h.tilt_deg)));
     }
@@ -162,6 +164,7 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
                 Preset::from_name(condition).with_context(|| format!("unknown condition {condition:?}"))?;
             let mut tally = Tally::default();
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.common.seed ^ 0xde97);
+            let mut tilt_rng = rand_chacha::ChaCha8Rng::seed_from_u64(args.common.seed ^ 0x7117);
             for t in 0..scenes {
                 let config = cell::simbin::SimBinConfig {
                     preset: preset.name().into(),
@@ -170,7 +173,7 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
                     ..Default::default()
                 };
                 let bin = cell::simbin::SimBin::new(config).map_err(|e| anyhow::anyhow!(e))?;
-                measure(&bin, args, &jitter, &mut rng, &mut tally)?;
+                measure(&bin, args, &jitter, &mut rng, &mut tilt_rng, &mut tally)?;
             }
             let mut abs: Vec<f64> = tally.errors.iter().map(|e| e.abs()).collect();
             abs.sort_by(f64::total_cmp);
