@@ -91,7 +91,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .take_while(|r| r.candidate.score >= best - heights.policy.prefer_top_within)
             .count();
         for r in &mut ranked[..band.max(1)] {
-            r.height = Some(measure(&heights.gauge, eyes, r.candidate.center, depth_ms));
+            r.height = Some(measure(&heights.gauge, eyes, r.candidate.center, false, depth_ms));
         }
         let top = |r: &Ranked| match &r.height {
             Some(Ok(h)) => h.height_mm,
@@ -116,10 +116,11 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let check_tilt = heights.policy.max_tilt_deg < 90.0 && self.sweeps_left();
         let measured_tilt = matches!(&r.height, Some(Ok(h)) if h.tilt_deg.is_some());
         if check_tilt && !measured_tilt && !matches!(&r.height, Some(Err(_))) {
-            r.height = Some(measure_with_tilt(&heights.gauge, eyes, r.candidate.center, depth_ms));
+            r.height = Some(measure(&heights.gauge, eyes, r.candidate.center, true, depth_ms));
         }
-        let height =
-            r.height.get_or_insert_with(|| measure(&heights.gauge, eyes, r.candidate.center, depth_ms));
+        let height = r
+            .height
+            .get_or_insert_with(|| measure(&heights.gauge, eyes, r.candidate.center, false, depth_ms));
         if let (true, Ok(GraspHeight { tilt_deg: Some(tilt), .. })) = (check_tilt, &*height) {
             if *tilt > heights.policy.max_tilt_deg {
                 tracing::info!("passed over {:?}: its face is tilted {tilt:.0}°", r.candidate.center);
@@ -142,10 +143,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             ),
             Err(e) => {
                 tracing::info!("no height at {:?}: {e}", r.candidate.center);
-                let defer =
-                    heights.policy.fallback == HeightFallback::FixedZAfterSweeps && self.sweeps_left();
                 match heights.policy.fallback {
-                    HeightFallback::FixedZAfterSweeps if defer => ZChoice::Skip,
+                    HeightFallback::FixedZAfterSweeps if self.sweeps_left() => ZChoice::Skip,
                     HeightFallback::FixedZ | HeightFallback::FixedZAfterSweeps => {
                         ZChoice::Fallback(PickHeight {
                             height_mm: None,
@@ -178,28 +177,18 @@ pub(super) enum ZChoice {
     Tilted,
 }
 
-/// One candidate's height, timed into `depth_ms`.
+/// One candidate's height (and its face's tilt when `with_tilt`), timed
+/// into `depth_ms`.
 fn measure(
     gauge: &HeightGauge,
     (left, right): &(image::GrayImage, image::GrayImage),
     at: [f32; 2],
+    with_tilt: bool,
     depth_ms: &mut f64,
 ) -> Result<GraspHeight, DepthRefusal> {
     let started = Instant::now();
-    let height = gauge.height_at(left, right, at);
-    *depth_ms += started.elapsed().as_secs_f64() * 1e3;
-    height
-}
-
-/// One candidate's height and tilt, timed into `depth_ms`.
-fn measure_with_tilt(
-    gauge: &HeightGauge,
-    (left, right): &(image::GrayImage, image::GrayImage),
-    at: [f32; 2],
-    depth_ms: &mut f64,
-) -> Result<GraspHeight, DepthRefusal> {
-    let started = Instant::now();
-    let height = gauge.height_and_tilt_at(left, right, at);
+    let height =
+        if with_tilt { gauge.height_and_tilt_at(left, right, at) } else { gauge.height_at(left, right, at) };
     *depth_ms += started.elapsed().as_secs_f64() * 1e3;
     height
 }

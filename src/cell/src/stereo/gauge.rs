@@ -232,9 +232,8 @@ impl HeightGauge {
         if !(self.limits.lowest_mm..=self.limits.highest_mm).contains(&height_mm) {
             return Err(DepthRefusal::Implausible { height_mm });
         }
-        let tilt_deg = depth.face.map(|FaceFit { normal: n, .. }| {
-            let m = self.markers.plane.normal;
-            (n[0] * m[0] + n[1] * m[1] + n[2] * m[2]).abs().min(1.0).acos().to_degrees()
+        let tilt_deg = depth.face.map(|FaceFit { normal, .. }| {
+            dot(normal, self.markers.plane.normal).abs().min(1.0).acos().to_degrees()
         });
         Ok(GraspHeight { height_mm, robot_xy: self.markers.robot_xy(depth.point_mm), tilt_deg, depth })
     }

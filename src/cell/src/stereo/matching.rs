@@ -445,15 +445,15 @@ pub fn depth_at(
     search.left_right_check(left, &right_strip, (ul, vl), d_best)?;
     let disparity = d_best as f64 - offset;
     let point_mm = rect.point(ul, vl, disparity);
-    let strided = template.strided(tilt::PIXEL_STRIDE);
     let face = params
         .fit_face
         .then(|| {
+            let (template, template_norm) = template.strided(tilt::PIXEL_STRIDE);
             tilt::Matched {
                 rect,
                 ring,
-                template: strided.0,
-                template_norm: strided.1,
+                template,
+                template_norm,
                 right_strip: &right_strip,
                 centre: (ul, vl),
                 d_hi,

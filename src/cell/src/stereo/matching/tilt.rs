@@ -24,7 +24,7 @@ impl Template {
         (values, norm)
     }
 }
-use crate::stereo::calibration::Rectified;
+use crate::stereo::calibration::{cross, dot, norm, Rectified};
 
 /// Largest disparity slope searched, pixels per pixel: a face tilted 50°
 /// at 330 mm (`g = B·tan θ / Z`, B = 120 mm).
@@ -63,9 +63,6 @@ pub struct FaceFit {
     /// The ring's score with the plane's disparities (on a quarter of its
     /// pixels).
     pub score: f32,
-    /// Its score with the best flat disparity (the same pixels): how much
-    /// less the face matches untilted.
-    pub flat_score: f32,
 }
 
 /// A slope and centre shift, and what they score.
@@ -134,27 +131,21 @@ impl Matched<'_> {
     pub fn face(&self) -> Option<FaceFit> {
         let coarse = self.grid((0.0, 0.0), MAX_SLOPE, COARSE_STEP, self.s_best)?;
         let fine = self.grid((coarse.gx, coarse.gy), COARSE_STEP, FINE_STEP, coarse.s)?;
-        let flat = self.grid((0.0, 0.0), 0.0, 1.0, self.s_best)?;
         let (u, v) = self.centre;
         let d = (self.d_hi as f64) - fine.s;
         let reach = self.ring.r as f64;
         let at = |du: f64, dv: f64| self.rect.point(u + du, v + dv, d + fine.gx * du + fine.gy * dv);
         let (left, right) = (at(-reach, 0.0), at(reach, 0.0));
         let (upper, lower) = (at(0.0, -reach), at(0.0, reach));
-        let across = [right[0] - left[0], right[1] - left[1], right[2] - left[2]];
-        let down = [lower[0] - upper[0], lower[1] - upper[1], lower[2] - upper[2]];
-        let n = [
-            across[1] * down[2] - across[2] * down[1],
-            across[2] * down[0] - across[0] * down[2],
-            across[0] * down[1] - across[1] * down[0],
-        ];
-        let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-        if norm.is_nan() || norm <= 1e-9 {
+        let across = [0, 1, 2].map(|i| right[i] - left[i]);
+        let down = [0, 1, 2].map(|i| lower[i] - upper[i]);
+        let n = cross(across, down);
+        let length = norm(n);
+        if length.is_nan() || length <= 1e-9 {
             return None;
         }
         // Towards the camera (at the origin): against the point's direction.
-        let p = at(0.0, 0.0);
-        let sign = if n[0] * p[0] + n[1] * p[1] + n[2] * p[2] > 0.0 { -1.0 } else { 1.0 };
-        Some(FaceFit { normal: n.map(|x| sign * x / norm), score: fine.score, flat_score: flat.score })
+        let sign = if dot(n, at(0.0, 0.0)) > 0.0 { -1.0 } else { 1.0 };
+        Some(FaceFit { normal: n.map(|x| sign * x / length), score: fine.score })
     }
 }
