@@ -20,6 +20,9 @@ BUILD = MODELS / "build"
 
 # Presets without distractors: the detector and the VAE never see coins or washers.
 NUT_ONLY_PRESETS = ("poses", "overlap", "lighting")
+# Crowded bins (nuts poured in tight groups, touching and mostly flat), drawn
+# in the randomized style only: `--clustered-scenes`.
+CLUSTERED_PRESETS = ("clustered",)
 
 # Seeds of the data sets. The paper style trains on 0.., is held out at
 # HELD_OUT_SEED..; the randomized style trains on RANDOMIZED_SEED.. and is
@@ -79,10 +82,12 @@ def export(out: Path, presets: tuple[str, ...], seed: int, count: int, style: st
     return out
 
 
-def training_data(work: Path, seed: int, paper: int, randomized: int, held_out: int) -> tuple[list[Path], list[Path]]:
+def training_data(work: Path, seed: int, paper: int, randomized: int, held_out: int,
+                  clustered: int = 0) -> tuple[list[Path], list[Path]]:
     """The training and validation exports: `paper` scenes per preset of the
-    paper style and `randomized` of the randomized style (seeds offset by
-    `seed`), and `held_out` validation scenes per preset of each style in
+    paper style, `randomized` of the randomized style and `clustered`
+    randomized-style scenes of the clustered preset (seeds offset by
+    `seed`), and `held_out` validation scenes per preset of each set in
     use (none when `held_out` is 0). Returns (training folders, validation folders)."""
     train = [export(work / "train", NUT_ONLY_PRESETS, seed, paper)] if paper > 0 else []
     val = [export(work / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + seed, held_out)] if paper > 0 and held_out > 0 else []
@@ -92,10 +97,17 @@ def training_data(work: Path, seed: int, paper: int, randomized: int, held_out: 
         if held_out > 0:
             val.append(export(work / "val_randomized", NUT_ONLY_PRESETS, RANDOMIZED_VAL_SEED + seed, held_out,
                               "randomized"))
+    if clustered > 0:
+        train.append(export(work / "train_clustered", CLUSTERED_PRESETS, RANDOMIZED_SEED + seed, clustered,
+                            "randomized"))
+        if held_out > 0:
+            val.append(export(work / "val_clustered", CLUSTERED_PRESETS, RANDOMIZED_VAL_SEED + seed, held_out,
+                              "randomized"))
     return train, val
 
 
-def data_manifest(seed: int, paper: int, randomized: int, held_out: int, frames: int, boxes: int) -> dict:
+def data_manifest(seed: int, paper: int, randomized: int, held_out: int, frames: int, boxes: int,
+                  clustered: int = 0) -> dict:
     """The manifest's record of the data `training_data` made."""
     sets = []
     if paper > 0:
@@ -104,6 +116,10 @@ def data_manifest(seed: int, paper: int, randomized: int, held_out: int, frames:
     if randomized > 0:
         sets.append({"style": "randomized", "presets": list(NUT_ONLY_PRESETS),
                      "train_seeds": [RANDOMIZED_SEED + seed, RANDOMIZED_SEED + seed + randomized],
+                     "held_out_seeds": [RANDOMIZED_VAL_SEED + seed, RANDOMIZED_VAL_SEED + seed + held_out]})
+    if clustered > 0:
+        sets.append({"style": "randomized", "presets": list(CLUSTERED_PRESETS),
+                     "train_seeds": [RANDOMIZED_SEED + seed, RANDOMIZED_SEED + seed + clustered],
                      "held_out_seeds": [RANDOMIZED_VAL_SEED + seed, RANDOMIZED_VAL_SEED + seed + held_out]})
     return {"sets": sets, "train_frames": frames, "train_boxes": boxes,
             "never_trained_on": "the held_out style, coins and washers"}
@@ -134,3 +150,5 @@ def add_scene_arguments(parser, seed_help: str, randomized_help: str) -> None:
     parser.add_argument("--seed", type=int, default=0, help=seed_help)
     parser.add_argument("--scenes", type=int, default=70, help="paper-style training scenes per preset")
     parser.add_argument("--randomized-scenes", type=int, default=500, help=randomized_help)
+    parser.add_argument("--clustered-scenes", type=int, default=0,
+                        help="randomized-style scenes of the clustered preset (crowded bins)")

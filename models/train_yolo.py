@@ -95,6 +95,7 @@ def main() -> None:
     if args.smoke:
         args.scenes, args.held_out, args.epochs = 2, 1, 1
         args.randomized_scenes = min(args.randomized_scenes, 1)
+        args.clustered_scenes = min(args.clustered_scenes, 1)
 
     from ultralytics import YOLO
     import torch
@@ -103,7 +104,8 @@ def main() -> None:
     work = BUILD / ("smoke" if args.smoke else args.work)
     out_dir = BUILD / "smoke" if args.smoke else (BUILD / args.trial if args.trial else MODELS)
     out_dir.mkdir(parents=True, exist_ok=True)
-    train_dirs, val_dirs = training_data(work, args.seed, args.scenes, args.randomized_scenes, args.held_out)
+    train_dirs, val_dirs = training_data(work, args.seed, args.scenes, args.randomized_scenes, args.held_out,
+                                         args.clustered_scenes)
     train_dir, val_dir = train_dirs[0], val_dirs[0]
     added = add_records(train_dir, args.records, args.include_unreviewed)
     if args.records:
@@ -173,7 +175,8 @@ def main() -> None:
         "command": "models/train_yolo.py " + " ".join(
             f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
             if v is not None and k not in ("smoke", "reference_only", "trial", "records", "include_unreviewed", "work")),
-        "data": data_manifest(args.seed, args.scenes, args.randomized_scenes, args.held_out, n_train, n_boxes),
+        "data": data_manifest(args.seed, args.scenes, args.randomized_scenes, args.held_out, n_train, n_boxes,
+                              args.clustered_scenes),
         "held_out": held_out,
         "train_seconds": round(train_seconds),
         "reference": reference,

@@ -30,12 +30,24 @@ pub enum Preset {
     /// there, so the top layer lies 5–15 mm above the table (not one of
     /// the paper's conditions; for picking heights from depth).
     Stacked,
+    /// Nuts poured in one to three tight groups: each lands beside a nut
+    /// of its group, centres 1.0–1.25 widths apart, so most lie flat and
+    /// touch their neighbours, as a pile poured from a scoop settles (not
+    /// one of the paper's conditions; training data for crowded bins).
+    Clustered,
 }
 
 impl Preset {
     /// Every preset, in a fixed order.
-    pub const ALL: [Preset; 6] =
-        [Preset::Poses, Preset::Overlap, Preset::Lighting, Preset::Coins, Preset::Washers, Preset::Stacked];
+    pub const ALL: [Preset; 7] = [
+        Preset::Poses,
+        Preset::Overlap,
+        Preset::Lighting,
+        Preset::Coins,
+        Preset::Washers,
+        Preset::Stacked,
+        Preset::Clustered,
+    ];
 
     /// The preset's command-line name.
     pub fn name(self) -> &'static str {
@@ -46,6 +58,7 @@ impl Preset {
             Preset::Coins => "coins",
             Preset::Washers => "washers",
             Preset::Stacked => "stacked",
+            Preset::Clustered => "clustered",
         }
     }
 
@@ -195,6 +208,9 @@ impl Scene {
         }
         let mut parts: Vec<Part> = Vec::with_capacity(kinds.len());
         let margin = 9.0;
+        // The clustered preset's groups: the indices of the parts of each.
+        let mut groups: Vec<Vec<usize>> = Vec::new();
+        let group_count = if config.preset == Preset::Clustered { rng.random_range(1..=3) } else { 0 };
         for kind in kinds {
             // Stacks two and three high: on a flat nut of the first two layers.
             let bases: Vec<Pose> = match config.preset {
@@ -215,6 +231,11 @@ impl Scene {
                 // reach), so that the drop's rim samples land on that nut's
                 // face and it rests flat on it.
                 let yaw = anchor.yaw + std::f64::consts::FRAC_PI_6 + rng.random_range(-0.05..0.05);
+                parts.push(Self::drop_part(&mut rng, &parts, kind, (x, y, Some(yaw)), config.preset, None));
+                continue;
+            } else if config.preset == Preset::Clustered {
+                let (x, y, yaw) =
+                    Self::clustered_place(&mut rng, &parts, &mut groups, group_count, kind, (w_mm, h_mm));
                 parts.push(Self::drop_part(&mut rng, &parts, kind, (x, y, Some(yaw)), config.preset, None));
                 continue;
             } else if config.preset == Preset::Overlap && !parts.is_empty() && rng.random_bool(0.7) {
@@ -332,6 +353,50 @@ impl Scene {
             Self::drop_part(&mut chacha, &self.parts, part.kind, (x, y, None), self.config.preset, bin);
         self.parts.push(moved);
         self.settle(&mut chacha);
+    }
+
+    /// Where the clustered preset drops the next part (index `parts.len()`)
+    /// of `kind` in a bin of `bin` mm, and turned how: a new group's first
+    /// part anywhere until there are `group_count`, then beside a random
+    /// member of a random group (centres 1.0–1.25 of the part's width
+    /// apart, kept inside the bin), or one time in ten, anywhere on its
+    /// own. Beside a group, up to eight places are drawn and the first
+    /// where the part's rim rests level is taken (parts poured together
+    /// shove each other flat rather than lean), else the last.
+    fn clustered_place(
+        rng: &mut ChaCha8Rng,
+        parts: &[Part],
+        groups: &mut Vec<Vec<usize>>,
+        group_count: usize,
+        kind: PartKind,
+        (w_mm, h_mm): (f64, f64),
+    ) -> (f64, f64, f64) {
+        let margin = 9.0;
+        let index = parts.len();
+        let yaw = |rng: &mut ChaCha8Rng| rng.random_range(0.0..std::f64::consts::TAU);
+        if groups.len() < group_count || rng.random_bool(0.1) {
+            if groups.len() < group_count {
+                groups.push(vec![index]);
+            }
+            return (uniform(rng, margin, w_mm - margin), uniform(rng, margin, h_mm - margin), yaw(rng));
+        }
+        let g = rng.random_range(0..groups.len());
+        let width = kind.bounding_radius() * 3f64.sqrt();
+        let mut place = (0.0, 0.0, 0.0);
+        for _ in 0..8 {
+            let anchor = parts[groups[g][rng.random_range(0..groups[g].len())]].pose.position;
+            let (angle, dist) = (yaw(rng), width * rng.random_range(1.0..1.25));
+            place = (
+                keep_within(anchor.x + dist * angle.cos(), margin, w_mm - margin),
+                keep_within(anchor.y + dist * angle.sin(), margin, h_mm - margin),
+                yaw(rng),
+            );
+            if Support::under(parts, kind, place.0, place.1, place.2).rise < 0.3 {
+                break;
+            }
+        }
+        groups[g].push(index);
+        place
     }
 
     /// Rests a part of `kind` at `(x, y)`, turned `yaw` (drawn when `None`),
@@ -639,6 +704,32 @@ mod tests {
                 assert!(!scene.parts.is_empty());
             }
         }
+    }
+
+    #[test]
+    fn clustered_nuts_touch_their_neighbours_and_mostly_lie_flat() {
+        let (mut touching, mut flat, mut total) = (0, 0, 0);
+        for seed in 0..10 {
+            let scene = Scene::generate(SceneConfig::new(Preset::Clustered, seed));
+            for (i, p) in scene.parts.iter().enumerate() {
+                let nearest = scene
+                    .parts
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j != i)
+                    .map(|(_, q)| {
+                        (q.pose.position.x - p.pose.position.x).hypot(q.pose.position.y - p.pose.position.y)
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                touching += usize::from(nearest < 1.3 * 13.0);
+                flat += usize::from(p.pose.tilt < 25f64.to_radians());
+                total += 1;
+            }
+        }
+        assert!(touching * 10 >= total * 8, "{touching} of {total} touch a neighbour");
+        assert!(flat * 10 >= total * 6, "{flat} of {total} lie flat");
+        let scattered = Scene::generate(SceneConfig::new(Preset::Lighting, 0));
+        assert_ne!(scattered.parts, Scene::generate(SceneConfig::new(Preset::Clustered, 0)).parts);
     }
 
     #[test]

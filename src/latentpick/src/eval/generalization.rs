@@ -1,7 +1,8 @@
 //! `latentpick eval generalization`: detection AP in the styles the models
 //! were trained on and in styles they never saw.
 //!
-//! Conditions, each with coins and with washers:
+//! Conditions, each with coins and with washers (`--presets`: other
+//! presets, such as the crowded `clustered` bins, in the simulator's styles):
 //! - in style: the paper presets (`paper`) and the randomized style
 //!   (`randomized`), both generated on other seeds than training's;
 //! - out of style: our held-out family (`held_out`: a machine-vision dome,
@@ -45,6 +46,11 @@ pub struct GeneralizationArgs {
     /// Styles to evaluate (paper, randomized, held_out, blender).
     #[arg(long, value_delimiter = ',', default_value = "paper,randomized,held_out,blender")]
     pub styles: Vec<String>,
+    /// Conditions (presets) to evaluate in each style: the distractor sets,
+    /// or e.g. `clustered` (crowded bins; the Blender style has only coins
+    /// and washers).
+    #[arg(long, value_delimiter = ',', default_value = "coins,washers", value_parser = parse_preset)]
+    pub presets: Vec<Preset>,
     /// Seal score a template-peak proposal needs to be kept (the seal check
     /// that passes over covered nuts).
     #[arg(long, default_value_t = 0.8)]
@@ -72,6 +78,14 @@ const METHODS: [(Method, &str); 5] = [
     (Method::HybridTimesConfidence, "hybrid, ranked by match × confidence"),
     (Method::HybridWithPeaks, "hybrid + template-peak proposals"),
 ];
+
+/// A preset by its command-line name.
+fn parse_preset(name: &str) -> Result<Preset, String> {
+    Preset::from_name(name).ok_or_else(|| {
+        let names: Vec<_> = Preset::ALL.iter().map(|p| p.name()).collect();
+        format!("unknown preset {name:?} (one of {})", names.join(", "))
+    })
+}
 
 /// Whether a style is one the models were trained on.
 fn in_style(style: &str) -> bool {
@@ -167,7 +181,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
         "| condition | style | accepted graspable nuts | their seal score p10 / p50 | accepted covered or tilted nuts | their seal score p50 / p90 | score − seal, graspable p90 | score − seal, covered or tilted p50 | the cell's calibrated floor, per scene |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for style in &args.styles {
-        for preset in [Preset::Coins, Preset::Washers] {
+        for &preset in &args.presets {
             let scenes = scenes(args, style, preset, trials)?;
             let mut figures: Vec<Figures> = METHODS.iter().map(|_| Figures::default()).collect();
             let mut ceilings = Vec::new();
