@@ -82,6 +82,12 @@ def export(out: Path, presets: tuple[str, ...], seed: int, count: int, style: st
     return out
 
 
+def randomized_sets(randomized: int, clustered: int) -> list[tuple[str, tuple[str, ...], int]]:
+    """The randomized style's training sets in use, in order: (name, presets, scenes per preset)."""
+    sets = (("randomized", NUT_ONLY_PRESETS, randomized), ("clustered", CLUSTERED_PRESETS, clustered))
+    return [s for s in sets if s[2] > 0]
+
+
 def training_data(work: Path, seed: int, paper: int, randomized: int, held_out: int,
                   clustered: int = 0) -> tuple[list[Path], list[Path]]:
     """The training and validation exports: `paper` scenes per preset of the
@@ -91,18 +97,10 @@ def training_data(work: Path, seed: int, paper: int, randomized: int, held_out: 
     use (none when `held_out` is 0). Returns (training folders, validation folders)."""
     train = [export(work / "train", NUT_ONLY_PRESETS, seed, paper)] if paper > 0 else []
     val = [export(work / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + seed, held_out)] if paper > 0 and held_out > 0 else []
-    if randomized > 0:
-        train.append(export(work / "train_randomized", NUT_ONLY_PRESETS, RANDOMIZED_SEED + seed, randomized,
-                            "randomized"))
+    for name, presets, count in randomized_sets(randomized, clustered):
+        train.append(export(work / f"train_{name}", presets, RANDOMIZED_SEED + seed, count, "randomized"))
         if held_out > 0:
-            val.append(export(work / "val_randomized", NUT_ONLY_PRESETS, RANDOMIZED_VAL_SEED + seed, held_out,
-                              "randomized"))
-    if clustered > 0:
-        train.append(export(work / "train_clustered", CLUSTERED_PRESETS, RANDOMIZED_SEED + seed, clustered,
-                            "randomized"))
-        if held_out > 0:
-            val.append(export(work / "val_clustered", CLUSTERED_PRESETS, RANDOMIZED_VAL_SEED + seed, held_out,
-                              "randomized"))
+            val.append(export(work / f"val_{name}", presets, RANDOMIZED_VAL_SEED + seed, held_out, "randomized"))
     return train, val
 
 
@@ -113,13 +111,9 @@ def data_manifest(seed: int, paper: int, randomized: int, held_out: int, frames:
     if paper > 0:
         sets.append({"style": "paper", "presets": list(NUT_ONLY_PRESETS), "train_seeds": [seed, seed + paper],
                      "held_out_seeds": [HELD_OUT_SEED + seed, HELD_OUT_SEED + seed + held_out]})
-    if randomized > 0:
-        sets.append({"style": "randomized", "presets": list(NUT_ONLY_PRESETS),
-                     "train_seeds": [RANDOMIZED_SEED + seed, RANDOMIZED_SEED + seed + randomized],
-                     "held_out_seeds": [RANDOMIZED_VAL_SEED + seed, RANDOMIZED_VAL_SEED + seed + held_out]})
-    if clustered > 0:
-        sets.append({"style": "randomized", "presets": list(CLUSTERED_PRESETS),
-                     "train_seeds": [RANDOMIZED_SEED + seed, RANDOMIZED_SEED + seed + clustered],
+    for _, presets, count in randomized_sets(randomized, clustered):
+        sets.append({"style": "randomized", "presets": list(presets),
+                     "train_seeds": [RANDOMIZED_SEED + seed, RANDOMIZED_SEED + seed + count],
                      "held_out_seeds": [RANDOMIZED_VAL_SEED + seed, RANDOMIZED_VAL_SEED + seed + held_out]})
     return {"sets": sets, "train_frames": frames, "train_boxes": boxes,
             "never_trained_on": "the held_out style, coins and washers"}

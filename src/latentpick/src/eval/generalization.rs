@@ -49,7 +49,7 @@ pub struct GeneralizationArgs {
     /// Conditions (presets) to evaluate in each style: the distractor sets,
     /// or e.g. `clustered` (crowded bins; the Blender style has only coins
     /// and washers).
-    #[arg(long, value_delimiter = ',', default_value = "coins,washers", value_parser = parse_preset)]
+    #[arg(long, value_delimiter = ',', default_value = "coins,washers", value_parser = crate::simulate::parse_preset)]
     pub presets: Vec<Preset>,
     /// Seal score a template-peak proposal needs to be kept (the seal check
     /// that passes over covered nuts).
@@ -78,14 +78,6 @@ const METHODS: [(Method, &str); 5] = [
     (Method::HybridTimesConfidence, "hybrid, ranked by match × confidence"),
     (Method::HybridWithPeaks, "hybrid + template-peak proposals"),
 ];
-
-/// A preset by its command-line name.
-fn parse_preset(name: &str) -> Result<Preset, String> {
-    Preset::from_name(name).ok_or_else(|| {
-        let names: Vec<_> = Preset::ALL.iter().map(|p| p.name()).collect();
-        format!("unknown preset {name:?} (one of {})", names.join(", "))
-    })
-}
 
 /// Whether a style is one the models were trained on.
 fn in_style(style: &str) -> bool {
