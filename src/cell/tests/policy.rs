@@ -207,6 +207,38 @@ async fn a_spot_that_keeps_failing_waits_for_a_sweep_and_then_gets_another_chanc
 }
 
 #[tokio::test]
+async fn with_stuck_until_changed_a_stuck_spot_stays_stuck_after_a_sweep_out_of_its_reach() {
+    // Two failed picks make the spot stuck; the frame after shows only a
+    // weak match 140 mm away, and the sweep through it (a 40 mm stroke)
+    // leaves the stuck part as it was, so it is not tried again.
+    let (far, stuck) = ([80.0, 60.0], [520.0, 400.0]);
+    let both = [peak(stuck, 0.9, 0.99), peak(far, 0.5, 0.99)];
+    let config = policy(|p| {
+        (p.stuck_after, p.sweep_after, p.max_sweeps, p.max_attempts, p.halt_after) = (2, 1, 1, 3, 2);
+        p.stuck_until_changed = true;
+    });
+    let weak = [peak(far, 0.5, 0.99)];
+    // (A frame whose best is under threshold asks for a new template too.)
+    let script = vec![
+        template(&both),
+        matched(&both),
+        matched(&weak),
+        template(&weak),
+        matched(&both),
+        matched(&both),
+    ];
+    let r = run(config, script, vec![false, false, true], Default::default()).await;
+    let log = r.arm.log();
+    let [Motion::Pick(_), Motion::Pick(_), Motion::Sweep(from, to)] = log.as_slice() else {
+        panic!("{log:?}")
+    };
+    let (mid, aim) = ([(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0], robot_xy(far));
+    assert!((mid[0] - aim[0]).hypot(mid[1] - aim[1]) < 1e-6, "through the weak match: {mid:?}");
+    let report = &r.trial.report;
+    assert_eq!((report.attempts, report.stopped.as_str()), (2, "2 frames in a row below threshold"));
+}
+
+#[tokio::test]
 async fn a_candidate_whose_seal_fails_is_passed_over_and_the_floor_falls_once_sweeps_run_out() {
     let (covered, free) = ([100.0, 100.0], [400.0, 300.0]);
     let both = [peak(covered, 0.95, 0.80), peak(free, 0.85, 0.97)];
@@ -533,6 +565,43 @@ async fn with_stereo_a_candidate_without_a_height_waits_for_those_with_one_then_
     let trial = stereo_trial(config(), camera(), alone.clone(), script, calibration.clone(), heights).await;
     assert_eq!((trial.report.stereo_heights, trial.report.height_fallbacks), (0, 1), "{:?}", trial.report);
     assert_eq!(alone.picks()[0][2], template_loop().pick_z_mm, "alone, it is picked at the fixed Z");
+}
+
+#[tokio::test]
+async fn with_stereo_a_match_only_the_left_right_check_refused_is_picked_at_its_height_not_the_fixed_z() {
+    let (bin, calibration, heights) = stacked_bin(21);
+    let nut = {
+        let bin = bin.lock().expect("bin");
+        let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+        truth.into_iter().filter(|t| t.graspable).max_by(|a, b| a.grasp_mm[2].total_cmp(&b.grasp_mm[2]))
+    }
+    .expect("a graspable nut");
+    let height = nut.grasp_mm[2] - cell::simbin::MARKER_HEIGHT_MM;
+    assert!(height > 5.0, "a stacked nut: {height:.1} mm up");
+    // A strict check that refuses every match as inconsistent (no
+    // disagreement is under -1 px), so that the nut has no strict height.
+    let strict = cell::stereo::DepthParams { max_left_right_px: -1.0, ..*heights.gauge.params() };
+    let heights = cell::pick::Heights { gauge: heights.gauge.with_params(strict), ..heights };
+    let run = |loose: f64| {
+        let mut heights = heights.clone();
+        heights.policy.loose_left_right_px = loose;
+        let arm = LoggingArm::default();
+        let script = vec![template(&[peak([nut.grasp_px[0] as f32, nut.grasp_px[1] as f32], 0.9, 0.99)])];
+        let camera = cell::simcell::SimCamera::new(Arc::clone(&bin));
+        let config = policy(|p| p.max_attempts = 1);
+        let calibration = calibration.clone();
+        async move { (stereo_trial(config, camera, arm.clone(), script, calibration, heights).await, arm) }
+    };
+    let pick_z = policy(|_| {}).pick_z_mm;
+    let (trial, arm) = run(3.0).await;
+    let r = &trial.report;
+    assert_eq!((r.stereo_heights, r.loose_heights, r.height_fallbacks), (0, 1, 0), "{r:?}");
+    let z = arm.picks()[0][2];
+    assert!((z - (pick_z + height)).abs() < 1.5, "picked at z {z:.1}, the nut's is {:.1}", pick_z + height);
+    let (trial, arm) = run(0.0).await;
+    let r = &trial.report;
+    assert_eq!((r.stereo_heights, r.loose_heights, r.height_fallbacks), (0, 0, 1), "{r:?}");
+    assert_eq!(arm.picks()[0][2], pick_z, "without the loose match, the fixed Z");
 }
 
 #[tokio::test]

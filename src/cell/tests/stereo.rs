@@ -212,3 +212,46 @@ fn the_gauge_measures_the_tilt_of_flat_and_tilted_nuts() {
     assert!(flat_errors[flat_errors.len() / 2] < 4.0, "flat nuts' tilt errors {flat_errors:?}");
     assert!(steep[steep.len() / 2] > 25.0, "nuts tilted 35° or more measured at {steep:?}");
 }
+
+#[test]
+fn a_nut_cut_by_the_frames_lower_edge_is_matched_on_the_part_of_its_ring_in_view() {
+    let scene = Scene::generate(SceneConfig::styled(Preset::Poses, Style::Randomized, 11));
+    let Pair { rig, left, rect, gray: (l, r), params } = pair(&scene);
+    let truths = sim::truth::ground_truth(&scene, &left);
+    let mut measured = 0;
+    for nut in truths.iter().filter(|t| t.graspable) {
+        let [x, y, z] = nut.grasp_mm;
+        let truth = rig.depth_mm(sim::geometry::Vec3::new(x, y, z));
+        let whole = depth_at(&rect, &l, &r, nut.grasp_px, &params);
+        let Ok(whole) = whole else { continue };
+        // Both frames cut a fifth of the ring's outer radius under the grasp
+        // point: about 45 % of the ring's pixels stay in view.
+        let keep = (nut.grasp_px[1] + 0.2 * params.outer_radius_mm * params.pixels_per_mm) as u32;
+        let cut = |image: &image::GrayImage| {
+            image::imageops::crop_imm(image, 0, 0, image.width(), keep.min(image.height())).to_image()
+        };
+        let (lc, rc) = (cut(&l), cut(&r));
+        // The depths the gauge searches at a nut on the table: heights of
+        // -3.5 to 40 mm, with its 2 mm margins.
+        let params = DepthParams { min_depth_mm: truth - 42.0, max_depth_mm: truth + 6.0, ..params };
+        let strict = DepthParams { min_ring_in_view: 0.6, ..params };
+        assert!(
+            matches!(
+                depth_at(&rect, &lc, &rc, nut.grasp_px, &strict),
+                Err(cell::stereo::DepthRefusal::OutOfView)
+            ),
+            "under 60 % of the ring in view is refused at 0.6"
+        );
+        let lenient = DepthParams { min_ring_in_view: 0.4, ..params };
+        if let Ok(d) = depth_at(&rect, &lc, &rc, nut.grasp_px, &lenient) {
+            measured += 1;
+            assert!(
+                (d.depth_mm - truth).abs() < 2.5,
+                "cut: {:.1} mm, whole: {:.1} mm, truth {truth:.1}",
+                d.depth_mm,
+                whole.depth_mm
+            );
+        }
+    }
+    assert!(measured >= 3, "cut rings measured: {measured}");
+}

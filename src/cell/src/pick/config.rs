@@ -117,6 +117,13 @@ pub struct PickSettings {
     /// changes: a part that keeps its high score but cannot be grasped would
     /// otherwise take every attempt left (0: never, the paper's loop).
     pub stuck_after: u32,
+    /// A sweep starts failure counts afresh (and frees stuck spots) only
+    /// within `sweep_length_mm` of its stroke, and only where the next
+    /// frame shows the pile changed around the spot; off: every sweep
+    /// starts every count afresh. Off by default: on one stacked bin it
+    /// cut 16 failed attempts at a part against the wall but left 6 nuts
+    /// unpicked (see `models/eval/README.md`).
+    pub stuck_until_changed: bool,
     /// Seal score (the match's ZNCC over the cup's seal disk) a candidate
     /// needs to be picked, in either mode; below it another part likely
     /// lies over the grasp point, and the frame counts as below threshold,
@@ -163,6 +170,7 @@ impl Default for PickSettings {
             max_sweeps: 20,
             sweep_length_mm: 40.0,
             stuck_after: 3,
+            stuck_until_changed: false,
             min_seal_score: MIN_SEAL_SCORE,
             calibrate_seal: true,
             seal_margin: crate::seal::DEFAULT_MARGIN,
@@ -185,6 +193,7 @@ impl PickSettings {
         self.calibrate_threshold = Some(false);
         self.avoid_repeat_frames = 0;
         self.stuck_after = 0;
+        self.stuck_until_changed = false;
         self.max_sweeps = 0;
         self.min_seal_score = 0.0;
         self.calibrate_seal = false;

@@ -35,13 +35,14 @@ pub const MAX_GAUGED: usize = 4;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PickHeight {
     /// The grasp point's height above the markers' plane, mm (`None`:
-    /// refused, picked at the fallback Z).
+    /// refused, picked at the fallback Z; with `refused` set, the height
+    /// of a match only the strict left-right check refused).
     pub height_mm: Option<f64>,
     /// The depth match's normalised cross-correlation: its confidence.
     pub depth_score: Option<f32>,
     /// Its margin over the best match more than 2 px away.
     pub uniqueness: Option<f32>,
-    /// Why no height was given.
+    /// Why the strict search gave no height.
     pub refused: Option<String>,
     /// The grasp point's robot XY from its 3-D point, mm, which the target
     /// takes instead of the pixel map's (right only on the markers' plane).
@@ -143,18 +144,25 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             ),
             Err(e) => {
                 tracing::info!("no height at {:?}: {e}", r.candidate.center);
+                let refusal = *e;
                 match heights.policy.fallback {
                     HeightFallback::FixedZAfterSweeps if self.sweeps_left() => ZChoice::Skip,
                     HeightFallback::FixedZ | HeightFallback::FixedZAfterSweeps => {
-                        ZChoice::Fallback(PickHeight {
-                            height_mm: None,
-                            depth_score: None,
-                            uniqueness: None,
-                            refused: Some(e.to_string()),
-                            robot_xy_mm: None,
-                            tilt_deg: None,
-                            depth_ms: *depth_ms,
-                        })
+                        let loose = loose_height(heights, eyes, r.candidate.center, refusal, depth_ms);
+                        let z = self.config.pick_z_mm + loose.map_or(0.0, |h| h.height_mm);
+                        ZChoice::Fallback(
+                            z,
+                            loose.map(|h| h.robot_xy),
+                            PickHeight {
+                                height_mm: loose.map(|h| h.height_mm),
+                                depth_score: loose.map(|h| h.depth.score),
+                                uniqueness: loose.map(|h| h.depth.uniqueness),
+                                refused: Some(refusal.to_string()),
+                                robot_xy_mm: loose.map(|h| h.robot_xy),
+                                tilt_deg: None,
+                                depth_ms: *depth_ms,
+                            },
+                        )
                     }
                     HeightFallback::Skip => ZChoice::Skip,
                 }
@@ -168,13 +176,36 @@ pub(super) enum ZChoice {
     /// At this Z (its height's, or the fixed Z without stereo), at the
     /// robot XY its 3-D point gives when measured (else the pixel map's).
     At(f64, Option<[f64; 2]>, Option<PickHeight>),
-    /// At the fixed Z, once no candidate of the frame with a height can be
-    /// picked.
-    Fallback(PickHeight),
+    /// Once no candidate of the frame with a height can be picked: at this
+    /// Z (the fixed Z, or a loose match's height at its robot XY).
+    Fallback(f64, Option<[f64; 2]>, PickHeight),
     /// Not at all.
     Skip,
     /// Not now: its face is tilted past `stereo.max_tilt_deg`.
     Tilted,
+}
+
+/// The height of a candidate that the strict left-right check refused
+/// (`refusal`), with the check loosened to the policy's
+/// `loose_left_right_px`; `None` for any other refusal, or when the
+/// loose match fails too.
+fn loose_height(
+    heights: &Heights,
+    (left, right): &(image::GrayImage, image::GrayImage),
+    at: [f32; 2],
+    refusal: DepthRefusal,
+    depth_ms: &mut f64,
+) -> Option<GraspHeight> {
+    let loose = heights.policy.loose_left_right_px;
+    match refusal {
+        DepthRefusal::Inconsistent { left_right_px } if loose > 0.0 && left_right_px <= loose => {
+            let started = Instant::now();
+            let height = heights.gauge.loose_height_at(left, right, at, loose);
+            *depth_ms += started.elapsed().as_secs_f64() * 1e3;
+            height.ok()
+        }
+        _ => None,
+    }
 }
 
 /// One candidate's height (and its face's tilt when `with_tilt`), timed

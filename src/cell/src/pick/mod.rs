@@ -266,6 +266,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             }
         };
         self.take_in(&answer);
+        self.spots.review(&frame.image);
         let chosen = self.choose(&answer, frame.eyes.as_ref(), report);
         let t_compute = compute_started.elapsed().as_secs_f64();
         report.t_compute_s += t_compute;
@@ -334,7 +335,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let swept = self.robot.sweep(from, to).await;
         report.t_robot_s += robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
         self.sweeps += 1;
-        self.spots.pile_changed();
+        self.note_sweep(&frame.image, (from, to));
         // A new pile: the halt rule counts its frames afresh.
         *below = 0;
         if let Err(e) = swept {

@@ -16,8 +16,10 @@ use crate::robot::Robot;
 
 /// Where attempts failed: the loop passes over a spot for
 /// `avoid_repeat_frames` frames after any failed attempt there (retry
-/// memory), and until the pile changes (a sweep) once `stuck_after`
-/// attempts there have failed (a stuck spot).
+/// memory), and until the pile changes (a sweep; with
+/// `pick.stuck_until_changed`, one within reach after which the frame
+/// around the spot looks different) once `stuck_after` attempts there
+/// have failed (a stuck spot).
 #[derive(Debug, Clone)]
 pub struct SpotMemory {
     radius: f32,
@@ -27,6 +29,68 @@ pub struct SpotMemory {
     missed: Vec<([f32; 2], u64)>,
     /// Failed attempts per spot since the last sweep.
     failures: Vec<([f32; 2], u32)>,
+    /// Failed spots a sweep passed within reach of, with the frame's patch
+    /// around each from before it: the next frame shows whether the pile
+    /// changed there.
+    swept: Vec<([f32; 2], Vec<f32>)>,
+}
+
+/// Half the side of the patch compared around a stuck spot before and
+/// after a sweep, pixels (an M8 nut is about 45 px across at 3.4 px/mm).
+const PATCH_HALF_PX: i64 = 24;
+
+/// How far, pixels, a stuck part may have been nudged by a sweep and still
+/// count as left as it was.
+const PATCH_SHIFT_PX: i64 = 3;
+
+/// A stuck spot's patch that still correlates this well with itself after
+/// a sweep shows a pile unchanged there: the spot stays stuck. (Sensor
+/// noise alone keeps a textured patch above 0.95; a patch too plain to
+/// tell falls below it and is forgiven, as every stuck spot once was.)
+const PILE_UNCHANGED_ZNCC: f32 = 0.9;
+
+/// The gray levels of `image` in the square of half side
+/// [`PATCH_HALF_PX`] around `at` (NaN outside the frame).
+fn patch(image: &image::GrayImage, at: [f32; 2]) -> Vec<f32> {
+    let (cx, cy) = (at[0].round() as i64, at[1].round() as i64);
+    let (w, h) = (i64::from(image.width()), i64::from(image.height()));
+    (-PATCH_HALF_PX..=PATCH_HALF_PX)
+        .flat_map(|dy| (-PATCH_HALF_PX..=PATCH_HALF_PX).map(move |dx| (cx + dx, cy + dy)))
+        .map(|(x, y)| {
+            if (0..w).contains(&x) && (0..h).contains(&y) {
+                f32::from(image.get_pixel(x as u32, y as u32)[0])
+            } else {
+                f32::NAN
+            }
+        })
+        .collect()
+}
+
+/// Normalised cross-correlation of two patches over the pixels in view
+/// in both (0 when either is flat there: under a hundredth of a gray
+/// level of spread).
+fn patch_zncc(a: &[f32], b: &[f32]) -> f32 {
+    let pairs: Vec<(f64, f64)> = a
+        .iter()
+        .zip(b)
+        .filter(|(x, y)| !x.is_nan() && !y.is_nan())
+        .map(|(x, y)| (f64::from(*x), f64::from(*y)))
+        .collect();
+    let n = pairs.len().max(1) as f64;
+    let (sa, sb) = pairs.iter().fold((0.0, 0.0), |(sa, sb), (x, y)| (sa + x, sb + y));
+    let (ma, mb) = (sa / n, sb / n);
+    let (mut ab, mut aa, mut bb) = (0.0, 0.0, 0.0);
+    for (x, y) in &pairs {
+        ab += (x - ma) * (y - mb);
+        aa += (x - ma) * (x - ma);
+        bb += (y - mb) * (y - mb);
+    }
+    let flat = 1e-4 * n;
+    if aa > flat && bb > flat {
+        (ab / (aa * bb).sqrt()) as f32
+    } else {
+        0.0
+    }
 }
 
 impl SpotMemory {
@@ -38,6 +102,7 @@ impl SpotMemory {
             stuck_after: pick.stuck_after,
             missed: Vec::new(),
             failures: Vec::new(),
+            swept: Vec::new(),
         }
     }
 
@@ -79,10 +144,52 @@ impl SpotMemory {
                 && self.failures.iter().any(|(m, n)| *n >= self.stuck_after && self.near(*m, center)))
     }
 
-    /// The pile has changed (a sweep): stuck spots get another chance.
+    /// The pile has changed (a sweep): every failed spot gets another chance.
     pub fn pile_changed(&mut self) {
         self.failures.clear();
     }
+
+    /// A sweep passed within reach of the spots `reached` says, on a pile
+    /// last seen in `image`: their failure counts start afresh (a stuck
+    /// spot gets another chance) once the next frame shows the pile
+    /// changed around them ([`SpotMemory::review`]). Spots out of reach
+    /// keep their counts (a stroke elsewhere leaves their part as it was).
+    pub fn swept(&mut self, image: &image::GrayImage, reached: impl Fn([f32; 2]) -> bool) {
+        self.swept =
+            self.failures.iter().filter(|(m, _)| reached(*m)).map(|&(m, _)| (m, patch(image, m))).collect();
+    }
+
+    /// Forgets the failures at the spots of the last sweep around which
+    /// `image` (the frame after it) shows the pile changed; the others
+    /// keep their counts, and a stuck one stays stuck.
+    pub fn review(&mut self, image: &image::GrayImage) {
+        for (at, before) in std::mem::take(&mut self.swept) {
+            // A stroke that nudged the part a pixel or two left it as it was.
+            let r = PATCH_SHIFT_PX as f32;
+            let best = (-PATCH_SHIFT_PX..=PATCH_SHIFT_PX)
+                .flat_map(|dy| (-PATCH_SHIFT_PX..=PATCH_SHIFT_PX).map(move |dx| (dx as f32, dy as f32)))
+                .filter(|(dx, dy)| dx.hypot(*dy) <= r)
+                .map(|(dx, dy)| patch_zncc(&before, &patch(image, [at[0] + dx, at[1] + dy])))
+                .fold(f32::NEG_INFINITY, f32::max);
+            if best < PILE_UNCHANGED_ZNCC {
+                self.failures.retain(|(m, _)| *m != at);
+            } else {
+                tracing::debug!(?at, "the sweep left a failed spot as it was: its failures still count");
+            }
+        }
+    }
+}
+
+/// Distance from point `p` to the segment from `a` to `b`, mm.
+pub(super) fn distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let length2 = dx * dx + dy * dy;
+    let t = if length2 > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / length2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p[0] - (a[0] + t * dx)).hypot(p[1] - (a[1] + t * dy))
 }
 
 /// One candidate grasp from the server's answer.
@@ -141,6 +248,22 @@ pub struct Answer {
 }
 
 impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
+    /// The pile was swept along `stroke` after the frame `image`: the
+    /// failed spots get another chance (with `pick.stuck_until_changed`,
+    /// only those in its reach where the next frame shows a change).
+    pub(super) fn note_sweep(&mut self, image: &image::GrayImage, (from, to): ([f64; 3], [f64; 3])) {
+        if !self.config.pick.stuck_until_changed {
+            self.spots.pile_changed();
+            return;
+        }
+        let reach = self.config.pick.sweep_length_mm;
+        let calibration = &self.calibration;
+        self.spots.swept(image, |px| {
+            let p = calibration.pixel_to_robot([f64::from(px[0]), f64::from(px[1])]);
+            distance_to_segment(p, [from[0], from[1]], [to[0], to[1]]) <= reach
+        });
+    }
+
     /// Whether this trial may still sweep the pile (`max_sweeps` not reached).
     pub(super) fn sweeps_left(&self) -> bool {
         self.sweeps < u64::from(self.config.pick.max_sweeps)
@@ -209,8 +332,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         for mut r in self.pick_order(eligible, eyes, &mut depth_ms) {
             let (z, xy, height) = match self.pick_z(&mut r, eyes, &mut depth_ms) {
                 ZChoice::At(z, xy, height) => (z, xy, height),
-                ZChoice::Fallback(height) => {
-                    fallbacks.push((r.index, r.candidate, height));
+                ZChoice::Fallback(z, xy, height) => {
+                    fallbacks.push((r.index, r.candidate, z, xy, height));
                     continue;
                 }
                 ZChoice::Skip => continue,
@@ -224,12 +347,11 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                 break;
             }
         }
-        for (index, candidate, height) in fallbacks {
+        for (index, candidate, z, xy, height) in fallbacks {
             if pick.is_some() {
                 break;
             }
-            pick =
-                self.target_of((index, candidate), None, self.config.pick_z_mm, Some(height), &mut refused);
+            pick = self.target_of((index, candidate), xy, z, Some(height), &mut refused);
         }
         report.refused_targets += refused;
         report.depth_ms += depth_ms;
@@ -385,8 +507,54 @@ mod tests {
         m.attempted([204.0, 52.0], 3, Outcome::Failure);
         m.forget_old(100);
         assert!(m.passes_over([201.0, 49.0]), "stuck after 3 failures, however old");
-        m.pile_changed();
-        assert!(!m.passes_over([201.0, 49.0]), "a sweep gives it another chance");
+        m.attempted([400.0, 300.0], 4, Outcome::Failure);
+        for seq in 5..=6 {
+            m.attempted([400.0, 300.0], seq, Outcome::Failure);
+        }
+        assert!(m.passes_over([400.0, 300.0]), "a second stuck spot");
+        // A textured frame; after the sweep, the pile moved at the first
+        // spot only.
+        let before =
+            image::GrayImage::from_fn(640, 480, |x, y| image::Luma([((x * 7 + y * 13) % 251) as u8]));
+        m.swept(&before, |px| px[0] < 300.0);
+        assert!(m.passes_over([201.0, 49.0]), "stuck until a frame shows the pile changed");
+        let mut after = before.clone();
+        for (x, y) in (180..230).flat_map(|x| (30..80).map(move |y| (x, y))) {
+            after.put_pixel(x, y, image::Luma([((x * 3 + y * 29) % 241) as u8]));
+        }
+        m.review(&after);
+        assert!(!m.passes_over([201.0, 49.0]), "a sweep that changed the pile there gives it another chance");
+        assert!(m.passes_over([400.0, 300.0]), "one out of reach stays stuck");
+    }
+
+    #[test]
+    fn a_stuck_spot_the_sweep_left_as_it_was_stays_stuck() {
+        let mut m = memory(0, 1);
+        m.attempted([320.0, 240.0], 1, Outcome::Failure);
+        m.attempted([100.0, 100.0], 2, Outcome::Failure);
+        let frame = image::GrayImage::from_fn(640, 480, |x, y| image::Luma([((x * 7 + y * 13) % 251) as u8]));
+        m.swept(&frame, |_| true);
+        m.review(&frame);
+        assert!(m.passes_over([320.0, 240.0]) && m.passes_over([100.0, 100.0]), "the same pile: still stuck");
+        let nudged = image::GrayImage::from_fn(640, 480, |x, y| {
+            image::Luma([(((x + 2) * 7 + (y + 1) * 13) % 251) as u8])
+        });
+        m.swept(&frame, |_| true);
+        m.review(&nudged);
+        assert!(m.passes_over([320.0, 240.0]) && m.passes_over([100.0, 100.0]), "nudged 2 px: still stuck");
+        let plain = image::GrayImage::from_pixel(640, 480, image::Luma([128]));
+        m.swept(&plain, |px| px[0] > 200.0);
+        m.review(&plain);
+        assert!(!m.passes_over([320.0, 240.0]), "a patch too plain to tell is forgiven");
+        assert!(m.passes_over([100.0, 100.0]));
+    }
+
+    #[test]
+    fn the_distance_to_a_stroke_is_to_its_nearest_point() {
+        let (a, b) = ([0.0, 0.0], [40.0, 0.0]);
+        assert_eq!(distance_to_segment([20.0, 10.0], a, b), 10.0, "beside its middle");
+        assert_eq!(distance_to_segment([43.0, 4.0], a, b), 5.0, "past its end");
+        assert_eq!(distance_to_segment([-3.0, 4.0], a, a), 5.0, "a stroke of no length");
     }
 
     #[test]

@@ -156,6 +156,10 @@ pub struct TrialReport {
     /// Attempts picked at a height from the stereo pair.
     #[serde(default)]
     pub stereo_heights: u64,
+    /// Attempts picked at the height of a match only the strict
+    /// left-right check refused (`stereo.loose_left_right_px`).
+    #[serde(default)]
+    pub loose_heights: u64,
     /// Attempts picked at the fallback Z (no height could be had).
     #[serde(default)]
     pub height_fallbacks: u64,
@@ -185,6 +189,7 @@ impl TrialReport {
     /// Counts how an attempt's Z was had (nothing without stereo).
     pub fn count_height(&mut self, height: Option<&super::height::PickHeight>) {
         match height {
+            Some(h) if h.height_mm.is_some() && h.refused.is_some() => self.loose_heights += 1,
             Some(h) if h.height_mm.is_some() => self.stereo_heights += 1,
             Some(_) => self.height_fallbacks += 1,
             None => {}

@@ -204,12 +204,36 @@ impl HeightGauge {
         self.measure(left, right, grasp_px, true)
     }
 
+    /// The height at `grasp_px` with the left-right check loosened to
+    /// `max_left_right_px`: what the loop picks a candidate at whose match
+    /// the strict check refused, rather than at the table plane's Z.
+    pub fn loose_height_at(
+        &self,
+        left: &GrayImage,
+        right: &GrayImage,
+        grasp_px: [f32; 2],
+        max_left_right_px: f64,
+    ) -> Result<GraspHeight, DepthRefusal> {
+        let params = DepthParams { max_left_right_px, ..self.params };
+        self.measure_with(left, right, grasp_px, &params)
+    }
+
     fn measure(
         &self,
         left: &GrayImage,
         right: &GrayImage,
         grasp_px: [f32; 2],
         fit_face: bool,
+    ) -> Result<GraspHeight, DepthRefusal> {
+        self.measure_with(left, right, grasp_px, &DepthParams { fit_face, ..self.params })
+    }
+
+    fn measure_with(
+        &self,
+        left: &GrayImage,
+        right: &GrayImage,
+        grasp_px: [f32; 2],
+        params: &DepthParams,
     ) -> Result<GraspHeight, DepthRefusal> {
         let raw =
             [f64::from(grasp_px[0]) + self.crop_origin[0], f64::from(grasp_px[1]) + self.crop_origin[1]];
@@ -221,12 +245,8 @@ impl HeightGauge {
         if !(near.is_finite() && far.is_finite() && near > 0.0) {
             return Err(DepthRefusal::OutOfView);
         }
-        let params = DepthParams {
-            min_depth_mm: near.min(far) - 2.0,
-            max_depth_mm: near.max(far) + 2.0,
-            fit_face,
-            ..self.params
-        };
+        let params =
+            DepthParams { min_depth_mm: near.min(far) - 2.0, max_depth_mm: near.max(far) + 2.0, ..*params };
         let depth = depth_at(&self.rect, left, right, raw, &params)?;
         let height_mm = self.markers.plane.height_mm(depth.point_mm);
         if !(self.limits.lowest_mm..=self.limits.highest_mm).contains(&height_mm) {

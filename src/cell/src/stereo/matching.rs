@@ -14,7 +14,7 @@
 //! neighbours' scores.
 //!
 //! A ring cut by the left frame's edge is matched on its part in view
-//! when that is most of it. The answer is refused ([`DepthRefusal`]) when
+//! when that is at least [`DepthParams::min_ring_in_view`] of it. The answer is refused ([`DepthRefusal`]) when
 //! less of the ring is in the left frame, when it leaves the right frame
 //! at the best disparity, when it has too little texture to match (gray-level spread under
 //! `min_texture`), when the best score is under `min_score`, when a
@@ -59,6 +59,9 @@ pub struct DepthParams {
     pub min_uniqueness: f32,
     /// Largest left-right disagreement, pixels.
     pub max_left_right_px: f64,
+    /// Least share of the ring that must lie in the left frame: a nut cut
+    /// by the frame's edge is matched on what of its ring is in view.
+    pub min_ring_in_view: f64,
     /// Fit the top face's plane too ([`GraspDepth::face`]; about 3 ms more).
     pub fit_face: bool,
 }
@@ -75,6 +78,7 @@ impl Default for DepthParams {
             min_texture: 2.0,
             min_uniqueness: 0.02,
             max_left_right_px: 1.0,
+            min_ring_in_view: 0.6,
             fit_face: false,
         }
     }
@@ -238,10 +242,6 @@ impl Strip {
     }
 }
 
-/// Least share of the ring that must lie in the left frame: a nut cut by
-/// the frame's edge is matched on what of its ring is in view.
-const MIN_RING_IN_VIEW: f64 = 0.6;
-
 /// The matched ring: its pixels' offsets `(dx, dy)` from its centre, and
 /// its half-width `r` (a strip has `2r + 1` rows, its centre on the middle one).
 struct Ring {
@@ -270,17 +270,21 @@ impl Ring {
     }
 
     /// The ring cut to its pixels inside the frame of `strip` (centred on
-    /// column `r`), with their values; `None` when under
-    /// [`MIN_RING_IN_VIEW`] of it is.
-    fn in_view(&self, strip: &Strip) -> Option<(Ring, Vec<f32>)> {
+    /// column `r`) on rows where `other` (the right strip) has any pixel
+    /// in its frame, with their values; `None` when under `min_share` of
+    /// it is.
+    fn in_view(&self, strip: &Strip, other: &Strip, min_share: f64) -> Option<(Ring, Vec<f32>)> {
+        let row_in_view: Vec<bool> = (0..=2 * self.r as usize)
+            .map(|row| (0..other.width).any(|col| !other.at(row, col).is_nan()))
+            .collect();
         let (offsets, values): (Vec<(i64, i64)>, Vec<f32>) = self
             .offsets
             .iter()
             .zip(self.values(strip, self.r))
-            .filter(|(_, v)| !v.is_nan())
+            .filter(|((_, dy), v)| !v.is_nan() && row_in_view[(dy + self.r) as usize])
             .map(|(o, v)| (*o, v))
             .unzip();
-        let enough = offsets.len() as f64 >= MIN_RING_IN_VIEW * self.offsets.len() as f64;
+        let enough = offsets.len() as f64 >= min_share * self.offsets.len() as f64;
         (enough && !offsets.is_empty()).then_some((Ring { offsets, r: self.r }, values))
     }
 
@@ -406,25 +410,28 @@ pub fn depth_at(
     // (a nut at the frame's edge).
     let left_strip =
         Strip::sample(left, |u, v| rect.left_raw(u, v), (ul - r as f64, vl), full.width() + 1, r);
-    let (ring, raw) = full.in_view(&left_strip).ok_or(DepthRefusal::OutOfView)?;
-    let search = Search {
-        rect,
-        ring,
-        d_lo: rect.disparity_at(params.max_depth_mm).floor() as i64,
-        d_hi: rect.disparity_at(params.min_depth_mm).ceil() as i64,
-        params,
-    };
-    let (ring, d_hi, span) = (&search.ring, search.d_hi, search.span());
+    let (d_lo, d_hi) = (
+        rect.disparity_at(params.max_depth_mm).floor() as i64,
+        rect.disparity_at(params.min_depth_mm).ceil() as i64,
+    );
+    let span = (d_hi - d_lo + 1).max(1) as usize;
+    // The right strip: column j is rectified right u = right_of(ul, d_hi) − r + j,
+    // so the ring at disparity d, offset dx, is column dx + r + (d_hi − d).
+    let u_start = rect.right_of(ul, d_hi as f64) - r as f64;
+    let right_strip =
+        Strip::sample(right, |u, v| rect.right_raw(u, v), (u_start, vl), span + full.width(), r);
+    // The left ring: the part of it in the frame and on rows the right
+    // frame has too, when that is enough of it (a nut at the frame's edge;
+    // the eyes' rows differ a little after rectification).
+    let (ring, raw) =
+        full.in_view(&left_strip, &right_strip, params.min_ring_in_view).ok_or(DepthRefusal::OutOfView)?;
+    let search = Search { rect, ring, d_lo, d_hi, params };
+    let ring = &search.ring;
     let (mean, texture) = mean_sd(&raw);
     if texture < params.min_texture {
         return Err(DepthRefusal::LowTexture { texture });
     }
     let template = Template::new(&raw, mean);
-    // The right strip: column j is rectified right u = right_of(ul, d_hi) − r + j,
-    // so the ring at disparity d, offset dx, is column dx + r + (d_hi − d).
-    let u_start = rect.right_of(ul, d_hi as f64) - r as f64;
-    let right_strip =
-        Strip::sample(right, |u, v| rect.right_raw(u, v), (u_start, vl), span + ring.width(), r);
     // Shift s is disparity d_hi − s.
     let scores = template.scores_along(&right_strip, ring, span);
     let (s_best, rival) = best_and_rival(&scores).ok_or(DepthRefusal::OutOfView)?;

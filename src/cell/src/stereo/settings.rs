@@ -58,7 +58,20 @@ pub struct StereoSection {
     /// can still change the pile (a suction cup does not seal on it); 90:
     /// never.
     pub max_tilt_deg: f64,
+    /// A candidate refused a height only because its match, matched back
+    /// from the right eye, lands more than the strict 1 px off its start,
+    /// but within this many pixels, is picked where the fallback would
+    /// pick it at the height of that match instead of `robot.pick_z_mm`
+    /// (a disparity pixel is under 1 mm of depth at 330 mm); 0: off.
+    pub loose_left_right_px: f64,
+    /// Least share of a grasp ring that must lie in the frame for its
+    /// part in view to be matched (a nut cut by the frame's edge).
+    pub min_ring_in_view: f64,
 }
+
+/// The default loose left-right limit, pixels (see
+/// [`StereoSection::loose_left_right_px`]).
+pub const DEFAULT_LOOSE_LEFT_RIGHT_PX: f64 = 3.0;
 
 impl Default for StereoSection {
     fn default() -> Self {
@@ -71,6 +84,8 @@ impl Default for StereoSection {
             lowest_mm: limits.lowest_mm,
             highest_mm: limits.highest_mm,
             max_tilt_deg: DEFAULT_MAX_TILT_DEG,
+            loose_left_right_px: DEFAULT_LOOSE_LEFT_RIGHT_PX,
+            min_ring_in_view: DepthParams::default().min_ring_in_view,
         }
     }
 }
@@ -84,6 +99,9 @@ pub struct HeightPolicy {
     pub prefer_top_within: f32,
     /// Steepest measured tilt picked while sweeps are left, degrees.
     pub max_tilt_deg: f64,
+    /// Largest left-right disagreement, pixels, at which a candidate the
+    /// strict check refused is picked at its match's height (0: never).
+    pub loose_left_right_px: f64,
 }
 
 /// The default steepest tilt, degrees: 90, no tilt check. On the tuning
@@ -109,6 +127,16 @@ impl StereoSection {
         if !(self.max_tilt_deg.is_finite() && self.max_tilt_deg > 0.0 && self.max_tilt_deg <= 90.0) {
             return Err(format!("stereo.max_tilt_deg {} must lie in (0, 90]", self.max_tilt_deg));
         }
+        if !(self.loose_left_right_px.is_finite() && (0.0..=10.0).contains(&self.loose_left_right_px)) {
+            return Err(format!(
+                "stereo.loose_left_right_px {} must lie in 0..=10",
+                self.loose_left_right_px
+            ));
+        }
+        if !(self.min_ring_in_view.is_finite() && self.min_ring_in_view > 0.0 && self.min_ring_in_view <= 1.0)
+        {
+            return Err(format!("stereo.min_ring_in_view {} must lie in (0, 1]", self.min_ring_in_view));
+        }
         Ok(())
     }
 
@@ -123,6 +151,7 @@ impl StereoSection {
             fallback: self.fallback,
             prefer_top_within: self.prefer_top_within,
             max_tilt_deg: self.max_tilt_deg,
+            loose_left_right_px: self.loose_left_right_px,
         }
     }
 
@@ -151,7 +180,11 @@ impl StereoSection {
         crop: Option<[u32; 4]>,
     ) -> anyhow::Result<HeightGauge> {
         let rect = stereo.rectify()?;
-        let params = DepthParams { pixels_per_mm: calibration.pixels_per_mm(), ..DepthParams::default() };
+        let params = DepthParams {
+            pixels_per_mm: calibration.pixels_per_mm(),
+            min_ring_in_view: self.min_ring_in_view,
+            ..DepthParams::default()
+        };
         let origin = crop.map_or([0.0, 0.0], |[x, y, _, _]| [f64::from(x), f64::from(y)]);
         let gauge = HeightGauge::new(rect, &calibration.pairs, origin, params, self.limits())?;
         let m = gauge.markers();
@@ -162,5 +195,32 @@ impl StereoSection {
             "stereo heights measured from the calibration markers' plane"
         );
         Ok(gauge)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_that_parse_but_cannot_work_are_refused_by_name() {
+        assert_eq!(StereoSection::default().validate(), Ok(()));
+        let bad = [
+            StereoSection { loose_left_right_px: -1.0, ..StereoSection::default() },
+            StereoSection { loose_left_right_px: f64::NAN, ..StereoSection::default() },
+            StereoSection { min_ring_in_view: 0.0, ..StereoSection::default() },
+            StereoSection { min_ring_in_view: 1.5, ..StereoSection::default() },
+        ];
+        for (section, name) in bad.iter().zip([
+            "loose_left_right_px",
+            "loose_left_right_px",
+            "min_ring_in_view",
+            "min_ring_in_view",
+        ]) {
+            let e = section.validate().expect_err("refused");
+            assert!(e.contains(name), "{e}");
+        }
+        let off = StereoSection { loose_left_right_px: 0.0, ..StereoSection::default() };
+        assert_eq!(off.validate(), Ok(()), "0 turns the loose match off");
     }
 }

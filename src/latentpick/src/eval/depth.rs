@@ -47,6 +47,10 @@ pub struct DepthArgs {
     /// Lowest match score the search accepts (the cell's default unless set).
     #[arg(long)]
     pub min_score: Option<f32>,
+    /// Largest left-right disagreement the search accepts, pixels (the
+    /// cell's default unless set).
+    #[arg(long)]
+    pub max_left_right_px: Option<f64>,
     /// The tilt past which the loop passes a nut over, degrees, for the
     /// tilt table's counts (the cell's `stereo.max_tilt_deg` unless set).
     #[arg(long)]
@@ -97,6 +101,7 @@ fn measure(
         .context("no right eye")??;
     let params = cell::stereo::DepthParams {
         min_score: args.min_score.unwrap_or(gauge.params().min_score),
+        max_left_right_px: args.max_left_right_px.unwrap_or(gauge.params().max_left_right_px),
         ..*gauge.params()
     };
     let gauge = gauge.with_params(params);

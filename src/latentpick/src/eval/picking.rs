@@ -80,6 +80,20 @@ pub struct PickingArgs {
     /// cell's default).
     #[arg(long, value_parser = parse_fallback)]
     pub stereo_fallback: Option<cell::stereo::HeightFallback>,
+    /// With `--stereo`: a fallback whose match only failed the strict
+    /// left-right check, within this many pixels, is picked at that
+    /// match's height (`stereo.loose_left_right_px`; 0: off; unset: the
+    /// cell's default).
+    #[arg(long)]
+    pub loose_left_right_px: Option<f64>,
+    /// A sweep frees failed spots only within its reach and where the next
+    /// frame shows the pile changed (`pick.stuck_until_changed`).
+    #[arg(long)]
+    pub stuck_until_changed: bool,
+    /// With `--stereo`: the least share of a grasp ring that must lie in
+    /// the frame for a height (the matcher's default unless set).
+    #[arg(long)]
+    pub min_ring_in_view: Option<f64>,
     /// Hybrid mode: pick the fallback template search's peaks that reach
     /// template mode's threshold when no box can be picked
     /// (`pick.fallback_pick_threshold`); unset: the cell's default.
@@ -153,9 +167,10 @@ struct PickTrial {
     first_attempt_frame: Option<u64>,
     /// The match threshold in force at the end of the trial.
     threshold: Option<f32>,
-    /// Attempts picked at a height from the stereo pair, at the fallback
-    /// Z, and candidates passed over for their measured tilt.
-    heights: (u64, u64, u64),
+    /// Attempts picked at a height from the stereo pair, at a loose
+    /// match's height, at the fallback Z, and candidates passed over for
+    /// their measured tilt.
+    heights: (u64, u64, u64, u64),
     /// Milliseconds measuring heights per attempt.
     depth_ms_per_attempt: Option<f64>,
     /// (score of the chosen candidate, whether that frame was updated) per attempt.
@@ -194,6 +209,7 @@ fn trial_config(
     if let Some(on) = args.fallback_picks {
         config.pick.fallback_pick_threshold = on.then_some(cell::pick::config::FALLBACK_PICK_THRESHOLD);
     }
+    config.pick.stuck_until_changed = args.stuck_until_changed;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -210,6 +226,12 @@ fn trial_config(
     }
     if let Some(fallback) = args.stereo_fallback {
         config.stereo.fallback = fallback;
+    }
+    if let Some(loose) = args.loose_left_right_px {
+        config.stereo.loose_left_right_px = loose;
+    }
+    if let Some(share) = args.min_ring_in_view {
+        config.stereo.min_ring_in_view = share;
     }
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
@@ -248,7 +270,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     let addr = crate::demo::start_server(args.common.models.clone()).await?;
     let url = format!("http://{addr}");
     let mut table = format!(
-        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) | Z from stereo / fallback / passed over tilted (all trials) | depth ms per attempt (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) | Z from stereo / from a loose match / fallback / passed over tilted (all trials) | depth ms per attempt (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     let mut plotted = Vec::new();
@@ -289,7 +311,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                     updates: r.template_updates,
                     first_attempt_frame: r.first_attempt_frame,
                     threshold: r.threshold,
-                    heights: (r.stereo_heights, r.height_fallbacks, r.tilt_refusals),
+                    heights: (r.stereo_heights, r.loose_heights, r.height_fallbacks, r.tilt_refusals),
                     depth_ms_per_attempt: (r.attempts > 0).then(|| r.depth_ms / r.attempts as f64),
                     cycles,
                 });
@@ -315,11 +337,14 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 (Some(lo), Some(hi)) => format!("{lo:.2}–{hi:.2}"),
                 _ => "–".to_string(),
             };
-            let (stereo, fallback, tilted) = results
-                .iter()
-                .fold((0, 0, 0), |(s, f, r), t| (s + t.heights.0, f + t.heights.1, r + t.heights.2));
-            let heights =
-                if args.stereo { format!("{stereo} / {fallback} / {tilted}") } else { "–".to_string() };
+            let (stereo, loose, fallback, tilted) = results.iter().fold((0, 0, 0, 0), |(s, l, f, r), t| {
+                (s + t.heights.0, l + t.heights.1, f + t.heights.2, r + t.heights.3)
+            });
+            let heights = if args.stereo {
+                format!("{stereo} / {loose} / {fallback} / {tilted}")
+            } else {
+                "–".to_string()
+            };
             let (depth_ms, _) = stat(&|t| t.depth_ms_per_attempt);
             let depth_ms = if args.stereo { format!("{depth_ms:.1}") } else { "–".to_string() };
             table.push_str(&format!(
@@ -335,8 +360,9 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 "first_attempt_frame": results.iter().map(|t| t.first_attempt_frame).collect::<Vec<_>>(),
                 "threshold": results.iter().map(|t| t.threshold).collect::<Vec<_>>(),
                 "z_from_stereo": results.iter().map(|t| t.heights.0).collect::<Vec<_>>(),
-                "z_fallback": results.iter().map(|t| t.heights.1).collect::<Vec<_>>(),
-                "tilt_refusals": results.iter().map(|t| t.heights.2).collect::<Vec<_>>(),
+                "z_loose": results.iter().map(|t| t.heights.1).collect::<Vec<_>>(),
+                "z_fallback": results.iter().map(|t| t.heights.2).collect::<Vec<_>>(),
+                "tilt_refusals": results.iter().map(|t| t.heights.3).collect::<Vec<_>>(),
                 "depth_ms_per_attempt": results.iter().map(|t| t.depth_ms_per_attempt).collect::<Vec<_>>(),
                 "score_per_cycle_first_trial": results.first().map(|t| t.cycles.clone()),
             }));
@@ -360,7 +386,12 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         };
         let threshold =
             if args.calibrates_threshold() { "a calibrated threshold" } else { "the mode's fixed threshold" };
-        format!("our loop (retry memory, stuck spots, {seal}, {threshold} and pile sweeps on)")
+        let stuck = if args.stuck_until_changed {
+            "stuck spots freed only by a sweep that changed the pile there"
+        } else {
+            "stuck spots"
+        };
+        format!("our loop (retry memory, {stuck}, {seal}, {threshold} and pile sweeps on)")
     };
     let z = if args.stereo {
         let fallback = match args.stereo_fallback.unwrap_or_default() {
@@ -376,8 +407,16 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         } else {
             String::new()
         };
+        let loose = args.loose_left_right_px.unwrap_or(cell::stereo::settings::DEFAULT_LOOSE_LEFT_RIGHT_PX);
+        let loose = if loose > 0.0 {
+            format!(
+                ", or at its match's height where only the left-right check refused it, within {loose} px"
+            )
+        } else {
+            String::new()
+        };
         format!(
-            "picking each nut at its height from the stereo pair (plausible from {} mm; {fallback}{tilt})",
+            "picking each nut at its height from the stereo pair (plausible from {} mm; {fallback}{loose}{tilt})",
             args.stereo_lowest_mm.unwrap_or(cell::stereo::HeightLimits::default().lowest_mm),
         )
     } else {
