@@ -199,10 +199,7 @@ fn loose_height(
     let loose = heights.policy.loose_left_right_px;
     match refusal {
         DepthRefusal::Inconsistent { left_right_px } if loose > 0.0 && left_right_px <= loose => {
-            let started = Instant::now();
-            let height = heights.gauge.loose_height_at(left, right, at, loose);
-            *depth_ms += started.elapsed().as_secs_f64() * 1e3;
-            height.ok()
+            timed(depth_ms, || heights.gauge.loose_height_at(left, right, at, loose)).ok()
         }
         _ => None,
     }
@@ -217,9 +214,19 @@ fn measure(
     with_tilt: bool,
     depth_ms: &mut f64,
 ) -> Result<GraspHeight, DepthRefusal> {
+    timed(depth_ms, || {
+        if with_tilt {
+            gauge.height_and_tilt_at(left, right, at)
+        } else {
+            gauge.height_at(left, right, at)
+        }
+    })
+}
+
+/// `measure()`'s result, its milliseconds added to `depth_ms`.
+fn timed<T>(depth_ms: &mut f64, measure: impl FnOnce() -> T) -> T {
     let started = Instant::now();
-    let height =
-        if with_tilt { gauge.height_and_tilt_at(left, right, at) } else { gauge.height_at(left, right, at) };
+    let result = measure();
     *depth_ms += started.elapsed().as_secs_f64() * 1e3;
-    height
+    result
 }

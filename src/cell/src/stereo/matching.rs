@@ -343,6 +343,11 @@ fn best_and_rival(scores: &[f32]) -> Option<(usize, f32)> {
     Some((best, rival))
 }
 
+/// How many whole disparities `d_lo..=d_hi` holds (at least one).
+fn disparity_span(d_lo: i64, d_hi: i64) -> usize {
+    (d_hi - d_lo + 1).max(1) as usize
+}
+
 /// One search: the pair, the ring, and the whole disparities the depth
 /// limits allow.
 struct Search<'a> {
@@ -356,7 +361,7 @@ struct Search<'a> {
 impl Search<'_> {
     /// How many disparities are searched.
     fn span(&self) -> usize {
-        (self.d_hi - self.d_lo + 1).max(1) as usize
+        disparity_span(self.d_lo, self.d_hi)
     }
 
     /// Matches the right ring found at whole disparity `d` (in
@@ -414,7 +419,7 @@ pub fn depth_at(
         rect.disparity_at(params.max_depth_mm).floor() as i64,
         rect.disparity_at(params.min_depth_mm).ceil() as i64,
     );
-    let span = (d_hi - d_lo + 1).max(1) as usize;
+    let span = disparity_span(d_lo, d_hi);
     // The right strip: column j is rectified right u = right_of(ul, d_hi) − r + j,
     // so the ring at disparity d, offset dx, is column dx + r + (d_hi − d).
     let u_start = rect.right_of(ul, d_hi as f64) - r as f64;
