@@ -8,6 +8,9 @@
 //! rejected by the server (serde cannot deny them through `flatten`).
 
 pub mod encoded;
+mod strategy;
+
+pub use strategy::{RefineStrategyName, UpdateStrategyName};
 
 use serde::{Deserialize, Deserializer, Serialize};
 use utoipa::ToSchema;
@@ -17,102 +20,6 @@ pub type Latent = [f32; 4];
 
 /// A box in frame pixels: left, top, right, bottom.
 pub type BoxXyxy = [f32; 4];
-
-/// A template-update strategy as `/v1/template`'s `strategy` names it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum UpdateStrategyName {
-    /// `cem`: the paper's CEM from N(0, I).
-    Cem,
-    /// `cem_warm`: CEM from the encoder's latent of the current template's best window.
-    CemWarm,
-    /// `linear:N`: the best of the first N library templates (N ≥ 1).
-    Linear(usize),
-}
-
-impl std::str::FromStr for UpdateStrategyName {
-    type Err = String;
-
-    /// Parses `cem`, `cem_warm` or `linear:N`; the error says what is accepted.
-    fn from_str(name: &str) -> Result<Self, String> {
-        match name {
-            "cem" => Ok(Self::Cem),
-            "cem_warm" => Ok(Self::CemWarm),
-            other => match other.strip_prefix("linear:").map(str::parse::<usize>) {
-                Some(Ok(n)) if n > 0 => Ok(Self::Linear(n)),
-                _ => Err(format!("strategy {other:?}: use cem, cem_warm or linear:N (e.g. linear:150)")),
-            },
-        }
-    }
-}
-
-/// A refine strategy as `/v1/refine`'s `strategy` names it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RefineStrategyName {
-    /// `cem`: the paper's CEM from N(0, I) per proposal.
-    Cem,
-    /// `cem_warm`: CEM from the encoder's latent of each proposal's window.
-    CemWarm,
-    /// `reconstruction`: encode the window, decode its mean, score that.
-    Reconstruction,
-    /// `none`: YOLO alone.
-    None,
-}
-
-impl std::str::FromStr for RefineStrategyName {
-    type Err = String;
-
-    /// Parses `cem_warm`, `cem`, `reconstruction` or `none`; the error says
-    /// what is accepted.
-    fn from_str(name: &str) -> Result<Self, String> {
-        match name {
-            "cem" => Ok(Self::Cem),
-            "cem_warm" => Ok(Self::CemWarm),
-            "reconstruction" => Ok(Self::Reconstruction),
-            "none" => Ok(Self::None),
-            other => Err(format!("strategy {other:?}: use cem_warm, cem, reconstruction or none")),
-        }
-    }
-}
-
-impl std::fmt::Display for UpdateStrategyName {
-    /// The name `FromStr` parses: `cem`, `cem_warm` or `linear:N`.
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Self::Cem => f.write_str("cem"),
-            Self::CemWarm => f.write_str("cem_warm"),
-            Self::Linear(n) => write!(f, "linear:{n}"),
-        }
-    }
-}
-
-impl std::fmt::Display for RefineStrategyName {
-    /// The name `FromStr` parses.
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Self::Cem => "cem",
-            Self::CemWarm => "cem_warm",
-            Self::Reconstruction => "reconstruction",
-            Self::None => "none",
-        })
-    }
-}
-
-/// Serde by name (`Display` and `FromStr`), for configuration files.
-macro_rules! serde_by_name {
-    ($($t:ty),*) => {$(
-        impl Serialize for $t {
-            fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-                serializer.collect_str(self)
-            }
-        }
-        impl<'de> Deserialize<'de> for $t {
-            fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-                String::deserialize(deserializer)?.parse().map_err(serde::de::Error::custom)
-            }
-        }
-    )*};
-}
-serde_by_name!(UpdateStrategyName, RefineStrategyName);
 
 /// Accepts `[a, b, c, d]` or `"a,b,c,d"` (the query-string form).
 fn four_floats<'de, D: Deserializer<'de>>(deserializer: D) -> Result<Option<[f32; 4]>, D::Error> {
@@ -346,6 +253,11 @@ pub struct TemplateParams {
     pub max_iterations: Option<u32>,
     /// Return the new template as a base64 PNG.
     pub return_template: Option<bool>,
+    /// How far, in template pixels, a template's window may reach past the
+    /// frame's (or region's) edges, which are repeated there: 0 (the
+    /// default) scores only windows wholly inside, so a part within half a
+    /// template (32) of the edge is never found; at most 32.
+    pub past_edge_px: Option<u32>,
 }
 
 /// A peak of full-frame matching.
@@ -435,7 +347,15 @@ pub struct MatchParams {
     pub threshold: Option<f32>,
     /// At most this many peaks (64).
     pub max_detections: Option<u32>,
+    /// How far a template's window may reach past the frame's edges (see
+    /// [`TemplateParams::past_edge_px`]; 0 by default, at most 32).
+    pub past_edge_px: Option<u32>,
 }
+
+/// The most a template's window may reach past the frame's edges
+/// (`past_edge_px` of [`TemplateParams`] and [`MatchParams`]): half a
+/// 64-pixel template, so a window's centre stays in the frame.
+pub const MAX_PAST_EDGE_PX: u32 = 32;
 
 /// `POST /v1/match` answer.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]

@@ -380,6 +380,13 @@ impl CellConfig {
                 return bad(format!("pick.pixels_per_mm {ppm} must be positive"));
             }
         }
+        if self.pick.past_edge_px > api::MAX_PAST_EDGE_PX {
+            return bad(format!(
+                "pick.past_edge_px {} must be 0..={} (half a template)",
+                self.pick.past_edge_px,
+                api::MAX_PAST_EDGE_PX
+            ));
+        }
         Ok(())
     }
 }
@@ -503,6 +510,21 @@ mod tests {
         }
         c.pick.min_seal_score = 0.0;
         c.validate().expect("0 turns the seal check off");
+    }
+
+    #[test]
+    fn template_windows_stay_inside_the_frame_unless_told_and_reach_at_most_half_a_template() {
+        let default = CellConfig::parse("").expect("defaults");
+        assert_eq!(default.pick.past_edge_px, 0);
+        let told = CellConfig::parse("[pick]\npast_edge_px = 24\n").expect("told");
+        assert_eq!(told.pick.past_edge_px, 24);
+        told.validate().expect("24 is valid");
+        let mut paper = told.pick.clone();
+        paper.paper_loop();
+        assert_eq!(paper.past_edge_px, 0, "the paper's loop scores windows inside the frame only");
+        let too_far = CellConfig::parse("[pick]\npast_edge_px = 33\n").expect("parses");
+        let e = too_far.validate().expect_err("over half a template").to_string();
+        assert!(e.contains("pick.past_edge_px"), "{e}");
     }
 
     #[test]

@@ -34,12 +34,33 @@ pub struct MatchParams {
     /// before matching and boxes are mapped back. 1 for frames at the scale
     /// of the training crops (the simulator's 640×480).
     pub scale: f32,
+    /// How far, in template pixels, a template's window may reach past the
+    /// frame's edges, which are repeated there ([`MAX_PAST_EDGE_PX`] at
+    /// most): with 0 only windows wholly inside are scored, so a part
+    /// whose centre lies within half a template of the edge is never
+    /// found; with 24 it is, to 8 pixels from the edge.
+    pub past_edge_px: usize,
 }
 
 impl Default for MatchParams {
     fn default() -> Self {
-        Self { threshold: MATCH_THRESHOLD, max_detections: 64, scale: 1.0 }
+        Self { threshold: MATCH_THRESHOLD, max_detections: 64, scale: 1.0, past_edge_px: 0 }
     }
+}
+
+/// The farthest a template's window may reach past the frame's edges
+/// ([`MatchParams::past_edge_px`]): half a template, so a window's centre
+/// stays inside the frame.
+pub const MAX_PAST_EDGE_PX: usize = TEMPLATE_SIDE / 2;
+
+/// A clear error for a `past_edge_px` over [`MAX_PAST_EDGE_PX`].
+pub(crate) fn check_past_edge(past_edge_px: usize) -> Result<(), EngineError> {
+    if past_edge_px > MAX_PAST_EDGE_PX {
+        return Err(EngineError::Input(format!(
+            "past_edge_px {past_edge_px} is over {MAX_PAST_EDGE_PX} (half a template)"
+        )));
+    }
+    Ok(())
 }
 
 impl MatchParams {
@@ -50,6 +71,7 @@ impl MatchParams {
         if self.max_detections == 0 || self.max_detections > 4096 {
             return Err(EngineError::Input("max_detections must be 1..=4096".into()));
         }
+        check_past_edge(self.past_edge_px)?;
         check_scale(self.scale)
     }
 }
@@ -87,20 +109,30 @@ pub struct MatchOutcome {
     pub timings: Timings,
 }
 
-/// A frame prepared for matching: gray at template scale, with its ZNCC context.
+/// A frame prepared for matching: gray at template scale, grown by
+/// `past_edge` repeated pixels on every side, with its ZNCC context.
+/// Positions in `gray` and `context` are in the grown image; detections are
+/// given back in frame pixels.
 pub(crate) struct PreparedFrame {
     pub gray: GrayImage,
     pub context: MatchContext,
     pub scale: f32,
+    past_edge: usize,
 }
 
 impl PreparedFrame {
-    pub(crate) fn new(frame: &FrameView<'_>, scale: f32, timings: &mut Timings) -> Result<Self, EngineError> {
+    pub(crate) fn new(
+        frame: &FrameView<'_>,
+        scale: f32,
+        past_edge_px: usize,
+        timings: &mut Timings,
+    ) -> Result<Self, EngineError> {
         check_scale(scale)?;
-        let gray = to_template_scale(&to_gray(frame)?, scale);
+        check_past_edge(past_edge_px)?;
+        let gray = grow_by_edge(to_template_scale(&to_gray(frame)?, scale), past_edge_px);
         let context = timings
             .time(timing::matching, || MatchContext::new(gray.view(), TEMPLATE_SIDE, TEMPLATE_SIDE))?;
-        Ok(Self { gray, context, scale })
+        Ok(Self { gray, context, scale, past_edge: past_edge_px })
     }
 
     /// Peaks of one template, in frame pixels, with the best score anywhere.
@@ -117,19 +149,29 @@ impl PreparedFrame {
             max_peaks: max_detections,
             ..PeakParams::for_template(TEMPLATE_SIDE, TEMPLATE_SIDE)
         };
-        let s = self.scale;
         let detections = find_peaks(&map, &params)
             .into_iter()
             .map(|p| {
                 let b = p.bbox(TEMPLATE_SIDE, TEMPLATE_SIDE);
                 let window = self.gray.crop(p.x, p.y, TEMPLATE_SIDE, TEMPLATE_SIDE)?;
                 let seal_score = disk_score(template.view(), window.view(), SEAL_RADIUS_PX)?;
-                let bbox = BBox::new(b.x1 * s, b.y1 * s, b.x2 * s, b.y2 * s);
+                let (s, e) = (self.scale, self.past_edge as f32);
+                let bbox = BBox::new((b.x1 - e) * s, (b.y1 - e) * s, (b.x2 - e) * s, (b.y2 - e) * s);
                 Ok(MatchDetection { bbox, score: p.score, seal_score })
             })
             .collect::<Result<_, EngineError>>()?;
         Ok((detections, best))
     }
+}
+
+/// `image` with `by` pixels added on every side, each a copy of the
+/// nearest edge pixel (`image` itself when `by` is 0).
+fn grow_by_edge(image: GrayImage, by: usize) -> GrayImage {
+    if by == 0 {
+        return image;
+    }
+    let edge = by as f32;
+    crate::frame::window(image.view(), -edge, -edge, image.width() + 2 * by, image.height() + 2 * by, 1.0)
 }
 
 impl Engine {
@@ -182,7 +224,7 @@ impl Engine {
         params.validate()?;
         let mut timings = Timings::default();
         let pixels = self.template_pixels(template, &mut timings)?;
-        let prepared = PreparedFrame::new(frame, params.scale, &mut timings)?;
+        let prepared = PreparedFrame::new(frame, params.scale, params.past_edge_px, &mut timings)?;
         let (detections, best_score) = timings.time(timing::matching, || {
             prepared.detections(&pixels, params.threshold, params.max_detections)
         })?;

@@ -53,6 +53,10 @@ pub struct UpdateParams {
     pub threshold: f32,
     /// Frame pixels per template pixel (see [`crate::MatchParams::scale`]).
     pub scale: f32,
+    /// How far a template's window may reach past the frame's edges, for
+    /// the search's scores and the peaks alike (see
+    /// [`crate::MatchParams::past_edge_px`]).
+    pub past_edge_px: usize,
     /// Seed of the search's random numbers.
     pub seed: u64,
     /// Stop CEM between steps once this instant passes and answer with the
@@ -67,6 +71,7 @@ impl Default for UpdateParams {
             warm: WarmStart::default(),
             threshold: MATCH_THRESHOLD,
             scale: 1.0,
+            past_edge_px: 0,
             seed: 0,
             deadline: None,
         }
@@ -127,7 +132,7 @@ impl Engine {
         if !(-1.0..=1.0).contains(&params.threshold) {
             return Err(EngineError::Input(format!("threshold {} is outside -1..=1", params.threshold)));
         }
-        let prepared = PreparedFrame::new(frame, params.scale, &mut timings)?;
+        let prepared = PreparedFrame::new(frame, params.scale, params.past_edge_px, &mut timings)?;
         let mut outcome = match strategy {
             UpdateStrategy::Cem => {
                 self.update_by_cem(&prepared, params.cem, None, params.seed, params.deadline, &mut timings)?

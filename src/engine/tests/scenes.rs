@@ -521,3 +521,43 @@ fn template_peaks_add_boxes_only_where_yolo_proposed_none_and_only_sealed_ones_a
     }
     assert!(added > 0, "overlap piles leave nuts YOLO did not propose");
 }
+
+#[test]
+fn a_nut_cut_by_the_frames_edge_is_found_only_when_windows_may_reach_past_it() {
+    let shot = shot(Preset::Poses, 3);
+    let nut = shot
+        .graspable()
+        .into_iter()
+        .find(|t| t.grasp_px[0] > 80.0 && t.grasp_px[1] > 80.0 && t.grasp_px[1] < 400.0)
+        .expect("a graspable nut away from the edges");
+    let template = TemplateSpec::Pixels(shot.crop_at(nut));
+    // The frame cut 16 pixels left of the nut's grasp point: its window
+    // would reach 16 pixels past the left edge.
+    let gray = GrayImage::from_rgb8(shot.frame.width, shot.frame.height, &shot.frame.rgb).expect("gray");
+    let left = nut.grasp_px[0].round() as usize - 16;
+    let cut = gray.crop(left, 0, shot.frame.width - left, shot.frame.height).expect("cut").to_luma8();
+    let view = FrameView::gray(shot.frame.width - left, shot.frame.height, &cut).expect("cut frame");
+    let at = [nut.grasp_px[0] - left as f64, nut.grasp_px[1]];
+    let inside = ENGINE.match_template(&view, &template, &MatchParams::default()).expect("match");
+    assert!(!inside.detections.iter().any(|d| near(&d.bbox, at, 6.0)), "{:?}", inside.detections);
+    let past = MatchParams { past_edge_px: 24, ..MatchParams::default() };
+    let reaching = ENGINE.match_template(&view, &template, &past).expect("match past the edge");
+    let found = reaching.detections.iter().find(|d| near(&d.bbox, at, 3.0)).expect("the cut nut is found");
+    assert!(found.score > 0.8 && found.seal_score > 0.9, "{found:?}");
+    // Peaks wholly inside score as before.
+    assert!(reaching.best_score >= inside.best_score);
+    // A template search's peaks are given in frame pixels too: every
+    // centre lies in the frame, none further than 24 pixels past its edge.
+    let update = UpdateParams { past_edge_px: 24, ..UpdateParams::default() };
+    let searched = ENGINE.update_template(&view, &UpdateStrategy::Cem, &update).expect("update");
+    let (w, h) = ((shot.frame.width - left) as f32, shot.frame.height as f32);
+    assert!(!searched.detections.is_empty());
+    for d in &searched.detections {
+        let (cx, cy) = d.center();
+        assert!((8.0..=w - 8.0).contains(&cx) && (8.0..=h - 8.0).contains(&cy), "{d:?}");
+        assert!(d.bbox.x1 >= -24.0 && d.bbox.y1 >= -24.0 && d.bbox.x2 <= w + 24.0 && d.bbox.y2 <= h + 24.0);
+    }
+    let too_far = MatchParams { past_edge_px: 33, ..MatchParams::default() };
+    let refused = ENGINE.match_template(&view, &template, &too_far).expect_err("33 is over half a template");
+    assert!(refused.to_string().contains("past_edge_px"), "{refused}");
+}

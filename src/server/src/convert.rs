@@ -180,6 +180,7 @@ pub fn update_params(
         warm: engine::WarmStart { samples: warm_samples, ..defaults.warm },
         threshold,
         scale: frame_scale(&p.frame, template_pixels_per_mm)?,
+        past_edge_px: past_edge(p.past_edge_px)?,
         seed: p.frame.seed.unwrap_or(0),
         deadline: None,
     };
@@ -197,8 +198,21 @@ pub fn match_params(
         threshold: p.threshold.unwrap_or(defaults.threshold),
         max_detections: p.max_detections.map_or(defaults.max_detections, |m| m as usize),
         scale: frame_scale(&p.frame, template_pixels_per_mm)?,
+        past_edge_px: past_edge(p.past_edge_px)?,
     };
     Ok((latent, params))
+}
+
+/// `past_edge_px` checked (0 when not given; at most half a template).
+fn past_edge(past_edge_px: Option<u32>) -> Result<usize, OpError> {
+    let px = past_edge_px.unwrap_or(0) as usize;
+    if px > engine::matching::MAX_PAST_EDGE_PX {
+        return Err(OpError::invalid_params(format!(
+            "past_edge_px {px} must be within 0..={}",
+            engine::matching::MAX_PAST_EDGE_PX
+        )));
+    }
+    Ok(px)
 }
 
 /// `/v1/detect` parameters for the detector.
@@ -254,4 +268,17 @@ pub fn template_png(template: &kernels::image::GrayImage) -> Result<Vec<u8>, OpE
 pub fn base64_png(png: &[u8]) -> String {
     use base64::Engine as _;
     base64::engine::general_purpose::STANDARD.encode(png)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_wire_and_the_engine_agree_how_far_a_window_may_reach_past_the_edge() {
+        assert_eq!(api::MAX_PAST_EDGE_PX as usize, engine::matching::MAX_PAST_EDGE_PX);
+        assert_eq!(past_edge(None).expect("default"), 0);
+        assert_eq!(past_edge(Some(api::MAX_PAST_EDGE_PX)).expect("the limit"), 32);
+        assert!(past_edge(Some(api::MAX_PAST_EDGE_PX + 1)).is_err());
+    }
 }

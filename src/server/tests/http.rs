@@ -171,6 +171,13 @@ async fn template_update_returns_a_latent_that_match_then_finds_again() {
     let (status, m) = json(&state, post(&format!("/v1/match?latent={z}"), "image/png", png())).await;
     assert_eq!(status, StatusCode::OK, "{m}");
     assert!((m["best_score"].as_f64().expect("best") - v["best_score"].as_f64().expect("best")).abs() < 1e-3);
+    // Windows reaching past the frame's edges score the inside ones as before, and more.
+    let (status, past) =
+        json(&state, post(&format!("/v1/match?latent={z}&past_edge_px=24"), "image/png", png())).await;
+    assert_eq!(status, StatusCode::OK, "{past}");
+    assert!(past["best_score"].as_f64().expect("best") >= m["best_score"].as_f64().expect("best") - 1e-6);
+    let count = |r: &serde_json::Value| r["detections"].as_array().expect("peaks").len();
+    assert!(count(&past) >= count(&m), "{past}");
     let (status, warm) =
         json(&state, post(&format!("/v1/template?strategy=cem_warm&latent={z}"), "image/png", png())).await;
     assert_eq!(status, StatusCode::OK, "{warm}");
@@ -289,6 +296,16 @@ async fn every_bad_input_gets_its_status_and_a_json_error() {
             "invalid_params",
         ),
         (post("/v1/match", "image/png", png()), StatusCode::UNPROCESSABLE_ENTITY, "invalid_params"),
+        (
+            post("/v1/match?latent=0,0,0,0&past_edge_px=33", "image/png", png()),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_params",
+        ),
+        (
+            post("/v1/template?past_edge_px=-1", "image/png", png()),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_params",
+        ),
         (
             post("/v1/template?strategy=cem_warm", "image/png", png()),
             StatusCode::UNPROCESSABLE_ENTITY,

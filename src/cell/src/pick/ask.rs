@@ -158,6 +158,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                 frame: self.frame_params(),
                 latent: Some(z),
                 threshold: Some(self.report_from()),
+                past_edge_px: Some(self.config.pick.past_edge_px),
                 ..Default::default()
             };
             let r = self.detector.match_template(image, &params).await?;
@@ -195,6 +196,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             strategy: Some(strategy.to_string()),
             threshold: Some(report_from),
             latent: latent.filter(|_| strategy == api::UpdateStrategyName::CemWarm),
+            past_edge_px: Some(self.config.pick.past_edge_px),
             ..Default::default()
         };
         let r = self.detector.template(image, &params).await?;

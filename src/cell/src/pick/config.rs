@@ -149,6 +149,17 @@ pub struct PickSettings {
     /// to the seal floor, as template mode would; weaker ones only aim
     /// sweeps. `None`: its peaks only aim sweeps.
     pub fallback_pick_threshold: Option<f32>,
+    /// How far, in template pixels, the full-frame template searches'
+    /// windows may reach past the frame's edges (the server repeats the
+    /// edge there; at most [`api::MAX_PAST_EDGE_PX`]): a nut within half a
+    /// template (32 px) of the edge is found only so. 0 (the default) keeps
+    /// them inside. Measured in template mode on tuning seeds 300 000–
+    /// 300 004 (randomized `overlap`), 24 against 0: alone, 97.6 against
+    /// 92.0 % cleared but 73.5 against 89.8 % success (the nuts it finds
+    /// at the edge often lean on the bin's wall, too tilted to seal); with
+    /// stereo and `stereo.max_tilt_deg = 25`, 94.4 against 84.8 % cleared
+    /// at 90.1 against 88.7 % success. Off by default since stereo is.
+    pub past_edge_px: u32,
 }
 
 impl Default for PickSettings {
@@ -176,6 +187,7 @@ impl Default for PickSettings {
             seal_margin: crate::seal::DEFAULT_MARGIN,
             pixels_per_mm: None,
             fallback_pick_threshold: None,
+            past_edge_px: 0,
         }
     }
 }
@@ -198,6 +210,7 @@ impl PickSettings {
         self.min_seal_score = 0.0;
         self.calibrate_seal = false;
         self.fallback_pick_threshold = None;
+        self.past_edge_px = 0;
     }
 }
 

@@ -71,6 +71,7 @@ impl Engine {
                     threshold: params.accept_threshold,
                     max_detections: peaks.max_peaks + proposals.len(),
                     scale: params.scale,
+                    past_edge_px: 0,
                 };
                 let m = self.match_template(frame, &crate::TemplateSpec::Latent(latent), &match_params)?;
                 (m.detections, m.timings)

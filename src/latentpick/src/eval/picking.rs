@@ -90,6 +90,11 @@ pub struct PickingArgs {
     /// frame shows the pile changed (`pick.stuck_until_changed`).
     #[arg(long)]
     pub stuck_until_changed: bool,
+    /// How far the full-frame template searches' windows may reach past
+    /// the frame's edges, template pixels (`pick.past_edge_px`; 0: inside
+    /// only, the cell's default).
+    #[arg(long, default_value_t = 0)]
+    pub past_edge_px: u32,
     /// With `--stereo`: the least share of a grasp ring that must lie in
     /// the frame for a height (the matcher's default unless set).
     #[arg(long)]
@@ -210,6 +215,7 @@ fn trial_config(
         config.pick.fallback_pick_threshold = on.then_some(cell::pick::config::FALLBACK_PICK_THRESHOLD);
     }
     config.pick.stuck_until_changed = args.stuck_until_changed;
+    config.pick.past_edge_px = args.past_edge_px;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -391,7 +397,12 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         } else {
             "stuck spots"
         };
-        format!("our loop (retry memory, {stuck}, {seal}, {threshold} and pile sweeps on)")
+        let edge = if args.past_edge_px > 0 {
+            format!(", template windows reaching {} px past the frame's edges", args.past_edge_px)
+        } else {
+            String::new()
+        };
+        format!("our loop (retry memory, {stuck}, {seal}, {threshold} and pile sweeps on{edge})")
     };
     let z = if args.stereo {
         let fallback = match args.stereo_fallback.unwrap_or_default() {
@@ -434,7 +445,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px,
         "stereo": args.stereo,
         "rows": rows, "plot": plot,
     });

@@ -172,6 +172,7 @@ pub(super) fn template(r: pb::TemplateRequest) -> Result<FrameInput, Status> {
     f.number("det_ratio", r.det_ratio);
     f.set("max_iterations", r.max_iterations);
     f.set("return_template", r.return_template);
+    f.set("past_edge_px", r.past_edge_px);
     f.finish(frame)
 }
 
@@ -181,6 +182,7 @@ pub(super) fn matching(r: pb::MatchRequest) -> Result<FrameInput, Status> {
     f.numbers("latent", &r.latent);
     f.number("threshold", r.threshold.map(f64::from));
     f.set("max_detections", r.max_detections);
+    f.set("past_edge_px", r.past_edge_px);
     f.finish(frame)
 }
 
