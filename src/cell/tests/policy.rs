@@ -679,3 +679,38 @@ async fn with_stereo_and_fixed_z_after_sweeps_a_candidate_without_a_height_waits
     assert_eq!((trial.report.sweeps, trial.report.height_fallbacks), (1, 1), "{:?}", trial.report);
     assert_eq!(arm.picks()[0][2], template_loop().pick_z_mm, "then at the fixed Z");
 }
+
+#[tokio::test]
+async fn with_sweeps_restart_on_pick_a_successful_pick_gives_the_sweep_budget_back() {
+    let (weak, strong) = ([peak([100.0, 100.0], 0.5, 0.99)], [peak([400.0, 300.0], 0.9, 0.99)]);
+    let budget = |restart: bool| {
+        policy(|p| {
+            (p.sweep_after, p.max_sweeps, p.halt_after, p.max_attempts) = (1, 1, 2, 5);
+            p.sweeps_restart_on_pick = restart;
+        })
+    };
+    // Frame 1 shows only a weak match (a sweep); frame 2 picks a nut; the
+    // frames after show only the weak match again.
+    let script = || {
+        let mut script = vec![template(&weak), matched(&strong)];
+        for _ in 0..3 {
+            script.extend([matched(&weak), template(&weak)]);
+        }
+        script
+    };
+    let per_trial = run(budget(false), script(), vec![], Default::default()).await;
+    let log = per_trial.arm.log();
+    assert!(matches!(log.as_slice(), [Motion::Sweep(..), Motion::Pick(_)]), "one sweep a trial: {log:?}");
+    assert_eq!(per_trial.trial.report.stopped, "2 frames in a row below threshold");
+    let restarted = run(budget(true), script(), vec![], Default::default()).await;
+    let log = restarted.arm.log();
+    assert!(
+        matches!(log.as_slice(), [Motion::Sweep(..), Motion::Pick(_), Motion::Sweep(..)]),
+        "one sweep since the pick: {log:?}"
+    );
+    let report = &restarted.trial.report;
+    assert_eq!(
+        (report.sweeps, report.successes, report.stopped.as_str()),
+        (2, 1, "2 frames in a row below threshold")
+    );
+}

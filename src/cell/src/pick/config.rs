@@ -108,8 +108,17 @@ pub struct PickSettings {
     /// After this many frames in a row below threshold, sweep the tool
     /// through the strongest weak match to spread the pile (0: never).
     pub sweep_after: u32,
-    /// Most sweeps per trial (0: the paper's loop, which only halts).
+    /// Most sweeps per trial (0: the paper's loop, which only halts), or,
+    /// with `sweeps_restart_on_pick`, in a row without a successful pick.
     pub max_sweeps: u32,
+    /// `max_sweeps` counts the sweeps since the last successful pick, not
+    /// the trial's: a long bin whose frames dip below threshold now and
+    /// then (a template search that needs a frame) no longer spends the
+    /// budget before its hardest pile (a stack the last sweeps might break
+    /// up) is left. The trial still ends after `max_sweeps` sweeps without
+    /// a pick, or at `max_attempts`. Off by default (see
+    /// `models/eval/README.md`, "Nuts at the frame's edge").
+    pub sweeps_restart_on_pick: bool,
     /// Length of a sweep stroke, mm.
     pub sweep_length_mm: f64,
     /// After this many failed attempts at one spot (within
@@ -179,6 +188,7 @@ impl Default for PickSettings {
             avoid_repeat_frames: 3,
             sweep_after: 2,
             max_sweeps: 20,
+            sweeps_restart_on_pick: false,
             sweep_length_mm: 40.0,
             stuck_after: 3,
             stuck_until_changed: false,

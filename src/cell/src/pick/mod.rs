@@ -88,6 +88,8 @@ impl PickJudge for Unverified {
 struct Counters {
     template_updates: u64,
     server_retries: u64,
+    /// Sweeps since the last successful pick (`pick.sweeps_restart_on_pick`).
+    sweeps_since_pick: u64,
 }
 
 /// The pick loop over a camera, an arm and a detector (the server, by default).
@@ -335,6 +337,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let swept = self.robot.sweep(from, to).await;
         report.t_robot_s += robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
         self.sweeps += 1;
+        self.counters.sweeps_since_pick += 1;
         self.note_sweep(&frame.image, (from, to));
         // A new pile: the halt rule counts its frames afresh.
         *below = 0;
@@ -376,6 +379,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let moved = self.robot.pick_and_place(target, self.config.place).await;
         let t_robot = robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
         let (outcome, detail) = self.judge_pick(&moved);
+        if outcome == Outcome::Success {
+            self.counters.sweeps_since_pick = 0;
+        }
         self.spots.attempted(candidate.center, frame.seq, outcome);
         report.count_attempt(frame.seq, outcome, t_robot);
         let record = AttemptRecord {

@@ -264,9 +264,16 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         });
     }
 
-    /// Whether this trial may still sweep the pile (`max_sweeps` not reached).
+    /// Whether this trial may still sweep the pile: `max_sweeps` not
+    /// reached this trial, or since the last successful pick with
+    /// `sweeps_restart_on_pick`.
     pub(super) fn sweeps_left(&self) -> bool {
-        self.sweeps < u64::from(self.config.pick.max_sweeps)
+        let spent = if self.config.pick.sweeps_restart_on_pick {
+            self.counters.sweeps_since_pick
+        } else {
+            self.sweeps
+        };
+        spent < u64::from(self.config.pick.max_sweeps)
     }
 
     /// The seal score a candidate needs now, judging a frame whose

@@ -95,6 +95,10 @@ pub struct PickingArgs {
     /// only, the cell's default).
     #[arg(long, default_value_t = 0)]
     pub past_edge_px: u32,
+    /// The sweep budget counts the sweeps since the last successful pick
+    /// (`pick.sweeps_restart_on_pick`).
+    #[arg(long)]
+    pub sweeps_restart_on_pick: bool,
     /// With `--stereo`: the least share of a grasp ring that must lie in
     /// the frame for a height (the matcher's default unless set).
     #[arg(long)]
@@ -216,6 +220,7 @@ fn trial_config(
     }
     config.pick.stuck_until_changed = args.stuck_until_changed;
     config.pick.past_edge_px = args.past_edge_px;
+    config.pick.sweeps_restart_on_pick = args.sweeps_restart_on_pick;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -397,11 +402,14 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         } else {
             "stuck spots"
         };
-        let edge = if args.past_edge_px > 0 {
+        let mut edge = if args.past_edge_px > 0 {
             format!(", template windows reaching {} px past the frame's edges", args.past_edge_px)
         } else {
             String::new()
         };
+        if args.sweeps_restart_on_pick {
+            edge.push_str(", the sweep budget restarting at each successful pick");
+        }
         format!("our loop (retry memory, {stuck}, {seal}, {threshold} and pile sweeps on{edge})")
     };
     let z = if args.stereo {
@@ -445,7 +453,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick,
         "stereo": args.stereo,
         "rows": rows, "plot": plot,
     });
