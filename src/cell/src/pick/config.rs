@@ -117,7 +117,7 @@ pub struct PickSettings {
     /// budget before its hardest pile (a stack the last sweeps might break
     /// up) is left. The trial still ends after `max_sweeps` sweeps without
     /// a pick, or at `max_attempts`. Off by default (see
-    /// `models/eval/README.md`, "Nuts at the frame's edge").
+    /// `models/eval/README.md`, "The sweep budget, restarted at each pick").
     pub sweeps_restart_on_pick: bool,
     /// Length of a sweep stroke, mm.
     pub sweep_length_mm: f64,
