@@ -82,8 +82,8 @@ impl PickJudge for Unverified {
     }
 }
 
-/// Counts kept by the loop for the trial's report (the status board that
-/// also counts them is shared by every trial of a daemon).
+/// Counts kept by the loop for one trial, most for its report (the status
+/// board that also counts them is shared by every trial of a daemon).
 #[derive(Debug, Clone, Copy, Default)]
 struct Counters {
     template_updates: u64,
