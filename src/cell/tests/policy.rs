@@ -296,6 +296,39 @@ async fn a_frame_that_shows_nothing_is_swept_where_the_last_weak_match_was_seen_
     assert_one_sweep_through(&r.arm, [300.0, 200.0]);
 }
 
+#[tokio::test]
+async fn with_sweep_edge_inward_a_match_at_the_frames_or_the_workspaces_edge_is_swept_along_it_outside() {
+    let sweep_once = |at: [f32; 2], inward: bool| {
+        let weak = [peak(at, 0.5, 0.99)];
+        let config = policy(|p| {
+            (p.sweep_after, p.max_sweeps, p.halt_after) = (2, 1, 3);
+            p.sweep_edge_inward = inward;
+        });
+        let mut script = vec![template(&weak)];
+        for _ in 1..5 {
+            script.extend([matched(&weak), template(&weak)]);
+        }
+        run(config, script, vec![], Default::default())
+    };
+    // Pixel u runs along robot y: a stroke along the bottom edge keeps robot x.
+    let along_the_bottom = |arm: &LoggingArm| {
+        let [Motion::Sweep(from, to)] = arm.log()[..] else { panic!() };
+        (from[0] - to[0]).abs() < 1e-9 && (from[1] - to[1]).abs() > 10.0
+    };
+    // A window the frame's bottom edge cuts (y2 = 482): a quarter of it outwards.
+    assert_one_sweep_through(&sweep_once([300.0, 450.0], false).await.arm, [300.0, 450.0]);
+    let cut = sweep_once([300.0, 450.0], true).await;
+    assert_one_sweep_through(&cut.arm, [300.0, 466.0]);
+    assert!(along_the_bottom(&cut.arm));
+    // A whole window 10 mm from the workspace's edge (the frame's, here):
+    // halfway between the two.
+    let near_wall = sweep_once([300.0, 440.0], true).await;
+    assert_one_sweep_through(&near_wall.arm, [300.0, 460.0]);
+    assert!(along_the_bottom(&near_wall.arm));
+    // 17.5 mm from it: through the match, as without the setting.
+    assert_one_sweep_through(&sweep_once([300.0, 410.0], true).await.arm, [300.0, 410.0]);
+}
+
 /// The arm made one motion, a sweep whose stroke is centred on `pixel`'s robot XY.
 fn assert_one_sweep_through(arm: &LoggingArm, pixel: [f32; 2]) {
     let log = arm.log();

@@ -121,6 +121,14 @@ pub struct PickSettings {
     pub sweeps_restart_on_pick: bool,
     /// Length of a sweep stroke, mm.
     pub sweep_length_mm: f64,
+    /// A weak match the frame's edge cuts, or one within 15 mm of the
+    /// calibrated workspace's edge, is swept along that edge, on its outer
+    /// side, rather than through its centre at a turning angle: the part
+    /// lies outwards of a window held inside the frame, and a stroke
+    /// through the centre pushed it against the wall, where no whole
+    /// window reaches it (or left it leaning there). Off by default (see
+    /// `models/eval/README.md`, "Sweeping parts at the edge inwards").
+    pub sweep_edge_inward: bool,
     /// After this many failed attempts at one spot (within
     /// `avoid_repeat_px`) since the last sweep, pass over it until the pile
     /// changes: a part that keeps its high score but cannot be grasped would
@@ -190,6 +198,7 @@ impl Default for PickSettings {
             max_sweeps: 20,
             sweeps_restart_on_pick: false,
             sweep_length_mm: 40.0,
+            sweep_edge_inward: false,
             stuck_after: 3,
             stuck_until_changed: false,
             min_seal_score: MIN_SEAL_SCORE,

@@ -21,8 +21,8 @@
 //!
 //! The module's parts: [`config`] the settings, `sense` the frames (both
 //! eyes when heights are measured), `ask` what is sent and how answers
-//! become candidates, `policy` which candidate is picked and where a sweep
-//! goes, [`height`] the order and Z of candidates from the stereo pair,
+//! become candidates, `policy` which candidate is picked, `sweep` where
+//! a sweep goes, [`height`] the order and Z of candidates from the stereo pair,
 //! [`report`] the records and figures. The loop reaches the
 //! server through [`Detector`], so the policy can be tested against a
 //! [`crate::detector::ScriptedDetector`] without a server or models.
@@ -33,6 +33,7 @@ pub mod height;
 mod policy;
 pub mod report;
 mod sense;
+mod sweep;
 
 use std::time::Instant;
 
@@ -331,7 +332,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         if !(due && self.sweeps_left()) {
             return Ok(None);
         }
-        let Some((from, to)) = self.plan_sweep(answer) else { return Ok(None) };
+        let Some((from, to)) = self.plan_sweep(answer, frame.image.dimensions()) else { return Ok(None) };
         self.motion_epoch += 1;
         let robot_started = Instant::now();
         let swept = self.robot.sweep(from, to).await;

@@ -1,11 +1,11 @@
 //! The loop's picking policy over the server's [`Answer`]: which
 //! [`Candidate`] to pick ([`PickLoop`]'s `choose`), which spots to pass
-//! over ([`SpotMemory`]), what seal a candidate needs, and where to sweep
-//! when nothing can be picked.
+//! over ([`SpotMemory`]), and what seal and score a candidate needs
+//! (where the pile is swept when nothing can be picked is `sweep`'s).
 
 use serde::Serialize;
 
-use super::config::{PickSettings, SWEEP_AIMS};
+use super::config::PickSettings;
 use super::height::{PickHeight, ZChoice};
 use super::report::{Outcome, TrialReport};
 use super::PickLoop;
@@ -180,18 +180,6 @@ impl SpotMemory {
     }
 }
 
-/// Distance from point `p` to the segment from `a` to `b`, mm.
-pub(super) fn distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
-    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-    let length2 = dx * dx + dy * dy;
-    let t = if length2 > 0.0 {
-        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / length2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p[0] - (a[0] + t * dx)).hypot(p[1] - (a[1] + t * dy))
-}
-
 /// One candidate grasp from the server's answer.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Candidate {
@@ -248,34 +236,6 @@ pub struct Answer {
 }
 
 impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
-    /// The pile was swept along `stroke` after the frame `image`: the
-    /// failed spots get another chance (with `pick.stuck_until_changed`,
-    /// only those in its reach where the next frame shows a change).
-    pub(super) fn note_sweep(&mut self, image: &image::GrayImage, (from, to): ([f64; 3], [f64; 3])) {
-        if !self.config.pick.stuck_until_changed {
-            self.spots.pile_changed();
-            return;
-        }
-        let reach = self.config.pick.sweep_length_mm;
-        let calibration = &self.calibration;
-        self.spots.swept(image, |px| {
-            let p = calibration.pixel_to_robot([f64::from(px[0]), f64::from(px[1])]);
-            distance_to_segment(p, [from[0], from[1]], [to[0], to[1]]) <= reach
-        });
-    }
-
-    /// Whether this trial may still sweep the pile: `max_sweeps` not
-    /// reached this trial, or since the last successful pick with
-    /// `sweeps_restart_on_pick`.
-    pub(super) fn sweeps_left(&self) -> bool {
-        let spent = if self.config.pick.sweeps_restart_on_pick {
-            self.counters.sweeps_since_pick
-        } else {
-            self.sweeps
-        };
-        spent < u64::from(self.config.pick.max_sweeps)
-    }
-
     /// The seal score a candidate needs now, judging a frame whose
     /// candidates are `candidates`: the configured or calibrated floor
     /// while a sweep can still change the pile, then none (a nut the check
@@ -385,25 +345,6 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         }
     }
 
-    /// The sweep for a frame with nothing to pick: through its weak
-    /// matches ([`PickLoop::sweep_stroke`]), or, when it shows none, through
-    /// those of the last frame that did, each once. Parts the frame's edge
-    /// cuts (a stacked pair against the wall) or that the detector drops
-    /// between frames stop showing, and a sweep where they were last seen
-    /// moves them; a bin that is clear has few such aims left to spend.
-    pub(super) fn plan_sweep(&mut self, answer: &Answer) -> Option<([f64; 3], [f64; 3])> {
-        if !answer.candidates.is_empty() {
-            return self.sweep_stroke(&answer.candidates, self.sweeps);
-        }
-        while !self.remembered_aims.is_empty() {
-            let aim = self.remembered_aims.remove(0);
-            if let Some(stroke) = self.sweep_stroke(&[aim], self.sweeps) {
-                return Some(stroke);
-            }
-        }
-        None
-    }
-
     /// Candidate `index` picked at `z` and robot `xy` (when its 3-D point
     /// gives one; else the calibration's map of its pixel), if the
     /// calibration accepts the target (a refusal is counted in `refused`).
@@ -427,46 +368,6 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                 None
             }
         }
-    }
-
-    /// A sweep stroke through one of the [`SWEEP_AIMS`] strongest weak
-    /// matches, taken in turn (a part against the wall may not move, and
-    /// the next one gets its turn): `sweep_length_mm` long, turned 67° more
-    /// each time, shortened until both ends lie in the calibrated
-    /// workspace, or else from the match towards the middle of the
-    /// workspace. `None` when there is nothing to aim at.
-    pub(super) fn sweep_stroke(&self, candidates: &[Candidate], done: u64) -> Option<([f64; 3], [f64; 3])> {
-        let aims = candidates.len().min(SWEEP_AIMS);
-        let aim = candidates.get(done as usize % aims.max(1))?;
-        let [cx, cy] = self.calibration.pixel_to_robot([f64::from(aim.center[0]), f64::from(aim.center[1])]);
-        let angle = (done as f64 * 67.0).to_radians();
-        let z = self.config.pick_z_mm;
-        let mut half = self.config.pick.sweep_length_mm / 2.0;
-        while half >= 5.0 {
-            let from = [cx - half * angle.cos(), cy - half * angle.sin(), z];
-            let to = [cx + half * angle.cos(), cy + half * angle.sin(), z];
-            if self.calibration.check(from[0], from[1], z).is_ok()
-                && self.calibration.check(to[0], to[1], z).is_ok()
-            {
-                return Some((from, to));
-            }
-            half *= 0.7;
-        }
-        // Near the wall: push from the aim point towards the middle of the workspace.
-        let ws = &self.calibration.workspace_mm;
-        let n = ws.len().max(1) as f64;
-        let (mx, my) = ws.iter().fold((0.0, 0.0), |(a, b), p| (a + p[0] / n, b + p[1] / n));
-        let (dx, dy) = (mx - cx, my - cy);
-        let d = dx.hypot(dy);
-        if d < 1e-6 {
-            return None;
-        }
-        let length = self.config.pick.sweep_length_mm.min(d);
-        let to = [cx + dx / d * length, cy + dy / d * length, z];
-        let from = [cx, cy, z];
-        (self.calibration.check(from[0], from[1], z).is_ok()
-            && self.calibration.check(to[0], to[1], z).is_ok())
-        .then_some((from, to))
     }
 }
 
@@ -554,14 +455,6 @@ mod tests {
         m.review(&plain);
         assert!(!m.passes_over([320.0, 240.0]), "a patch too plain to tell is forgiven");
         assert!(m.passes_over([100.0, 100.0]));
-    }
-
-    #[test]
-    fn the_distance_to_a_stroke_is_to_its_nearest_point() {
-        let (a, b) = ([0.0, 0.0], [40.0, 0.0]);
-        assert_eq!(distance_to_segment([20.0, 10.0], a, b), 10.0, "beside its middle");
-        assert_eq!(distance_to_segment([43.0, 4.0], a, b), 5.0, "past its end");
-        assert_eq!(distance_to_segment([-3.0, 4.0], a, a), 5.0, "a stroke of no length");
     }
 
     #[test]

@@ -99,6 +99,11 @@ pub struct PickingArgs {
     /// (`pick.sweeps_restart_on_pick`).
     #[arg(long)]
     pub sweeps_restart_on_pick: bool,
+    /// Weak matches the frame's edge cuts, or near the workspace's edge,
+    /// are swept along that edge, on their outer side
+    /// (`pick.sweep_edge_inward`).
+    #[arg(long)]
+    pub sweep_edge_inward: bool,
     /// With `--stereo`: the least share of a grasp ring that must lie in
     /// the frame for a height (the matcher's default unless set).
     #[arg(long)]
@@ -221,6 +226,7 @@ fn trial_config(
     config.pick.stuck_until_changed = args.stuck_until_changed;
     config.pick.past_edge_px = args.past_edge_px;
     config.pick.sweeps_restart_on_pick = args.sweeps_restart_on_pick;
+    config.pick.sweep_edge_inward = args.sweep_edge_inward;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -410,6 +416,9 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         if args.sweeps_restart_on_pick {
             edge.push_str(", the sweep budget restarting at each successful pick");
         }
+        if args.sweep_edge_inward {
+            edge.push_str(", weak matches at the frame's or the workspace's edge swept inwards along it");
+        }
         format!("our loop (retry memory, {stuck}, {seal}, {threshold} and pile sweeps on{edge})")
     };
     let z = if args.stereo {
@@ -453,7 +462,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward,
         "stereo": args.stereo,
         "rows": rows, "plot": plot,
     });

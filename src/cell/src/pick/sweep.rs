@@ -1,0 +1,235 @@
+//! Where the loop sweeps the pile when a frame has nothing to pick, how
+//! many sweeps it may still make, and which failed spots a sweep gives
+//! another chance.
+
+use super::config::SWEEP_AIMS;
+use super::policy::{Answer, Candidate};
+use super::PickLoop;
+use crate::camera::Camera;
+use crate::detector::Detector;
+use crate::robot::Robot;
+
+/// A match's box this close to the frame's edge, pixels, is cut by it (a
+/// window clamped inside the frame, or a box the edge cuts).
+const EDGE_TOUCH_PX: f32 = 1.5;
+
+/// A weak match this close to the calibrated workspace's edge, mm, is
+/// swept along that edge with `pick.sweep_edge_inward`: an M8 nut is 13 mm
+/// across its flats, so one leaning on the bin's wall has its centre
+/// within about this of it.
+const NEAR_WALL_MM: f64 = 15.0;
+
+/// A stroke, `(from, to)`, robot coordinates, mm.
+type Stroke = ([f64; 3], [f64; 3]);
+
+impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
+    /// The pile was swept along `stroke` after the frame `image`: the
+    /// failed spots get another chance (with `pick.stuck_until_changed`,
+    /// only those in its reach where the next frame shows a change).
+    pub(super) fn note_sweep(&mut self, image: &image::GrayImage, (from, to): Stroke) {
+        if !self.config.pick.stuck_until_changed {
+            self.spots.pile_changed();
+            return;
+        }
+        let reach = self.config.pick.sweep_length_mm;
+        let calibration = &self.calibration;
+        self.spots.swept(image, |px| {
+            let p = calibration.pixel_to_robot([f64::from(px[0]), f64::from(px[1])]);
+            distance_to_segment(p, [from[0], from[1]], [to[0], to[1]]) <= reach
+        });
+    }
+
+    /// Whether this trial may still sweep the pile: `max_sweeps` not
+    /// reached this trial, or since the last successful pick with
+    /// `sweeps_restart_on_pick`.
+    pub(super) fn sweeps_left(&self) -> bool {
+        let spent = if self.config.pick.sweeps_restart_on_pick {
+            self.counters.sweeps_since_pick
+        } else {
+            self.sweeps
+        };
+        spent < u64::from(self.config.pick.max_sweeps)
+    }
+
+    /// The sweep for a frame of `frame_size` (width, height, pixels) with
+    /// nothing to pick: through its weak matches
+    /// ([`PickLoop::sweep_stroke`]), or, when it shows none, through those
+    /// of the last frame that did, each once. Parts the frame's edge cuts
+    /// (a stacked pair against the wall) or that the detector drops
+    /// between frames stop showing, and a sweep where they were last seen
+    /// moves them; a bin that is clear has few such aims left to spend.
+    pub(super) fn plan_sweep(&mut self, answer: &Answer, frame_size: (u32, u32)) -> Option<Stroke> {
+        if !answer.candidates.is_empty() {
+            return self.sweep_stroke(&answer.candidates, self.sweeps, frame_size);
+        }
+        while !self.remembered_aims.is_empty() {
+            let aim = self.remembered_aims.remove(0);
+            if let Some(stroke) = self.sweep_stroke(&[aim], self.sweeps, frame_size) {
+                return Some(stroke);
+            }
+        }
+        None
+    }
+
+    /// A sweep stroke through one of the [`SWEEP_AIMS`] strongest weak
+    /// matches, taken in turn (a part against the wall may not move, and
+    /// the next one gets its turn): `sweep_length_mm` long, turned 67° more
+    /// each time, shortened until both ends lie in the calibrated
+    /// workspace, or else from the match towards the middle of the
+    /// workspace. With `pick.sweep_edge_inward`, a match the frame's edge
+    /// cuts, or one near the workspace's edge, is swept along that edge
+    /// instead ([`PickLoop::inward_line`]). `None` when there is nothing
+    /// to aim at.
+    pub(super) fn sweep_stroke(
+        &self,
+        candidates: &[Candidate],
+        done: u64,
+        frame_size: (u32, u32),
+    ) -> Option<Stroke> {
+        let aims = candidates.len().min(SWEEP_AIMS);
+        let aim = candidates.get(done as usize % aims.max(1))?;
+        let inward =
+            if self.config.pick.sweep_edge_inward { self.inward_line(aim, frame_size) } else { None };
+        let ([cx, cy], angle) = inward.unwrap_or_else(|| {
+            let centre =
+                self.calibration.pixel_to_robot([f64::from(aim.center[0]), f64::from(aim.center[1])]);
+            (centre, (done as f64 * 67.0).to_radians())
+        });
+        let z = self.config.pick_z_mm;
+        let mut half = self.config.pick.sweep_length_mm / 2.0;
+        while half >= 5.0 {
+            let from = [cx - half * angle.cos(), cy - half * angle.sin(), z];
+            let to = [cx + half * angle.cos(), cy + half * angle.sin(), z];
+            if self.calibration.check(from[0], from[1], z).is_ok()
+                && self.calibration.check(to[0], to[1], z).is_ok()
+            {
+                return Some((from, to));
+            }
+            half *= 0.7;
+        }
+        // Near the wall: push from the aim point towards the middle of the workspace.
+        let ws = &self.calibration.workspace_mm;
+        let n = ws.len().max(1) as f64;
+        let (mx, my) = ws.iter().fold((0.0, 0.0), |(a, b), p| (a + p[0] / n, b + p[1] / n));
+        let (dx, dy) = (mx - cx, my - cy);
+        let d = dx.hypot(dy);
+        if d < 1e-6 {
+            return None;
+        }
+        let length = self.config.pick.sweep_length_mm.min(d);
+        let to = [cx + dx / d * length, cy + dy / d * length, z];
+        let from = [cx, cy, z];
+        (self.calibration.check(from[0], from[1], z).is_ok()
+            && self.calibration.check(to[0], to[1], z).is_ok())
+        .then_some((from, to))
+    }
+
+    /// The line (a robot point on it, mm, and its direction, radians) of
+    /// a stroke that pushes `aim` inwards: along the frame's edge when it
+    /// cuts the match's box ([`edge_line`]), else along the calibrated
+    /// workspace's nearest edge when that lies within [`NEAR_WALL_MM`],
+    /// halfway between the two (a part leaning on the bin's wall, which a
+    /// stroke through it leaves there). `None` for a match clear of both.
+    fn inward_line(&self, aim: &Candidate, frame_size: (u32, u32)) -> Option<([f64; 2], f64)> {
+        let to_robot = |p: [f64; 2]| self.calibration.pixel_to_robot(p);
+        if let Some((point, along)) = edge_line(aim, frame_size) {
+            let a = to_robot(point);
+            let b = to_robot([point[0] + along[0] * 10.0, point[1] + along[1] * 10.0]);
+            return Some((a, (b[1] - a[1]).atan2(b[0] - a[0])));
+        }
+        let p = to_robot([f64::from(aim.center[0]), f64::from(aim.center[1])]);
+        let ws = &self.calibration.workspace_mm;
+        let wall = (0..ws.len())
+            .map(|i| nearest_on_segment(p, ws[i], ws[(i + 1) % ws.len()]))
+            .min_by(|a, b| distance(p, *a).total_cmp(&distance(p, *b)))?;
+        let d = distance(p, wall);
+        if !(1e-6..NEAR_WALL_MM).contains(&d) {
+            return None;
+        }
+        let point = [(p[0] + wall[0]) / 2.0, (p[1] + wall[1]) / 2.0];
+        Some((point, (wall[0] - p[0]).atan2(-(wall[1] - p[1]))))
+    }
+}
+
+/// For a match whose box the edge of a frame of `(width, height)` cuts:
+/// a line (a pixel on it and its unit direction) along that edge, a
+/// quarter of the box outwards of the match's centre. A window held
+/// inside the frame (or a box the edge cuts) is centred inwards of its
+/// part, which lies between the centre and the edge: a stroke through the
+/// centre pushes it outwards as often as not, and the bin's wall keeps
+/// it there, where no whole window reaches it. A stroke along this line
+/// has the part on its inner side and pushes it inwards. At a corner the
+/// line runs across it. `None` for a match clear of the edges.
+pub(super) fn edge_line(aim: &Candidate, (width, height): (u32, u32)) -> Option<([f64; 2], [f64; 2])> {
+    let [x1, y1, x2, y2] = aim.bbox;
+    let (w, h) = (width as f32, height as f32);
+    let side = |low: bool, high: bool| f64::from(i8::from(high) - i8::from(low));
+    let outward = [
+        side(x1 <= EDGE_TOUCH_PX, x2 >= w - EDGE_TOUCH_PX),
+        side(y1 <= EDGE_TOUCH_PX, y2 >= h - EDGE_TOUCH_PX),
+    ];
+    let norm = outward[0].hypot(outward[1]);
+    if norm == 0.0 {
+        return None;
+    }
+    let n = [outward[0] / norm, outward[1] / norm];
+    let quarter = [f64::from(x2 - x1) / 4.0, f64::from(y2 - y1) / 4.0];
+    let point = [f64::from(aim.center[0]) + n[0] * quarter[0], f64::from(aim.center[1]) + n[1] * quarter[1]];
+    Some((point, [-n[1], n[0]]))
+}
+
+/// Distance from point `p` to the segment from `a` to `b`, mm.
+pub(super) fn distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    distance(p, nearest_on_segment(p, a, b))
+}
+
+/// The point of the segment from `a` to `b` nearest to `p`.
+fn nearest_on_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let length2 = dx * dx + dy * dy;
+    let t = if length2 > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / length2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    [a[0] + t * dx, a[1] + t * dy]
+}
+
+fn distance(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_distance_to_a_stroke_is_to_its_nearest_point() {
+        let (a, b) = ([0.0, 0.0], [40.0, 0.0]);
+        assert_eq!(distance_to_segment([20.0, 10.0], a, b), 10.0, "beside its middle");
+        assert_eq!(distance_to_segment([43.0, 4.0], a, b), 5.0, "past its end");
+        assert_eq!(distance_to_segment([-3.0, 4.0], a, a), 5.0, "a stroke of no length");
+    }
+
+    fn window(center: [f32; 2], half: f32) -> Candidate {
+        let [x, y] = center;
+        Candidate { center, bbox: [x - half, y - half, x + half, y + half], score: 0.6, seal_score: None }
+    }
+
+    #[test]
+    fn a_match_the_frames_edge_cuts_is_swept_along_that_edge_outside_its_centre() {
+        // A 74 px window held inside a 640×480 frame at its bottom edge.
+        let (point, along) = edge_line(&window([411.0, 442.5], 37.0), (640, 480)).expect("cut at the bottom");
+        assert_eq!(point, [411.0, 442.5 + 18.5], "a quarter of the window below its centre");
+        assert_eq!(along.map(f64::abs), [1.0, 0.0], "along the bottom edge");
+        let (point, along) = edge_line(&window([37.0, 231.0], 37.0), (640, 480)).expect("cut at the left");
+        assert_eq!(point, [18.5, 231.0]);
+        assert_eq!(along.map(f64::abs), [0.0, 1.0]);
+        let (point, along) = edge_line(&window([603.0, 37.0], 37.0), (640, 480)).expect("a corner");
+        let s = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((point[0] - (603.0 + 18.5 * s)).abs() < 1e-9 && (point[1] - (37.0 - 18.5 * s)).abs() < 1e-9);
+        assert!((along[0].abs() - s).abs() < 1e-9 && (along[1].abs() - s).abs() < 1e-9, "across the corner");
+        assert_eq!(edge_line(&window([320.0, 240.0], 37.0), (640, 480)), None, "clear of every edge");
+        assert_eq!(edge_line(&window([320.0, 441.0], 37.0), (640, 480)), None, "1.5 px short of the edge");
+    }
+}
