@@ -380,11 +380,6 @@ impl CellConfig {
                 return bad(format!("pick.pixels_per_mm {ppm} must be positive"));
             }
         }
-        if let Some(s) = self.pick.seal_accept {
-            if !(s.is_finite() && s > 0.0 && s <= 1.0) {
-                return bad(format!("pick.seal_accept {s} must lie in 0 (exclusive) to 1"));
-            }
-        }
         if self.pick.past_edge_px > api::MAX_PAST_EDGE_PX {
             return bad(format!(
                 "pick.past_edge_px {} must be 0..={} (half a template)",
@@ -515,22 +510,6 @@ mod tests {
         }
         c.pick.min_seal_score = 0.0;
         c.validate().expect("0 turns the seal check off");
-    }
-
-    #[test]
-    fn seal_accept_is_off_unless_told_and_lies_in_0_to_1() {
-        let default = CellConfig::parse("").expect("defaults");
-        for bad in ["0.0", "1.5", "nan"] {
-            let c = CellConfig::parse(&format!("[pick]\nseal_accept = {bad}\n")).expect("parses");
-            let e = c.validate().expect_err(bad).to_string();
-            assert!(e.contains("pick.seal_accept"), "{e}");
-        }
-        let told = CellConfig::parse("[pick]\nseal_accept = 0.8\n").expect("told");
-        assert_eq!((told.pick.seal_accept, default.pick.seal_accept), (Some(0.8), None));
-        told.validate().expect("0.8 is fine");
-        let mut paper = told.pick.clone();
-        paper.paper_loop();
-        assert_eq!(paper.seal_accept, None, "the paper's loop picks by the match threshold only");
     }
 
     #[test]

@@ -329,24 +329,6 @@ async fn with_sweep_edge_inward_a_match_at_the_frames_or_the_workspaces_edge_is_
     assert_one_sweep_through(&sweep_once([300.0, 410.0], true).await.arm, [300.0, 410.0]);
 }
 
-#[tokio::test]
-async fn with_seal_accept_template_mode_picks_a_weak_match_whose_face_matches() {
-    // A free nut on a textured floor: the window scores 0.5, its face 0.86.
-    let nut = [peak([200.0, 150.0], 0.5, 0.86)];
-    let run_with = |accept: Option<f32>| {
-        let config = policy(|p| (p.max_attempts, p.halt_after, p.seal_accept) = (1, 1, accept));
-        run(config, vec![template(&nut)], vec![], Default::default())
-    };
-    let off = run_with(None).await;
-    assert!(off.arm.picks().is_empty(), "below the threshold: no pick");
-    assert_eq!(off.trial.report.stopped, "1 frames in a row below threshold");
-    let on = run_with(Some(0.8)).await;
-    let pick = on.arm.picks()[0];
-    assert_eq!([pick[0], pick[1]], robot_xy([200.0, 150.0]));
-    let higher = run_with(Some(0.9)).await;
-    assert!(higher.arm.picks().is_empty(), "a face that matches under seal_accept");
-}
-
 /// The arm made one motion, a sweep whose stroke is centred on `pixel`'s robot XY.
 fn assert_one_sweep_through(arm: &LoggingArm, pixel: [f32; 2]) {
     let log = arm.log();

@@ -107,7 +107,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let server_ms = r.timings.total_ms;
         let (threshold, floor) = (self.threshold(&candidates), self.seal_floor(&candidates));
         let search = self.sweeps_left() || self.config.pick.fallback_pick_threshold.is_some();
-        if candidates.iter().any(|c| self.can_pick(c, threshold, floor)) || !search {
+        if candidates.iter().any(|c| c.pickable(threshold, floor)) || !search {
             return Ok(Answer { candidates, latent, updated: false, best_score, server_ms });
         }
         let mut answer = self.fallback_search(image, latent).await?;
@@ -165,7 +165,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             server_ms += r.timings.total_ms;
             let candidates = peak_candidates(&r.detections);
             let (threshold, floor) = (self.threshold(&candidates), self.seal_floor(&candidates));
-            if candidates.iter().any(|c| self.can_pick(c, threshold, floor)) {
+            if candidates.iter().any(|c| c.pickable(threshold, floor)) {
                 let best_score = Some(r.best_score);
                 return Ok(Answer { candidates, latent: Some(z), updated: false, best_score, server_ms });
             }

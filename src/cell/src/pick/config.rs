@@ -177,16 +177,6 @@ pub struct PickSettings {
     /// stereo and `stereo.max_tilt_deg = 25`, 94.4 against 84.8 % cleared
     /// at 90.1 against 88.7 % success. Off by default since stereo is.
     pub past_edge_px: u32,
-    /// Template mode: a candidate below the match threshold is picked all
-    /// the same when its seal score (the match over the cup's 20 px seal
-    /// disk, the nut's face without the floor around it) reaches this, its
-    /// match score reaches [`SEAL_ACCEPT_MIN_SCORE`] and its seal passes
-    /// the floor. A floor with strong texture of its own (bright grid
-    /// lines, perforated steel) holds the whole window's score of a free
-    /// nut at 0.45–0.55 while its face still matches at 0.8 and more.
-    /// `None` (the default): off (see `models/eval/README.md`, "Accepting
-    /// a match by its seal score").
-    pub seal_accept: Option<f32>,
 }
 
 impl Default for PickSettings {
@@ -217,7 +207,6 @@ impl Default for PickSettings {
             pixels_per_mm: None,
             fallback_pick_threshold: None,
             past_edge_px: 0,
-            seal_accept: None,
         }
     }
 }
@@ -241,7 +230,6 @@ impl PickSettings {
         self.calibrate_seal = false;
         self.fallback_pick_threshold = None;
         self.past_edge_px = 0;
-        self.seal_accept = None;
     }
 }
 
@@ -317,11 +305,6 @@ pub const SWEEP_AIMS: usize = 3;
 /// scaled by the calibration, since in the randomized style a full-frame
 /// match of a tilted or covered nut, or of the bare floor, reaches 0.5-0.6.
 pub const FALLBACK_PICK_THRESHOLD: f32 = 0.68;
-
-/// The least match score of a candidate that `pick.seal_accept` picks by
-/// its seal score: under it the window is mostly not a nut (a tilted or
-/// covered one, or the floor).
-pub const SEAL_ACCEPT_MIN_SCORE: f32 = 0.4;
 
 /// Weak peaks down to this score come back with an answer, to aim sweeps.
 pub const SWEEP_HINT_SCORE: f32 = 0.3;

@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use super::config::{Mode, PickSettings, SEAL_ACCEPT_MIN_SCORE};
+use super::config::PickSettings;
 use super::height::{PickHeight, ZChoice};
 use super::report::{Outcome, TrialReport};
 use super::PickLoop;
@@ -207,16 +207,6 @@ impl Candidate {
         let sealed = min_seal_score <= 0.0 || self.seal_score.is_none_or(|s| s >= min_seal_score);
         self.score >= threshold && sealed
     }
-
-    /// Whether its seal score alone lets the loop pick it
-    /// ([`PickSettings::seal_accept`]): a seal score reported and at least
-    /// `seal_accept` and `min_seal_score`, and a match score of at least
-    /// [`SEAL_ACCEPT_MIN_SCORE`]. Never when `seal_accept` is `None`.
-    pub fn seal_accepted(&self, seal_accept: Option<f32>, min_seal_score: f32) -> bool {
-        let Some(accept) = seal_accept else { return false };
-        self.score >= SEAL_ACCEPT_MIN_SCORE
-            && self.seal_score.is_some_and(|s| s >= accept.max(min_seal_score))
-    }
 }
 
 /// The candidate the loop picks, where, and how its Z was had.
@@ -272,15 +262,6 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         self.threshold_calibration.request_threshold(self.config.threshold_mode())
     }
 
-    /// Whether candidate `c` may be picked at `threshold` and seal floor
-    /// `floor`: [`Candidate::pickable`], or in template mode
-    /// [`Candidate::seal_accepted`].
-    pub(super) fn can_pick(&self, c: &Candidate, threshold: f32, floor: f32) -> bool {
-        c.pickable(threshold, floor)
-            || (self.config.pick.mode == Mode::Template
-                && c.seal_accepted(self.config.pick.seal_accept, floor))
-    }
-
     /// The seal scores of the candidates at or above the threshold.
     pub(super) fn seal_samples(&self, candidates: &[Candidate]) -> Vec<f32> {
         let threshold = self.threshold(candidates);
@@ -309,7 +290,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .iter()
             .copied()
             .enumerate()
-            .filter(|(_, c)| self.can_pick(c, threshold, floor) && !spots.passes_over(c.center))
+            .filter(|(_, c)| c.pickable(threshold, floor) && !spots.passes_over(c.center))
             .collect();
         let mut depth_ms = 0.0;
         let mut refused = 0;
@@ -402,17 +383,6 @@ mod tests {
         assert!(!c(0.6, Some(0.99)).pickable(0.68, 0.95), "below threshold");
         assert!(c(0.9, None).pickable(0.68, 0.95), "a server that reports no seal score");
         assert!(c(0.9, Some(-0.2)).pickable(0.68, 0.0), "0 turns the check off");
-    }
-
-    #[test]
-    fn a_candidate_below_threshold_is_taken_by_its_seal_only_when_asked_and_its_window_is_a_nut() {
-        let c = |score, seal_score| Candidate { center: [0.0; 2], bbox: [0.0; 4], score, seal_score };
-        assert!(c(0.5, Some(0.85)).seal_accepted(Some(0.8), 0.5));
-        assert!(!c(0.5, Some(0.85)).seal_accepted(None, 0.5), "off unless asked");
-        assert!(!c(0.5, Some(0.78)).seal_accepted(Some(0.8), 0.5), "the face matches too little");
-        assert!(!c(0.5, Some(0.85)).seal_accepted(Some(0.8), 0.9), "nor past a higher seal floor");
-        assert!(!c(0.35, Some(0.95)).seal_accepted(Some(0.8), 0.5), "a window mostly not a nut");
-        assert!(!c(0.5, None).seal_accepted(Some(0.8), 0.0), "no seal score reported");
     }
 
     fn memory(window: u64, stuck_after: u32) -> SpotMemory {

@@ -104,10 +104,6 @@ pub struct PickingArgs {
     /// (`pick.sweep_edge_inward`).
     #[arg(long)]
     pub sweep_edge_inward: bool,
-    /// Template mode: pick a candidate below the threshold whose seal
-    /// score reaches this (`pick.seal_accept`; unset: off).
-    #[arg(long)]
-    pub seal_accept: Option<f32>,
     /// With `--stereo`: the least share of a grasp ring that must lie in
     /// the frame for a height (the matcher's default unless set).
     #[arg(long)]
@@ -231,7 +227,6 @@ fn trial_config(
     config.pick.past_edge_px = args.past_edge_px;
     config.pick.sweeps_restart_on_pick = args.sweeps_restart_on_pick;
     config.pick.sweep_edge_inward = args.sweep_edge_inward;
-    config.pick.seal_accept = args.seal_accept;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -424,9 +419,6 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         if args.sweep_edge_inward {
             edge.push_str(", weak matches at the frame's or the workspace's edge swept inwards along it");
         }
-        if let Some(s) = args.seal_accept {
-            edge.push_str(&format!(", matches below the threshold picked at a seal score of {s} or more"));
-        }
         format!("our loop (retry memory, {stuck}, {seal}, {threshold} and pile sweeps on{edge})")
     };
     let z = if args.stereo {
@@ -470,7 +462,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "seal_accept": args.seal_accept,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward,
         "stereo": args.stereo,
         "rows": rows, "plot": plot,
     });
