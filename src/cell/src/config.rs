@@ -346,6 +346,12 @@ impl CellConfig {
         if !(seal.is_finite() && (0.0..=1.0).contains(&seal)) {
             return bad(format!("pick.min_seal_score {seal} must lie in 0..=1 (0 turns the seal check off)"));
         }
+        let after = self.pick.min_seal_after_sweeps;
+        if !(after.is_finite() && (0.0..=1.0).contains(&after)) {
+            return bad(format!(
+                "pick.min_seal_after_sweeps {after} must lie in 0..=1 (0: no floor once sweeps are spent)"
+            ));
+        }
         if !self.robot.place.iter().chain([&self.robot.pick_z_mm]).all(|v| v.is_finite()) {
             return bad("robot.place and robot.pick_z_mm must be finite".into());
         }
@@ -510,6 +516,12 @@ mod tests {
         }
         c.pick.min_seal_score = 0.0;
         c.validate().expect("0 turns the seal check off");
+        for bad in [-0.1, 1.5, f32::NAN] {
+            c.pick.min_seal_after_sweeps = bad;
+            assert!(c.validate().is_err(), "min_seal_after_sweeps {bad}");
+        }
+        c.pick.min_seal_after_sweeps = 0.5;
+        c.validate().expect("0.5 is a floor");
     }
 
     #[test]

@@ -262,6 +262,30 @@ async fn a_candidate_whose_seal_fails_is_passed_over_and_the_floor_falls_once_sw
 }
 
 #[tokio::test]
+async fn with_min_seal_after_sweeps_a_spent_loop_still_passes_over_a_match_that_is_not_a_nut() {
+    // No sweep left: the bare floor's texture matches the whole window at
+    // 0.76 but its seal disk at 0.16; a nut lit oddly seals at 0.8.
+    let (floor, odd) = ([100.0, 100.0], [400.0, 300.0]);
+    let frame = [peak(floor, 0.76, 0.16), peak(odd, 0.72, 0.8)];
+    let spent = |after: f32| {
+        policy(|p| {
+            (p.min_seal_score, p.calibrate_seal, p.min_seal_after_sweeps) = (0.95, false, after);
+            (p.max_sweeps, p.max_attempts) = (0, 1);
+        })
+    };
+    let r = run(spent(0.0), vec![template(&frame)], vec![], Default::default()).await;
+    let pick = r.arm.picks()[0];
+    assert_eq!([pick[0], pick[1]], robot_xy(floor), "no floor: the best score wins");
+    let r = run(spent(0.5), vec![template(&frame)], vec![], Default::default()).await;
+    let pick = r.arm.picks()[0];
+    assert_eq!([pick[0], pick[1]], robot_xy(odd), "the floor's match is passed over, the nut still tried");
+    let only_floor = [peak(floor, 0.76, 0.16)];
+    let config = LoopConfig { pick: PickSettings { halt_after: 1, ..spent(0.5).pick }, ..spent(0.5) };
+    let r = run(config, vec![template(&only_floor)], vec![], Default::default()).await;
+    assert!(r.arm.picks().is_empty(), "an empty bin is not picked");
+}
+
+#[tokio::test]
 async fn sweeps_aim_at_weak_matches_and_the_halt_rule_counts_afresh_after_each() {
     let weak = [peak([320.0, 240.0], 0.5, 0.99)];
     let config = policy(|p| (p.sweep_after, p.max_sweeps, p.halt_after) = (2, 1, 3));

@@ -148,6 +148,16 @@ pub struct PickSettings {
     /// [`MIN_SEAL_SCORE`]. With `calibrate_seal` the floor is measured on
     /// the cell, and this is the highest it may be.
     pub min_seal_score: f32,
+    /// The seal floor once no sweep is left (and the seal check is on):
+    /// the full floor is dropped then, so that a nut it passes over (one
+    /// lit oddly against the wall) is still tried, but a match whose seal
+    /// disk scores under this is not a nut's face at all (an empty bin's
+    /// floor texture, at 0.0–0.3). 0 (the default): no floor, as before.
+    /// Over every attempt on record (2026-12-22), of 266 picks at seal
+    /// scores under 0.5 one succeeded; an in-style template bin spent 12
+    /// attempts on its empty floor at 0.16–0.23 (see
+    /// `models/eval/README.md`, "A seal floor once the sweeps are spent").
+    pub min_seal_after_sweeps: f32,
     /// Set the seal floor from each trial's first frames, what free nuts
     /// seal at on this camera ([`crate::seal`]), rather than to
     /// `min_seal_score` as it is.
@@ -202,6 +212,7 @@ impl Default for PickSettings {
             stuck_after: 3,
             stuck_until_changed: false,
             min_seal_score: MIN_SEAL_SCORE,
+            min_seal_after_sweeps: 0.0,
             calibrate_seal: true,
             seal_margin: crate::seal::DEFAULT_MARGIN,
             pixels_per_mm: None,
@@ -227,6 +238,7 @@ impl PickSettings {
         self.stuck_until_changed = false;
         self.max_sweeps = 0;
         self.min_seal_score = 0.0;
+        self.min_seal_after_sweeps = 0.0;
         self.calibrate_seal = false;
         self.fallback_pick_threshold = None;
         self.past_edge_px = 0;

@@ -238,12 +238,13 @@ pub struct Answer {
 impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// The seal score a candidate needs now, judging a frame whose
     /// candidates are `candidates`: the configured or calibrated floor
-    /// while a sweep can still change the pile, then none (a nut the check
-    /// passes over, such as one lit oddly against the wall, is tried rather
-    /// than left).
+    /// while a sweep can still change the pile, then only
+    /// `pick.min_seal_after_sweeps` (a nut the check passes over, such as
+    /// one lit oddly against the wall, is tried rather than left; the bare
+    /// floor is not).
     pub(super) fn seal_floor(&self, candidates: &[Candidate]) -> f32 {
         if !self.sweeps_left() {
-            return 0.0;
+            return self.config.pick.min_seal_after_sweeps.min(self.config.pick.min_seal_score);
         }
         self.seal_calibration.floor(self.config.seal_mode(), &self.seal_samples(candidates))
     }

@@ -104,6 +104,10 @@ pub struct PickingArgs {
     /// (`pick.sweep_edge_inward`).
     #[arg(long)]
     pub sweep_edge_inward: bool,
+    /// The seal floor once no sweep is left (`pick.min_seal_after_sweeps`;
+    /// 0: none, the cell's default).
+    #[arg(long, default_value_t = 0.0)]
+    pub min_seal_after_sweeps: f32,
     /// With `--stereo`: the least share of a grasp ring that must lie in
     /// the frame for a height (the matcher's default unless set).
     #[arg(long)]
@@ -227,6 +231,7 @@ fn trial_config(
     config.pick.past_edge_px = args.past_edge_px;
     config.pick.sweeps_restart_on_pick = args.sweeps_restart_on_pick;
     config.pick.sweep_edge_inward = args.sweep_edge_inward;
+    config.pick.min_seal_after_sweeps = args.min_seal_after_sweeps;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -419,6 +424,12 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         if args.sweep_edge_inward {
             edge.push_str(", weak matches at the frame's or the workspace's edge swept inwards along it");
         }
+        if args.min_seal_after_sweeps > 0.0 {
+            edge.push_str(&format!(
+                ", a seal floor of {} once the sweeps are spent",
+                args.min_seal_after_sweeps
+            ));
+        }
         format!("our loop (retry memory, {stuck}, {seal}, {threshold} and pile sweeps on{edge})")
     };
     let z = if args.stereo {
@@ -462,7 +473,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "min_seal_after_sweeps": args.min_seal_after_sweeps,
         "stereo": args.stereo,
         "rows": rows, "plot": plot,
     });
