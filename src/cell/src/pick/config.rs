@@ -153,9 +153,9 @@ pub struct PickSettings {
     /// lit oddly against the wall) is still tried, but a match whose seal
     /// disk scores under this is not a nut's face at all (an empty bin's
     /// floor texture, at 0.0–0.3). 0 (the default): no floor, as before.
-    /// Over every attempt on record (2026-12-22), of 266 picks at seal
-    /// scores under 0.5 one succeeded; an in-style template bin spent 12
-    /// attempts on its empty floor at 0.16–0.23 (see
+    /// Of 266 attempts on record at seal scores under 0.5 (2026-12-20 to
+    /// 22) one succeeded; an in-style template bin spent 12 attempts on
+    /// its empty floor at 0.16–0.23 (see
     /// `models/eval/README.md`, "A seal floor once the sweeps are spent").
     pub min_seal_after_sweeps: f32,
     /// Set the seal floor from each trial's first frames, what free nuts
