@@ -561,3 +561,64 @@ fn a_nut_cut_by_the_frames_edge_is_found_only_when_windows_may_reach_past_it() {
     let refused = ENGINE.match_template(&view, &template, &too_far).expect_err("33 is over half a template");
     assert!(refused.to_string().contains("past_edge_px"), "{refused}");
 }
+
+/// `shot`'s frame in gray with bright grid lines every 8 pixels drawn
+/// over everything farther than `clear_px` from each graspable nut's grasp
+/// point: a floor with strong texture of its own, the nuts left as they
+/// were.
+fn on_a_grid_floor(shot: &Shot, clear_px: f64) -> Vec<u8> {
+    let (w, h) = (shot.frame.width, shot.frame.height);
+    let gray = GrayImage::from_rgb8(w, h, &shot.frame.rgb).expect("gray").to_luma8();
+    let nuts = shot.graspable();
+    (0..w * h)
+        .map(|i| {
+            let (x, y) = ((i % w) as f64, (i / w) as f64);
+            let on_line = (i % w) % 8 < 2 || (i / w) % 8 < 2;
+            let clear = nuts.iter().any(|t| (x - t.grasp_px[0]).hypot(y - t.grasp_px[1]) <= clear_px);
+            if on_line && !clear {
+                255
+            } else {
+                gray[i]
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn on_a_grid_floor_only_the_disk_score_finds_the_nut_and_the_search_scores_higher() {
+    let shot = shot(Preset::Poses, 3);
+    let nut = shot
+        .graspable()
+        .into_iter()
+        .find(|t| (40.0..600.0).contains(&t.grasp_px[0]) && (40.0..440.0).contains(&t.grasp_px[1]))
+        .expect("a graspable nut away from the edges");
+    let template = TemplateSpec::Pixels(shot.crop_at(nut));
+    let grid = on_a_grid_floor(&shot, 22.0);
+    let view = FrameView::gray(shot.frame.width, shot.frame.height, &grid).expect("grid frame");
+    let whole = ENGINE.match_template(&view, &template, &MatchParams::default()).expect("match");
+    let at_nut = |d: &engine::MatchDetection| near(&d.bbox, nut.grasp_px, 3.0);
+    assert!(
+        !whole.detections.iter().any(at_nut),
+        "the grid holds the whole window down: {:?}",
+        whole.detections
+    );
+    let disk = MatchParams { region: engine::Region::Disk { radius: 20.0 }, ..MatchParams::default() };
+    let found = ENGINE.match_template(&view, &template, &disk).expect("disk match");
+    let peak = found.detections.iter().find(|d| at_nut(d)).expect("the disk finds the nut");
+    assert!(peak.score > 0.95 && peak.seal_score > 0.95, "{peak:?}");
+    // A search from the VAE scores its templates over the disk as well.
+    let searched = |region| {
+        let params = UpdateParams { region, ..UpdateParams::default() };
+        ENGINE.update_template(&view, &UpdateStrategy::Cem, &params).expect("update").best_score
+    };
+    let (whole_best, disk_best) = (searched(engine::Region::Window), searched(disk.region));
+    assert!(
+        disk_best > engine::MATCH_THRESHOLD && disk_best > whole_best + 0.1,
+        "{disk_best} vs {whole_best}"
+    );
+    for radius in [0.5, 46.0, f32::NAN] {
+        let bad = MatchParams { region: engine::Region::Disk { radius }, ..MatchParams::default() };
+        let e = ENGINE.match_template(&view, &template, &bad).expect_err("refused");
+        assert!(e.to_string().contains("disk radius"), "{e}");
+    }
+}
