@@ -258,12 +258,6 @@ pub struct TemplateParams {
     /// default) scores only windows wholly inside, so a part within half a
     /// template (32) of the edge is never found; at most 32.
     pub past_edge_px: Option<u32>,
-    /// Score only the disk of this radius around each window's centre, in
-    /// template pixels (1 to 45), for the search and the peaks alike: it
-    /// leaves out the floor around a part, which on a strongly textured
-    /// floor holds a whole-window score down. 0 or absent: the whole window
-    /// (the paper's score). The peaks' `seal_score` is unchanged.
-    pub disk_radius_px: Option<f32>,
 }
 
 /// A peak of full-frame matching.
@@ -356,19 +350,12 @@ pub struct MatchParams {
     /// How far a template's window may reach past the frame's edges (see
     /// [`TemplateParams::past_edge_px`]; 0 by default, at most 32).
     pub past_edge_px: Option<u32>,
-    /// Score only the disk of this radius around each window's centre (see
-    /// [`TemplateParams::disk_radius_px`]; 0 or absent: the whole window).
-    pub disk_radius_px: Option<f32>,
 }
 
 /// The most a template's window may reach past the frame's edges
 /// (`past_edge_px` of [`TemplateParams`] and [`MatchParams`]): half a
 /// 64-pixel template, so a window's centre stays in the frame.
 pub const MAX_PAST_EDGE_PX: u32 = 32;
-
-/// The largest `disk_radius_px` of [`TemplateParams`] and [`MatchParams`],
-/// in template pixels: a disk of 45 covers a whole 64-pixel window.
-pub const MAX_DISK_RADIUS_PX: f32 = 45.0;
 
 /// `POST /v1/match` answer.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]

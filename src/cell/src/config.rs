@@ -393,13 +393,6 @@ impl CellConfig {
                 api::MAX_PAST_EDGE_PX
             ));
         }
-        let disk = self.pick.disk_radius_px;
-        if !(disk == 0.0 || (disk.is_finite() && (1.0..=api::MAX_DISK_RADIUS_PX).contains(&disk))) {
-            return bad(format!(
-                "pick.disk_radius_px {disk} must be 0 (the whole window) or 1..={} template pixels",
-                api::MAX_DISK_RADIUS_PX
-            ));
-        }
         Ok(())
     }
 }
@@ -544,22 +537,6 @@ mod tests {
         let too_far = CellConfig::parse("[pick]\npast_edge_px = 33\n").expect("parses");
         let e = too_far.validate().expect_err("over half a template").to_string();
         assert!(e.contains("pick.past_edge_px"), "{e}");
-    }
-
-    #[test]
-    fn template_scores_cover_the_whole_window_unless_a_disk_is_told() {
-        assert_eq!(CellConfig::parse("").expect("defaults").pick.disk_radius_px, 0.0);
-        let told = CellConfig::parse("[pick]\ndisk_radius_px = 24.0\n").expect("told");
-        assert_eq!(told.pick.disk_radius_px, 24.0);
-        told.validate().expect("24 is valid");
-        let mut paper = told.pick.clone();
-        paper.paper_loop();
-        assert_eq!(paper.disk_radius_px, 0.0, "the paper's loop scores whole windows");
-        for bad in ["0.5", "-3.0", "46.0", "nan"] {
-            let c = CellConfig::parse(&format!("[pick]\ndisk_radius_px = {bad}\n")).expect("parses");
-            let e = c.validate().expect_err(bad).to_string();
-            assert!(e.contains("pick.disk_radius_px"), "{bad}: {e}");
-        }
     }
 
     #[test]

@@ -21,8 +21,7 @@ pub mod timing;
 pub mod update;
 
 pub use error::EngineError;
-pub use kernels::zncc::Region;
-pub use matching::{MatchDetection, MatchOutcome, MatchParams, TemplateSpec, MAX_DISK_RADIUS_PX};
+pub use matching::{MatchDetection, MatchOutcome, MatchParams, TemplateSpec};
 pub use refine::{
     CropMode, PeakProposals, ProposalSource, Ranking, RefineOutcome, RefineParams, RefineStrategy,
     RefinedDetection,

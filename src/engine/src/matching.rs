@@ -5,7 +5,7 @@ use std::time::Instant;
 use kernels::boxes::BBox;
 use kernels::image::GrayImage;
 use kernels::peaks::{find_peaks, PeakParams};
-use kernels::zncc::{disk_score, MatchContext, Method, Region};
+use kernels::zncc::{disk_score, MatchContext};
 use vision::{FrameView, Latent, TEMPLATE_SIDE};
 
 use crate::frame::{check_scale, to_gray, to_template_scale};
@@ -40,45 +40,11 @@ pub struct MatchParams {
     /// whose centre lies within half a template of the edge is never
     /// found; with 24 it is, to 8 pixels from the edge.
     pub past_edge_px: usize,
-    /// The pixels of each window a score compares: the whole window (the
-    /// paper's) or the disk around its centre ([`Region::Disk`], radius in
-    /// template pixels, 1 to [`MAX_DISK_RADIUS_PX`]), which leaves out the
-    /// floor around a part: on a floor with strong texture of its own a
-    /// whole-window score stays low wherever the part lies.
-    pub region: Region,
 }
 
 impl Default for MatchParams {
     fn default() -> Self {
-        Self {
-            threshold: MATCH_THRESHOLD,
-            max_detections: 64,
-            scale: 1.0,
-            past_edge_px: 0,
-            region: Region::Window,
-        }
-    }
-}
-
-/// The largest radius of a [`Region::Disk`], in template pixels: a disk of
-/// 45 covers every pixel of a 64-pixel template (its corners' centres lie
-/// 44.5 from the middle).
-pub const MAX_DISK_RADIUS_PX: f32 = 45.0;
-
-/// A clear error for a disk radius that is not finite or outside
-/// `1..=`[`MAX_DISK_RADIUS_PX`].
-pub(crate) fn check_region(region: Region) -> Result<(), EngineError> {
-    match region {
-        Region::Window => Ok(()),
-        Region::Disk { radius }
-            if radius.is_finite()
-                && (kernels::zncc::MIN_DISK_RADIUS..=MAX_DISK_RADIUS_PX).contains(&radius) =>
-        {
-            Ok(())
-        }
-        Region::Disk { radius } => Err(EngineError::Input(format!(
-            "disk radius {radius} is outside 1..={MAX_DISK_RADIUS_PX} template pixels"
-        ))),
+        Self { threshold: MATCH_THRESHOLD, max_detections: 64, scale: 1.0, past_edge_px: 0 }
     }
 }
 
@@ -106,7 +72,6 @@ impl MatchParams {
             return Err(EngineError::Input("max_detections must be 1..=4096".into()));
         }
         check_past_edge(self.past_edge_px)?;
-        check_region(self.region)?;
         check_scale(self.scale)
     }
 }
@@ -145,8 +110,7 @@ pub struct MatchOutcome {
 }
 
 /// A frame prepared for matching: gray at template scale, grown by
-/// `past_edge` repeated pixels on every side, with its ZNCC context over
-/// the chosen region of each window.
+/// `past_edge` repeated pixels on every side, with its ZNCC context.
 /// Positions in `gray` and `context` are in the grown image; detections are
 /// given back in frame pixels.
 pub(crate) struct PreparedFrame {
@@ -161,16 +125,13 @@ impl PreparedFrame {
         frame: &FrameView<'_>,
         scale: f32,
         past_edge_px: usize,
-        region: Region,
         timings: &mut Timings,
     ) -> Result<Self, EngineError> {
         check_scale(scale)?;
         check_past_edge(past_edge_px)?;
-        check_region(region)?;
         let gray = grow_by_edge(to_template_scale(&to_gray(frame)?, scale), past_edge_px);
-        let context = timings.time(timing::matching, || {
-            MatchContext::with_region(gray.view(), TEMPLATE_SIDE, TEMPLATE_SIDE, Method::Auto, region)
-        })?;
+        let context = timings
+            .time(timing::matching, || MatchContext::new(gray.view(), TEMPLATE_SIDE, TEMPLATE_SIDE))?;
         Ok(Self { gray, context, scale, past_edge: past_edge_px })
     }
 
@@ -263,8 +224,7 @@ impl Engine {
         params.validate()?;
         let mut timings = Timings::default();
         let pixels = self.template_pixels(template, &mut timings)?;
-        let prepared =
-            PreparedFrame::new(frame, params.scale, params.past_edge_px, params.region, &mut timings)?;
+        let prepared = PreparedFrame::new(frame, params.scale, params.past_edge_px, &mut timings)?;
         let (detections, best_score) = timings.time(timing::matching, || {
             prepared.detections(&pixels, params.threshold, params.max_detections)
         })?;

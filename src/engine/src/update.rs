@@ -4,7 +4,6 @@ use std::time::Instant;
 
 use kernels::cem::{Cem, CemParams, Gaussian, IterationRecord, StopReason};
 use kernels::image::GrayImage;
-use kernels::zncc::Region;
 use vision::{FrameView, Latent, LATENT_DIM, TEMPLATE_SIDE};
 
 use crate::matching::{MatchDetection, PreparedFrame, TemplateSpec};
@@ -58,9 +57,6 @@ pub struct UpdateParams {
     /// the search's scores and the peaks alike (see
     /// [`crate::MatchParams::past_edge_px`]).
     pub past_edge_px: usize,
-    /// The pixels of each window the search's scores and the peaks compare
-    /// (see [`crate::MatchParams::region`]).
-    pub region: Region,
     /// Seed of the search's random numbers.
     pub seed: u64,
     /// Stop CEM between steps once this instant passes and answer with the
@@ -76,7 +72,6 @@ impl Default for UpdateParams {
             threshold: MATCH_THRESHOLD,
             scale: 1.0,
             past_edge_px: 0,
-            region: Region::Window,
             seed: 0,
             deadline: None,
         }
@@ -137,8 +132,7 @@ impl Engine {
         if !(-1.0..=1.0).contains(&params.threshold) {
             return Err(EngineError::Input(format!("threshold {} is outside -1..=1", params.threshold)));
         }
-        let prepared =
-            PreparedFrame::new(frame, params.scale, params.past_edge_px, params.region, &mut timings)?;
+        let prepared = PreparedFrame::new(frame, params.scale, params.past_edge_px, &mut timings)?;
         let mut outcome = match strategy {
             UpdateStrategy::Cem => {
                 self.update_by_cem(&prepared, params.cem, None, params.seed, params.deadline, &mut timings)?

@@ -74,11 +74,4 @@ pub enum KernelError {
         /// Image height.
         image_height: usize,
     },
-    /// A disk region's radius is not finite or under
-    /// [`crate::zncc::MIN_DISK_RADIUS`].
-    #[error("disk radius {radius} is not a finite number of at least 1 pixel")]
-    DiskRadius {
-        /// The radius given.
-        radius: f32,
-    },
 }

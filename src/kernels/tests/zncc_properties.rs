@@ -2,7 +2,7 @@
 //! contents, and the fixed cases every implementation must get right.
 
 use kernels::image::{GrayImage, TemplateBatch};
-use kernels::zncc::{disk_score, reference, MatchContext, Method, Region, ScoreMap};
+use kernels::zncc::{reference, MatchContext, Method, ScoreMap};
 use proptest::prelude::*;
 
 const TOLERANCE: f32 = 1e-4;
@@ -74,42 +74,6 @@ proptest! {
         let best = ctx.best_batch(&[template.view()]).expect("sizes match");
         prop_assert_eq!((best[0].x, best[0].y), (0, 0));
         prop_assert!((best[0].score - expected.best().score).abs() <= TOLERANCE);
-    }
-
-    /// Scoring the disk alone gives, at every position, the disk score of
-    /// the template and the window there, through either path, single or
-    /// paired, and the best of those.
-    #[test]
-    fn disk_scores_are_the_disk_score_of_each_window(
-        (frame, template) in arb_case(),
-        radius_fraction in 0.2f32..0.8,
-    ) {
-        let (tw, th) = (template.width(), template.height());
-        let radius = (radius_fraction * tw.max(th) as f32).max(1.5);
-        let region = Region::Disk { radius };
-        let (out_w, out_h) = (frame.width() - tw + 1, frame.height() - th + 1);
-        let mut expected = Vec::with_capacity(out_w * out_h);
-        for y in 0..out_h {
-            for x in 0..out_w {
-                let window = frame.crop(x, y, tw, th).expect("inside");
-                expected.push(disk_score(template.view(), window.view(), radius).expect("same size"));
-            }
-        }
-        let expected = ScoreMap::new(out_w, out_h, expected).expect("sizes");
-        let negated = image(tw, th, template.pixels().iter().map(|v| 1.0 - v).collect());
-        for method in [Method::Fft, Method::Direct] {
-            let ctx = MatchContext::with_region(frame.view(), tw, th, method, region).expect("fits");
-            prop_assert_eq!(ctx.region(), region);
-            let map = ctx.score_map(template.view()).expect("sizes match");
-            let diff = max_difference(&map, &expected);
-            prop_assert!(diff <= TOLERANCE, "{:?} r {}: max |Δ| = {}", method, radius, diff);
-            let best = ctx.best(template.view()).expect("sizes match");
-            prop_assert!((best.score - expected.best().score).abs() <= TOLERANCE);
-            let pair = ctx.best_batch(&[template.view(), negated.view()]).expect("sizes match");
-            prop_assert!((pair[0].score - best.score).abs() <= 1e-5);
-            let lowest = expected.scores().iter().copied().fold(f32::INFINITY, f32::min);
-            prop_assert!((pair[1].score + lowest).abs() <= TOLERANCE, "{} vs {}", pair[1].score, -lowest);
-        }
     }
 
     #[test]

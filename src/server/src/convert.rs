@@ -181,7 +181,6 @@ pub fn update_params(
         threshold,
         scale: frame_scale(&p.frame, template_pixels_per_mm)?,
         past_edge_px: past_edge(p.past_edge_px)?,
-        region: region(p.disk_radius_px)?,
         seed: p.frame.seed.unwrap_or(0),
         deadline: None,
     };
@@ -200,24 +199,8 @@ pub fn match_params(
         max_detections: p.max_detections.map_or(defaults.max_detections, |m| m as usize),
         scale: frame_scale(&p.frame, template_pixels_per_mm)?,
         past_edge_px: past_edge(p.past_edge_px)?,
-        region: region(p.disk_radius_px)?,
     };
     Ok((latent, params))
-}
-
-/// `disk_radius_px` as the region each score compares: the whole window
-/// when absent or 0, else a disk of 1 to 45 template pixels.
-fn region(disk_radius_px: Option<f32>) -> Result<engine::Region, OpError> {
-    match disk_radius_px {
-        None | Some(0.0) => Ok(engine::Region::Window),
-        Some(r) if r.is_finite() && (1.0..=api::MAX_DISK_RADIUS_PX).contains(&r) => {
-            Ok(engine::Region::Disk { radius: r })
-        }
-        Some(r) => Err(OpError::invalid_params(format!(
-            "disk_radius_px {r} must be 0 (the whole window) or within 1..={}",
-            api::MAX_DISK_RADIUS_PX
-        ))),
-    }
 }
 
 /// `past_edge_px` checked (0 when not given; at most half a template).
@@ -297,16 +280,5 @@ mod tests {
         assert_eq!(past_edge(None).expect("default"), 0);
         assert_eq!(past_edge(Some(api::MAX_PAST_EDGE_PX)).expect("the limit"), 32);
         assert!(past_edge(Some(api::MAX_PAST_EDGE_PX + 1)).is_err());
-    }
-
-    #[test]
-    fn the_wire_and_the_engine_agree_on_the_disk_radius() {
-        assert_eq!(api::MAX_DISK_RADIUS_PX, engine::MAX_DISK_RADIUS_PX);
-        assert_eq!(region(None).expect("default"), engine::Region::Window);
-        assert_eq!(region(Some(0.0)).expect("the whole window"), engine::Region::Window);
-        assert_eq!(region(Some(24.0)).expect("a disk"), engine::Region::Disk { radius: 24.0 });
-        for bad in [0.5, -2.0, 45.5, f32::NAN, f32::INFINITY] {
-            assert!(region(Some(bad)).is_err(), "{bad}");
-        }
     }
 }

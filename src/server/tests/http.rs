@@ -178,18 +178,6 @@ async fn template_update_returns_a_latent_that_match_then_finds_again() {
     assert!(past["best_score"].as_f64().expect("best") >= m["best_score"].as_f64().expect("best") - 1e-6);
     let count = |r: &serde_json::Value| r["detections"].as_array().expect("peaks").len();
     assert!(count(&past) >= count(&m), "{past}");
-    // Scored over the central disk, the template's own peak scores at least
-    // its seal disk's agreement, and the search takes the disk too.
-    let (status, disk) =
-        json(&state, post(&format!("/v1/match?latent={z}&disk_radius_px=20"), "image/png", png())).await;
-    assert_eq!(status, StatusCode::OK, "{disk}");
-    let top = &disk["detections"][0];
-    assert!(
-        (top["score"].as_f64().expect("score") - top["seal_score"].as_f64().expect("seal")).abs() < 1e-3,
-        "{top}"
-    );
-    let (status, searched) = json(&state, post("/v1/template?disk_radius_px=24", "image/png", png())).await;
-    assert_eq!(status, StatusCode::OK, "{searched}");
     let (status, warm) =
         json(&state, post(&format!("/v1/template?strategy=cem_warm&latent={z}"), "image/png", png())).await;
     assert_eq!(status, StatusCode::OK, "{warm}");
@@ -315,16 +303,6 @@ async fn every_bad_input_gets_its_status_and_a_json_error() {
         ),
         (
             post("/v1/template?past_edge_px=-1", "image/png", png()),
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "invalid_params",
-        ),
-        (
-            post("/v1/match?latent=0,0,0,0&disk_radius_px=0.5", "image/png", png()),
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "invalid_params",
-        ),
-        (
-            post("/v1/template?disk_radius_px=46", "image/png", png()),
             StatusCode::UNPROCESSABLE_ENTITY,
             "invalid_params",
         ),

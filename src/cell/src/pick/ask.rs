@@ -159,7 +159,6 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                 latent: Some(z),
                 threshold: Some(self.report_from()),
                 past_edge_px: Some(self.config.pick.past_edge_px),
-                disk_radius_px: Some(self.config.pick.disk_radius_px),
                 ..Default::default()
             };
             let r = self.detector.match_template(image, &params).await?;
@@ -198,7 +197,6 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             threshold: Some(report_from),
             latent: latent.filter(|_| strategy == api::UpdateStrategyName::CemWarm),
             past_edge_px: Some(self.config.pick.past_edge_px),
-            disk_radius_px: Some(self.config.pick.disk_radius_px),
             ..Default::default()
         };
         let r = self.detector.template(image, &params).await?;

@@ -187,14 +187,6 @@ pub struct PickSettings {
     /// stereo and `stereo.max_tilt_deg = 25`, 94.4 against 84.8 % cleared
     /// at 90.1 against 88.7 % success. Off by default since stereo is.
     pub past_edge_px: u32,
-    /// Template matches and searches score only the disk of this radius
-    /// around each window's centre, in template pixels (1 to
-    /// [`api::MAX_DISK_RADIUS_PX`]; `disk_radius_px` of `/v1/match` and
-    /// `/v1/template`): the floor around a nut drops out of the score, so
-    /// a floor with strong texture of its own (a grid, perforated steel)
-    /// no longer holds every match under the threshold. 0 (the default):
-    /// the whole window, the paper's score.
-    pub disk_radius_px: f32,
 }
 
 impl Default for PickSettings {
@@ -226,7 +218,6 @@ impl Default for PickSettings {
             pixels_per_mm: None,
             fallback_pick_threshold: None,
             past_edge_px: 0,
-            disk_radius_px: 0.0,
         }
     }
 }
@@ -251,7 +242,6 @@ impl PickSettings {
         self.calibrate_seal = false;
         self.fallback_pick_threshold = None;
         self.past_edge_px = 0;
-        self.disk_radius_px = 0.0;
     }
 }
 

@@ -72,7 +72,6 @@ impl Engine {
                     max_detections: peaks.max_peaks + proposals.len(),
                     scale: params.scale,
                     past_edge_px: 0,
-                    region: kernels::zncc::Region::Window,
                 };
                 let m = self.match_template(frame, &crate::TemplateSpec::Latent(latent), &match_params)?;
                 (m.detections, m.timings)

@@ -14,7 +14,6 @@ mod direct;
 mod disk;
 mod fft;
 pub mod reference;
-mod region;
 mod score;
 mod simd;
 mod stats;
@@ -27,8 +26,6 @@ use crate::KernelError;
 use direct::DirectCorrelator;
 pub use disk::disk_score;
 use fft::FftCorrelator;
-use region::DiskRuns;
-pub use region::{Region, MIN_DISK_RADIUS};
 pub(crate) use score::{finish_score, valid_size};
 pub use score::{BestMatch, Method, ScoreMap};
 use stats::WindowNorms;
@@ -72,9 +69,6 @@ pub struct MatchContext {
     interleaved_norms: Vec<f32>,
     correlator: Correlator,
     template_nanos: f64,
-    /// The disk each score compares, for [`Region::Disk`].
-    disk: Option<DiskRuns>,
-    region: Region,
 }
 
 impl std::fmt::Debug for MatchContext {
@@ -83,7 +77,6 @@ impl std::fmt::Debug for MatchContext {
             .field("template", &(self.template_width, self.template_height))
             .field("map", &(self.out_width, self.out_height))
             .field("method", &self.method())
-            .field("region", &self.region)
             .finish_non_exhaustive()
     }
 }
@@ -101,27 +94,6 @@ fn center(template: ImageView<'_>) -> Centered {
     let energy = simd::sum_squared_deviation(values, mean);
     let inv_norm = if energy > n * VARIANCE_FLOOR { (1.0 / energy.sqrt()) as f32 } else { 0.0 };
     Centered { pixels: values.iter().map(|&v| v - mean).collect(), inv_norm }
-}
-
-/// A template minus its mean over `disk`, 0 outside it, with `1/‖T'‖`
-/// over the disk (0 for a template flat there). Correlated with any frame,
-/// it gives the disk's ZNCC numerator: its pixels sum to 0, so the
-/// window's own mean drops out.
-fn center_disk(template: ImageView<'_>, disk: &DiskRuns) -> Centered {
-    let inside =
-        || disk.runs().iter().enumerate().flat_map(move |(y, run)| template.row(y)[run.clone()].iter());
-    let n = disk.count() as f64;
-    let mean = inside().map(|&v| f64::from(v)).sum::<f64>() / n;
-    let energy: f64 = inside().map(|&v| (f64::from(v) - mean).powi(2)).sum();
-    let inv_norm = if energy > n * VARIANCE_FLOOR { (1.0 / energy.sqrt()) as f32 } else { 0.0 };
-    let mut pixels = vec![0.0f32; template.pixels().len()];
-    for (y, run) in disk.runs().iter().enumerate() {
-        let row = &mut pixels[y * template.width()..(y + 1) * template.width()];
-        for (out, &v) in row[run.clone()].iter_mut().zip(&template.row(y)[run.clone()]) {
-            *out = (f64::from(v) - mean) as f32;
-        }
-    }
-    Centered { pixels, inv_norm }
 }
 
 /// [`finish_score`] in `f32`, written as selects so loops vectorise:
@@ -213,27 +185,8 @@ impl MatchContext {
         template_height: usize,
         method: Method,
     ) -> Result<Self, KernelError> {
-        Self::with_region(frame, template_width, template_height, method, Region::Window)
-    }
-
-    /// Like [`MatchContext::with_method`], scoring only `region` of each
-    /// window: with [`Region::Disk`] every score is [`disk_score`] of the
-    /// template and the window there, at the cost of a whole-window score
-    /// (the template is zeroed outside the disk; only the per-window
-    /// normalisation, built once, differs).
-    pub fn with_region(
-        frame: ImageView<'_>,
-        template_width: usize,
-        template_height: usize,
-        method: Method,
-        region: Region,
-    ) -> Result<Self, KernelError> {
         let (fw, fh) = (frame.width(), frame.height());
         let (out_width, out_height) = valid_size(fw, fh, template_width, template_height)?;
-        let disk = match region {
-            Region::Window => None,
-            Region::Disk { radius } => Some(DiskRuns::new(template_width, template_height, radius)?),
-        };
         let n = frame.pixels().len() as f64;
         let mean = frame.pixels().iter().map(|&v| f64::from(v)).sum::<f64>() / n;
         let centered: Vec<f32> = frame.pixels().iter().map(|&v| (f64::from(v) - mean) as f32).collect();
@@ -253,10 +206,7 @@ impl MatchContext {
         } else {
             Correlator::Direct(DirectCorrelator::new(centered, template_width, template_height))
         };
-        let norms = match &disk {
-            None => WindowNorms::new(centered, template_width, template_height),
-            Some(disk) => WindowNorms::disk(centered, template_width, template_height, disk),
-        };
+        let norms = WindowNorms::new(centered, template_width, template_height);
         let interleaved_norms = if use_fft { norms.interleaved() } else { Vec::new() };
         Ok(Self {
             template_width,
@@ -267,14 +217,7 @@ impl MatchContext {
             interleaved_norms,
             correlator,
             template_nanos: if use_fft { fft_nanos } else { direct_nanos },
-            disk,
-            region,
         })
-    }
-
-    /// The pixels of each window that are scored.
-    pub fn region(&self) -> Region {
-        self.region
     }
 
     /// The method in use ([`Method::Fft`] or [`Method::Direct`], never `Auto`).
@@ -335,16 +278,7 @@ impl MatchContext {
 
     /// Checks and centres a chunk of one or two templates.
     fn prepare(&self, chunk: &[ImageView<'_>]) -> Result<Vec<Centered>, KernelError> {
-        chunk
-            .iter()
-            .map(|&t| {
-                self.check(t)?;
-                Ok(match &self.disk {
-                    None => center(t),
-                    Some(disk) => center_disk(t, disk),
-                })
-            })
-            .collect()
+        chunk.iter().map(|&t| self.check(t).map(|()| center(t))).collect()
     }
 
     /// Full score maps of a chunk of one or two templates.
@@ -401,7 +335,7 @@ impl MatchContext {
 
     /// Best matches of a chunk of one or two templates.
     fn best_chunk(&self, chunk: &[ImageView<'_>]) -> Result<Vec<BestMatch>, KernelError> {
-        if let (Correlator::Direct(d), (1, 1), None) = (&self.correlator, self.map_size(), &self.disk) {
+        if let (Correlator::Direct(d), (1, 1)) = (&self.correlator, self.map_size()) {
             return chunk.iter().map(|&t| self.single_position(d, t)).collect();
         }
         let centered = self.prepare(chunk)?;

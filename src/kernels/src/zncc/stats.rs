@@ -1,6 +1,5 @@
 //! Per-window normalisation from integral images, computed once per frame.
 
-use super::region::{disk_inverse_norms, DiskRuns};
 use super::VARIANCE_FLOOR;
 use crate::image::ImageView;
 
@@ -48,11 +47,6 @@ impl WindowNorms {
             }
         }
         Self { width: out_w, inv_norm }
-    }
-
-    /// Like [`WindowNorms::new`] over the disk of each window alone.
-    pub(crate) fn disk(centered: ImageView<'_>, tw: usize, th: usize, disk: &DiskRuns) -> Self {
-        Self { width: centered.width() - tw + 1, inv_norm: disk_inverse_norms(centered, tw, th, disk) }
     }
 
     /// The inverse norms of valid row `y`.

@@ -108,11 +108,6 @@ pub struct PickingArgs {
     /// 0: none, the cell's default).
     #[arg(long, default_value_t = 0.0)]
     pub min_seal_after_sweeps: f32,
-    /// Template matches and searches score only the disk of this radius
-    /// around each window's centre, template pixels (`pick.disk_radius_px`;
-    /// 0: the whole window, the cell's default).
-    #[arg(long, default_value_t = 0.0)]
-    pub disk_radius_px: f32,
     /// With `--stereo`: the least share of a grasp ring that must lie in
     /// the frame for a height (the matcher's default unless set).
     #[arg(long)]
@@ -237,7 +232,6 @@ fn trial_config(
     config.pick.sweeps_restart_on_pick = args.sweeps_restart_on_pick;
     config.pick.sweep_edge_inward = args.sweep_edge_inward;
     config.pick.min_seal_after_sweeps = args.min_seal_after_sweeps;
-    config.pick.disk_radius_px = args.disk_radius_px;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -436,12 +430,6 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 args.min_seal_after_sweeps
             ));
         }
-        if args.disk_radius_px > 0.0 {
-            edge.push_str(&format!(
-                ", template scores over a disk of {} px around each window's centre",
-                args.disk_radius_px
-            ));
-        }
         format!("our loop (retry memory, {stuck}, {seal}, {threshold} and pile sweeps on{edge})")
     };
     let z = if args.stereo {
@@ -485,7 +473,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "min_seal_after_sweeps": args.min_seal_after_sweeps, "disk_radius_px": args.disk_radius_px,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "min_seal_after_sweeps": args.min_seal_after_sweeps,
         "stereo": args.stereo,
         "rows": rows, "plot": plot,
     });

@@ -173,7 +173,6 @@ pub(super) fn template(r: pb::TemplateRequest) -> Result<FrameInput, Status> {
     f.set("max_iterations", r.max_iterations);
     f.set("return_template", r.return_template);
     f.set("past_edge_px", r.past_edge_px);
-    f.number("disk_radius_px", r.disk_radius_px.map(f64::from));
     f.finish(frame)
 }
 
@@ -184,7 +183,6 @@ pub(super) fn matching(r: pb::MatchRequest) -> Result<FrameInput, Status> {
     f.number("threshold", r.threshold.map(f64::from));
     f.set("max_detections", r.max_detections);
     f.set("past_edge_px", r.past_edge_px);
-    f.number("disk_radius_px", r.disk_radius_px.map(f64::from));
     f.finish(frame)
 }
 
