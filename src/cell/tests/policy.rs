@@ -286,6 +286,21 @@ async fn with_min_seal_after_sweeps_a_spent_loop_still_passes_over_a_match_that_
 }
 
 #[tokio::test]
+async fn once_sweeps_run_out_a_calibrated_floor_under_min_seal_after_sweeps_is_kept_not_raised() {
+    // A camera on which free nuts seal at 0.45: the calibrated floor is the
+    // lowest one (0.3). The cap of 0.5 once sweeps are spent must not lift
+    // it over the nut the calibration just accepted.
+    let nut = [peak([400.0, 300.0], 0.8, 0.45)];
+    let spent = policy(|p| {
+        (p.min_seal_score, p.calibrate_seal, p.min_seal_after_sweeps) = (0.95, true, 0.5);
+        (p.max_sweeps, p.max_attempts) = (0, 1);
+    });
+    let r = run(spent, vec![template(&nut)], vec![], Default::default()).await;
+    let pick = r.arm.picks()[0];
+    assert_eq!([pick[0], pick[1]], robot_xy([400.0, 300.0]));
+}
+
+#[tokio::test]
 async fn sweeps_aim_at_weak_matches_and_the_halt_rule_counts_afresh_after_each() {
     let weak = [peak([320.0, 240.0], 0.5, 0.99)];
     let config = policy(|p| (p.sweep_after, p.max_sweeps, p.halt_after) = (2, 1, 3));

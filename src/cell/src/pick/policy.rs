@@ -238,15 +238,18 @@ pub struct Answer {
 impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// The seal score a candidate needs now, judging a frame whose
     /// candidates are `candidates`: the configured or calibrated floor
-    /// while a sweep can still change the pile, then only
+    /// while a sweep can still change the pile, then that floor capped at
     /// `pick.min_seal_after_sweeps` (a nut the check passes over, such as
     /// one lit oddly against the wall, is tried rather than left; the bare
-    /// floor is not).
+    /// floor is not). The cap only ever lowers the floor in use: a
+    /// calibration under the cap keeps its own floor.
     pub(super) fn seal_floor(&self, candidates: &[Candidate]) -> f32 {
-        if !self.sweeps_left() {
-            return self.config.pick.min_seal_after_sweeps.min(self.config.pick.min_seal_score);
+        let floor = self.seal_calibration.floor(self.config.seal_mode(), &self.seal_samples(candidates));
+        if self.sweeps_left() {
+            floor
+        } else {
+            floor.min(self.config.pick.min_seal_after_sweeps)
         }
-        self.seal_calibration.floor(self.config.seal_mode(), &self.seal_samples(candidates))
     }
 
     /// The match score a candidate needs now, judging a frame whose
