@@ -407,6 +407,11 @@ mod tests {
         let c = CellConfig::load(&path).expect("example parses");
         c.validate().expect("example is valid");
         assert_eq!(c.pick.mode, Mode::Template);
+        // The example states the defaults: a reader copying it gets what a
+        // cell without it gets (its stereo calibration path aside).
+        assert_eq!(c.pick, crate::pick::config::PickSettings::default());
+        let stereo = crate::stereo::settings::StereoSection { calibration: None, ..c.stereo };
+        assert_eq!(stereo, crate::stereo::settings::StereoSection::default());
     }
 
     #[test]

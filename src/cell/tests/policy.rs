@@ -366,6 +366,17 @@ async fn with_sweep_edge_inward_a_match_at_the_frames_or_the_workspaces_edge_is_
     assert!(along_the_bottom(&near_wall.arm));
     // 17.5 mm from it: through the match, as without the setting.
     assert_one_sweep_through(&sweep_once([300.0, 410.0], true).await.arm, [300.0, 410.0]);
+    // In the frame's corner the line across it lies outside the workspace:
+    // the match is swept from its centre as without the setting, not left.
+    let corner = |inward: bool| async move {
+        let log = sweep_once([3.0, 3.0], inward).await.arm.log();
+        let [Motion::Sweep(from, to)] = log[..] else { panic!("one sweep: {log:?}") };
+        (from, to)
+    };
+    let (from, to) = corner(true).await;
+    assert_eq!((from, to), corner(false).await, "the stroke without the setting");
+    let aim = robot_xy([3.0, 3.0]);
+    assert!((from[0] - aim[0]).hypot(from[1] - aim[1]) < 1e-6, "from the match: {from:?}");
 }
 
 /// The arm made one motion, a sweep whose stroke is centred on `pixel`'s robot XY.

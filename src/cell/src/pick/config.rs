@@ -116,8 +116,9 @@ pub struct PickSettings {
     /// then (a template search that needs a frame) no longer spends the
     /// budget before its hardest pile (a stack the last sweeps might break
     /// up) is left. The trial still ends after `max_sweeps` sweeps without
-    /// a pick, or at `max_attempts`. Off by default (see
-    /// `models/eval/README.md`, "The sweep budget, restarted at each pick").
+    /// a pick, or at `max_attempts`. On by default since 2026-12-22 (see
+    /// `models/eval/README.md`, "The sweep budget, restarted at each pick",
+    /// and "The two sweep options on the shipped rows").
     pub sweeps_restart_on_pick: bool,
     /// Length of a sweep stroke, mm.
     pub sweep_length_mm: f64,
@@ -126,8 +127,9 @@ pub struct PickSettings {
     /// side, rather than through its centre at a turning angle: the part
     /// lies outwards of a window held inside the frame, and a stroke
     /// through the centre pushed it against the wall, where no whole
-    /// window reaches it (or left it leaning there). Off by default (see
-    /// `models/eval/README.md`, "Sweeping parts at the edge inwards").
+    /// window reaches it (or left it leaning there). On by default since
+    /// 2026-12-22 (see `models/eval/README.md`, "Sweeping parts at the edge
+    /// inwards").
     pub sweep_edge_inward: bool,
     /// After this many failed attempts at one spot (within
     /// `avoid_repeat_px`) since the last sweep, pass over it until the pile
@@ -206,9 +208,9 @@ impl Default for PickSettings {
             avoid_repeat_frames: 3,
             sweep_after: 2,
             max_sweeps: 20,
-            sweeps_restart_on_pick: false,
+            sweeps_restart_on_pick: true,
             sweep_length_mm: 40.0,
-            sweep_edge_inward: false,
+            sweep_edge_inward: true,
             stuck_after: 3,
             stuck_until_changed: false,
             min_seal_score: MIN_SEAL_SCORE,

@@ -74,12 +74,13 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// A sweep stroke through one of the [`SWEEP_AIMS`] strongest weak
     /// matches, taken in turn (a part against the wall may not move, and
     /// the next one gets its turn): `sweep_length_mm` long, turned 67° more
-    /// each time, shortened until both ends lie in the calibrated
-    /// workspace, or else from the match towards the middle of the
-    /// workspace. With `pick.sweep_edge_inward`, a match the frame's edge
-    /// cuts, or one near the workspace's edge, is swept along that edge
-    /// instead ([`PickLoop::inward_line`]). `None` when there is nothing
-    /// to aim at.
+    /// each time ([`PickLoop::stroke_through`]). With
+    /// `pick.sweep_edge_inward`, a match the frame's edge cuts, or one near
+    /// the workspace's edge, is swept along that edge instead
+    /// ([`PickLoop::inward_line`]), or through its centre as before where
+    /// no stroke along that edge fits the workspace (a match in the
+    /// frame's corner, outside the calibrated area). `None` when there is
+    /// nothing to aim at.
     pub(super) fn sweep_stroke(
         &self,
         candidates: &[Candidate],
@@ -88,13 +89,25 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     ) -> Option<Stroke> {
         let aims = candidates.len().min(SWEEP_AIMS);
         let aim = candidates.get(done as usize % aims.max(1))?;
-        let inward =
-            if self.config.pick.sweep_edge_inward { self.inward_line(aim, frame_size) } else { None };
-        let ([cx, cy], angle) = inward.unwrap_or_else(|| {
+        let inward = self
+            .config
+            .pick
+            .sweep_edge_inward
+            .then(|| self.inward_line(aim, frame_size))
+            .flatten()
+            .and_then(|(point, angle)| self.stroke_through(point, angle));
+        inward.or_else(|| {
             let centre =
                 self.calibration.pixel_to_robot([f64::from(aim.center[0]), f64::from(aim.center[1])]);
-            (centre, (done as f64 * 67.0).to_radians())
-        });
+            self.stroke_through(centre, (done as f64 * 67.0).to_radians())
+        })
+    }
+
+    /// A stroke through the robot point `[cx, cy]` at `angle`:
+    /// `sweep_length_mm` long, shortened until both ends lie in the
+    /// calibrated workspace, or else from the point towards the middle of
+    /// the workspace; `None` when neither fits.
+    fn stroke_through(&self, [cx, cy]: [f64; 2], angle: f64) -> Option<Stroke> {
         let z = self.config.pick_z_mm;
         let mut half = self.config.pick.sweep_length_mm / 2.0;
         while half >= 5.0 {

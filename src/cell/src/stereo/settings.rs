@@ -17,12 +17,14 @@ use crate::calibration::Calibration;
 pub enum HeightFallback {
     /// Pick it at `robot.pick_z_mm`, as without stereo, once no candidate
     /// of the frame with a height can be picked.
-    #[default]
     FixedZ,
     /// Pass it over while a sweep can still change the pile (which moves
     /// a part off the frame's edge or out of a mismatch), then as
     /// `fixed_z`: for a cup without a compensator, which a fixed Z presses
-    /// into a stacked part.
+    /// into a stacked part. The default since 2026-12-22 (with the stock
+    /// cup it measured best; with the spring cup no worse, within a
+    /// trial's spread: `models/eval/README.md`).
+    #[default]
     FixedZAfterSweeps,
     /// Pass it over for the next candidate.
     Skip,
@@ -79,7 +81,7 @@ impl Default for StereoSection {
         Self {
             enabled: false,
             calibration: None,
-            fallback: HeightFallback::FixedZ,
+            fallback: HeightFallback::FixedZAfterSweeps,
             prefer_top_within: 0.05,
             lowest_mm: limits.lowest_mm,
             highest_mm: limits.highest_mm,

@@ -77,7 +77,8 @@ pub struct PickingArgs {
     pub max_tilt_deg: Option<f64>,
     /// With `--stereo`: what a candidate without a height gets
     /// (`stereo.fallback`: fixed_z, fixed_z_after_sweeps, skip; unset: the
-    /// cell's default).
+    /// cell's default, fixed_z_after_sweeps; fixed_z for the rows run
+    /// before 2026-12-22).
     #[arg(long, value_parser = parse_fallback)]
     pub stereo_fallback: Option<cell::stereo::HeightFallback>,
     /// With `--stereo`: a fallback whose match only failed the strict
@@ -96,13 +97,15 @@ pub struct PickingArgs {
     #[arg(long, default_value_t = 0)]
     pub past_edge_px: u32,
     /// The sweep budget counts the sweeps since the last successful pick
-    /// (`pick.sweeps_restart_on_pick`).
-    #[arg(long)]
+    /// (`pick.sweeps_restart_on_pick`; true, the cell's default, also
+    /// given bare; `false` for the rows run before 2026-12-22).
+    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_value_t = true, default_missing_value = "true")]
     pub sweeps_restart_on_pick: bool,
     /// Weak matches the frame's edge cuts, or near the workspace's edge,
     /// are swept along that edge, on their outer side
-    /// (`pick.sweep_edge_inward`).
-    #[arg(long)]
+    /// (`pick.sweep_edge_inward`; true, the cell's default, also given
+    /// bare; `false` for the rows run before 2026-12-22).
+    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_value_t = true, default_missing_value = "true")]
     pub sweep_edge_inward: bool,
     /// The seal floor once no sweep is left (`pick.min_seal_after_sweeps`;
     /// 0: none, the cell's default).
