@@ -505,4 +505,31 @@ mod tests {
         assert!(panels_from_json(&json!({"rows": [{"strategy": "cem"}]})).is_err());
         assert!(panels_from_json(&json!({})).is_err());
     }
+
+    #[test]
+    fn the_sweep_flags_default_to_the_cells_defaults_and_take_false_for_the_old_rows() {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            picking: PickingArgs,
+        }
+        let parse = |flags: &[&str]| {
+            let argv = std::iter::once("picking").chain(flags.iter().copied());
+            let args = <Cli as clap::Parser>::try_parse_from(argv).expect("parses").picking;
+            (args.sweeps_restart_on_pick, args.sweep_edge_inward)
+        };
+        let cell = cell::pick::config::PickSettings::default();
+        assert_eq!(parse(&[]), (cell.sweeps_restart_on_pick, cell.sweep_edge_inward));
+        assert_eq!(parse(&[]), (true, true));
+        assert_eq!(
+            parse(&["--sweeps-restart-on-pick", "--sweep-edge-inward"]),
+            (true, true),
+            "bare, as before"
+        );
+        assert_eq!(
+            parse(&["--sweeps-restart-on-pick", "false", "--sweep-edge-inward", "false"]),
+            (false, false)
+        );
+        assert_eq!(parse(&["--sweeps-restart-on-pick=false", "--sweep-edge-inward"]), (false, true));
+    }
 }
