@@ -744,6 +744,64 @@ async fn with_stereo_a_nut_measured_tilted_is_passed_over_while_a_sweep_is_left(
 }
 
 #[tokio::test]
+async fn with_min_raised_depth_score_a_raised_nut_that_matches_weakly_waits_for_a_sweep() {
+    let (bin, calibration, heights) = stacked_bin(21);
+    // A graspable nut on another and one on the floor, as the gauge
+    // measures them.
+    let (raised, floor, raised_score) = {
+        let mut b = bin.lock().expect("bin");
+        let (l, r) = b.capture_stereo().expect("two eyes");
+        let truth = sim::truth::ground_truth(b.scene(), &sim::render::render(b.scene()));
+        let px = |t: &sim::truth::PartTruth| [t.grasp_px[0] as f32, t.grasp_px[1] as f32];
+        let measured = |t: &sim::truth::PartTruth| heights.gauge.height_and_tilt_at(&l, &r, px(t)).ok();
+        let raised = truth
+            .iter()
+            .filter(|t| t.graspable)
+            .find_map(|t| measured(t).filter(|h| h.height_mm > 5.0).map(|h| (px(t), h.depth.score)))
+            .expect("a raised nut with a height");
+        let floor = truth
+            .iter()
+            .filter(|t| t.graspable)
+            .find(|t| measured(t).is_some_and(|h| h.height_mm.abs() < 1.5))
+            .map(px)
+            .expect("a floor nut with a height");
+        (raised.0, floor, raised.1)
+    };
+    let script = || vec![template(&[peak(raised, 0.95, 0.99), peak(floor, 0.8, 0.99)])];
+    let camera = || cell::simcell::SimCamera::new(Arc::clone(&bin));
+    let picked_raised = |arm: &LoggingArm| {
+        let target = arm.picks()[0];
+        let off = |p: [f32; 2]| {
+            let [x, y] = calibration.pixel_to_robot([f64::from(p[0]), f64::from(p[1])]);
+            (target[0] - x).hypot(target[1] - y)
+        };
+        off(raised) < off(floor)
+    };
+    let with = |floor_score: f32, sweeps: u32| {
+        let mut heights = heights.clone();
+        heights.policy.min_raised_depth_score = floor_score;
+        (policy(|p| (p.max_attempts, p.max_sweeps) = (1, sweeps)), heights)
+    };
+    // Its match under the floor, a sweep left: the floor nut goes first.
+    let (config, h) = with(raised_score + 0.01, 5);
+    let arm = LoggingArm::default();
+    let trial = stereo_trial(config, camera(), arm.clone(), script(), calibration.clone(), h).await;
+    assert_eq!(trial.report.tilt_refusals, 1, "{:?}", trial.report);
+    assert!(!picked_raised(&arm), "the floor nut: {:?}", arm.picks());
+    // Its match over the floor: picked, the top-most first.
+    let (config, h) = with(raised_score - 0.01, 5);
+    let arm = LoggingArm::default();
+    let trial = stereo_trial(config, camera(), arm.clone(), script(), calibration.clone(), h).await;
+    assert_eq!(trial.report.tilt_refusals, 0, "{:?}", trial.report);
+    assert!(picked_raised(&arm), "the raised nut: {:?}", arm.picks());
+    // No sweep left: tried like any other.
+    let (config, h) = with(raised_score + 0.01, 0);
+    let arm = LoggingArm::default();
+    stereo_trial(config, camera(), arm.clone(), script(), calibration.clone(), h).await;
+    assert!(picked_raised(&arm), "the raised nut once sweeps are spent: {:?}", arm.picks());
+}
+
+#[tokio::test]
 async fn with_stereo_and_fixed_z_after_sweeps_a_candidate_without_a_height_waits_for_a_sweep() {
     let (bin, calibration, mut heights) = stacked_bin(21);
     heights.policy.fallback = cell::stereo::HeightFallback::FixedZAfterSweeps;

@@ -14,7 +14,10 @@
 //! height is picked, its top face's tilt is measured too
 //! ([`HeightGauge::height_and_tilt_at`]); while a sweep can still change
 //! the pile, one tilted past `stereo.max_tilt_deg` is passed over (a
-//! suction cup does not seal on it, and a sweep may lay it flat).
+//! suction cup does not seal on it, and a sweep may lay it flat). So is
+//! one measured over `stereo.raised_mm` whose depth match scores under
+//! `stereo.min_raised_depth_score` (off by default): a nut leaning on
+//! another, whose face's disparity changes across the ring.
 
 use std::time::Instant;
 
@@ -128,6 +131,21 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                 return ZChoice::Tilted;
             }
         }
+        if let Ok(h) = &*height {
+            let policy = &heights.policy;
+            if h.height_mm > policy.raised_mm
+                && h.depth.score < policy.min_raised_depth_score
+                && self.sweeps_left()
+            {
+                tracing::info!(
+                    "passed over {:?}: {:.1} mm up, its depth match scores {:.2} (leaning?)",
+                    r.candidate.center,
+                    h.height_mm,
+                    h.depth.score
+                );
+                return ZChoice::Tilted;
+            }
+        }
         match height {
             Ok(h) => ZChoice::At(
                 self.config.pick_z_mm + h.height_mm,
@@ -181,7 +199,9 @@ pub(super) enum ZChoice {
     Fallback(f64, Option<[f64; 2]>, PickHeight),
     /// Not at all.
     Skip,
-    /// Not now: its face is tilted past `stereo.max_tilt_deg`.
+    /// Not now: its face is tilted past `stereo.max_tilt_deg`, or it is
+    /// raised and its depth match scores under
+    /// `stereo.min_raised_depth_score` (a nut leaning on another).
     Tilted,
 }
 

@@ -69,6 +69,15 @@ pub struct StereoSection {
     /// Least share of a grasp ring that must lie in the frame for its
     /// part in view to be matched (a nut cut by the frame's edge).
     pub min_ring_in_view: f64,
+    /// A candidate measured over `raised_mm` above the markers' plane
+    /// whose depth match (one disparity over the whole ring) scores under
+    /// this is passed over while a sweep can still change the pile: a nut
+    /// leaning on another has a face whose disparity varies across the
+    /// ring, which a flat nut on top does not. 0: off (the default).
+    pub min_raised_depth_score: f32,
+    /// The height over which `min_raised_depth_score` applies, mm: a nut
+    /// lying on something rather than on the floor.
+    pub raised_mm: f64,
 }
 
 /// The default loose left-right limit, pixels (see
@@ -88,6 +97,8 @@ impl Default for StereoSection {
             max_tilt_deg: DEFAULT_MAX_TILT_DEG,
             loose_left_right_px: DEFAULT_LOOSE_LEFT_RIGHT_PX,
             min_ring_in_view: DepthParams::default().min_ring_in_view,
+            min_raised_depth_score: 0.0,
+            raised_mm: DEFAULT_RAISED_MM,
         }
     }
 }
@@ -104,7 +115,17 @@ pub struct HeightPolicy {
     /// Largest left-right disagreement, pixels, at which a candidate the
     /// strict check refused is picked at its match's height (0: never).
     pub loose_left_right_px: f64,
+    /// Least depth-match score of a raised candidate picked while sweeps
+    /// are left (0: no check).
+    pub min_raised_depth_score: f32,
+    /// Heights over this are raised, mm.
+    pub raised_mm: f64,
 }
+
+/// The default height over which a candidate counts as raised, mm: half
+/// an M8 nut's 6.5 mm thickness, over the height errors at floor nuts
+/// (95th percentile under 1.5 mm).
+pub const DEFAULT_RAISED_MM: f64 = 3.0;
 
 /// The default steepest tilt, degrees: 90, no tilt check. On the tuning
 /// seeds (stacked bins, randomized, stock cup, seeds 300 000–300 004) a
@@ -139,6 +160,15 @@ impl StereoSection {
         {
             return Err(format!("stereo.min_ring_in_view {} must lie in (0, 1]", self.min_ring_in_view));
         }
+        if !(self.min_raised_depth_score.is_finite() && (0.0..=1.0).contains(&self.min_raised_depth_score)) {
+            return Err(format!(
+                "stereo.min_raised_depth_score {} must lie in 0..=1 (0: off)",
+                self.min_raised_depth_score
+            ));
+        }
+        if !(self.raised_mm.is_finite() && self.raised_mm >= 0.0) {
+            return Err(format!("stereo.raised_mm {} must be finite and not negative", self.raised_mm));
+        }
         Ok(())
     }
 
@@ -154,6 +184,8 @@ impl StereoSection {
             prefer_top_within: self.prefer_top_within,
             max_tilt_deg: self.max_tilt_deg,
             loose_left_right_px: self.loose_left_right_px,
+            min_raised_depth_score: self.min_raised_depth_score,
+            raised_mm: self.raised_mm,
         }
     }
 
