@@ -87,11 +87,10 @@ pub struct PickingArgs {
     /// cell's default).
     #[arg(long)]
     pub loose_left_right_px: Option<f64>,
-    /// With `--stereo`: a candidate over 3 mm up whose depth match scores
-    /// under this is passed over while sweeps are left
-    /// (`stereo.min_raised_depth_score`; 0: off, the cell's default).
-    #[arg(long, default_value_t = 0.0)]
-    pub min_raised_depth_score: f32,
+    /// With `--stereo`: a candidate over 3 mm up whose depth match scores under this is passed
+    /// over while sweeps are left (`stereo.min_raised_depth_score`; 0: off; unset: the cell's).
+    #[arg(long)]
+    pub min_raised_depth_score: Option<f32>,
     /// A sweep frees failed spots only within its reach and where the next
     /// frame shows the pile changed (`pick.stuck_until_changed`).
     #[arg(long)]
@@ -263,7 +262,8 @@ fn trial_config(
     if let Some(share) = args.min_ring_in_view {
         config.stereo.min_ring_in_view = share;
     }
-    config.stereo.min_raised_depth_score = args.min_raised_depth_score;
+    config.stereo.min_raised_depth_score =
+        args.min_raised_depth_score.unwrap_or(config.stereo.min_raised_depth_score);
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
     config.record.dir = Some(records.join(condition).join(strategy.to_string().replace(':', "-")));
@@ -455,11 +455,12 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         } else {
             String::new()
         };
-        if args.min_raised_depth_score > 0.0 {
+        let stereo = cell::stereo::StereoSection::default();
+        let raised = args.min_raised_depth_score.unwrap_or(stereo.min_raised_depth_score);
+        if raised > 0.0 {
             tilt.push_str(&format!(
-                "; a candidate over {} mm up whose depth match scores under {} passed over while sweeps are left",
-                cell::stereo::settings::DEFAULT_RAISED_MM,
-                args.min_raised_depth_score
+                "; a candidate over {} mm up whose depth match scores under {raised} passed over while sweeps are left",
+                stereo.raised_mm
             ));
         }
         let loose = args.loose_left_right_px.unwrap_or(cell::stereo::settings::DEFAULT_LOOSE_LEFT_RIGHT_PX);
