@@ -786,13 +786,13 @@ async fn with_min_raised_depth_score_a_raised_nut_that_matches_weakly_waits_for_
     let (config, h) = with(raised_score + 0.01, 5);
     let arm = LoggingArm::default();
     let trial = stereo_trial(config, camera(), arm.clone(), script(), calibration.clone(), h).await;
-    assert_eq!(trial.report.tilt_refusals, 1, "{:?}", trial.report);
+    assert_eq!((trial.report.leaning_refusals, trial.report.tilt_refusals), (1, 0), "{:?}", trial.report);
     assert!(!picked_raised(&arm), "the floor nut: {:?}", arm.picks());
     // Its match over the floor: picked, the top-most first.
     let (config, h) = with(raised_score - 0.01, 5);
     let arm = LoggingArm::default();
     let trial = stereo_trial(config, camera(), arm.clone(), script(), calibration.clone(), h).await;
-    assert_eq!(trial.report.tilt_refusals, 0, "{:?}", trial.report);
+    assert_eq!(trial.report.leaning_refusals, 0, "{:?}", trial.report);
     assert!(picked_raised(&arm), "the raised nut: {:?}", arm.picks());
     // No sweep left: tried like any other.
     let (config, h) = with(raised_score + 0.01, 0);

@@ -16,7 +16,7 @@
 //! the pile, one tilted past `stereo.max_tilt_deg` is passed over (a
 //! suction cup does not seal on it, and a sweep may lay it flat). So is
 //! one measured over `stereo.raised_mm` whose depth match scores under
-//! `stereo.min_raised_depth_score` (off by default): a nut leaning on
+//! `stereo.min_raised_depth_score` (0.7 by default): a nut leaning on
 //! another, whose face's disparity changes across the ring.
 
 use std::time::Instant;
@@ -143,7 +143,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                     h.height_mm,
                     h.depth.score
                 );
-                return ZChoice::Tilted;
+                return ZChoice::Leaning;
             }
         }
         match height {
@@ -199,10 +199,11 @@ pub(super) enum ZChoice {
     Fallback(f64, Option<[f64; 2]>, PickHeight),
     /// Not at all.
     Skip,
-    /// Not now: its face is tilted past `stereo.max_tilt_deg`, or it is
-    /// raised and its depth match scores under
-    /// `stereo.min_raised_depth_score` (a nut leaning on another).
+    /// Not now: its face is tilted past `stereo.max_tilt_deg`.
     Tilted,
+    /// Not now: it is raised and its depth match scores under
+    /// `stereo.min_raised_depth_score` (a nut leaning on another).
+    Leaning,
 }
 
 /// The height of a candidate that the strict left-right check refused

@@ -312,6 +312,10 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                     report.tilt_refusals += 1;
                     continue;
                 }
+                ZChoice::Leaning => {
+                    report.leaning_refusals += 1;
+                    continue;
+                }
             };
             pick = self.target_of((r.index, r.candidate), xy, z, height, &mut refused);
             if pick.is_some() {

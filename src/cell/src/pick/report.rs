@@ -167,6 +167,11 @@ pub struct TrialReport {
     /// tilted past `stereo.max_tilt_deg`.
     #[serde(default)]
     pub tilt_refusals: u64,
+    /// Candidates passed over because they lie over `stereo.raised_mm` up
+    /// and their depth match scores under `stereo.min_raised_depth_score`
+    /// (a nut leaning on another).
+    #[serde(default)]
+    pub leaning_refusals: u64,
     /// Milliseconds spent measuring heights, all frames together.
     #[serde(default)]
     pub depth_ms: f64,
@@ -184,6 +189,19 @@ impl TrialReport {
     /// An empty report of trial `trial` in `mode`.
     pub fn new(trial: String, mode: &str) -> Self {
         Self { trial, mode: mode.into(), ..Self::default() }
+    }
+
+    /// Attempts picked at a stereo height, at a loose match's height and
+    /// at the fallback Z, then candidates passed over as tilted and as
+    /// leaning, in that order.
+    pub fn height_counts(&self) -> [u64; 5] {
+        [
+            self.stereo_heights,
+            self.loose_heights,
+            self.height_fallbacks,
+            self.tilt_refusals,
+            self.leaning_refusals,
+        ]
     }
 
     /// Counts how an attempt's Z was had (nothing without stereo).

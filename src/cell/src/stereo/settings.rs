@@ -73,7 +73,8 @@ pub struct StereoSection {
     /// whose depth match (one disparity over the whole ring) scores under
     /// this is passed over while a sweep can still change the pile: a nut
     /// leaning on another has a face whose disparity varies across the
-    /// ring, which a flat nut on top does not. 0: off (the default).
+    /// ring, which a flat nut on top does not. 0: off; the default,
+    /// [`DEFAULT_MIN_RAISED_DEPTH_SCORE`], was chosen on tuning seeds.
     pub min_raised_depth_score: f32,
     /// The height over which `min_raised_depth_score` applies, mm: a nut
     /// lying on something rather than on the floor.
@@ -97,7 +98,7 @@ impl Default for StereoSection {
             max_tilt_deg: DEFAULT_MAX_TILT_DEG,
             loose_left_right_px: DEFAULT_LOOSE_LEFT_RIGHT_PX,
             min_ring_in_view: DepthParams::default().min_ring_in_view,
-            min_raised_depth_score: 0.0,
+            min_raised_depth_score: DEFAULT_MIN_RAISED_DEPTH_SCORE,
             raised_mm: DEFAULT_RAISED_MM,
         }
     }
@@ -121,6 +122,13 @@ pub struct HeightPolicy {
     /// Heights over this are raised, mm.
     pub raised_mm: f64,
 }
+
+/// The default least depth-match score of a raised candidate picked while
+/// sweeps are left. On the tuning seeds (stacked bins, randomized, stock
+/// cup, seeds 300 000–300 004) it gave 96.3 ± 3.7 % success against
+/// 93.5 ± 5.1 % without; tilted failures over 3 mm matched at a median
+/// 0.63–0.69, successes at those heights at 0.85–0.88.
+pub const DEFAULT_MIN_RAISED_DEPTH_SCORE: f32 = 0.7;
 
 /// The default height over which a candidate counts as raised, mm: half
 /// an M8 nut's 6.5 mm thickness, over the height errors at floor nuts

@@ -88,7 +88,8 @@ pub struct PickingArgs {
     #[arg(long)]
     pub loose_left_right_px: Option<f64>,
     /// With `--stereo`: a candidate over 3 mm up whose depth match scores under this is passed
-    /// over while sweeps are left (`stereo.min_raised_depth_score`; 0: off; unset: the cell's).
+    /// over while sweeps are left (`stereo.min_raised_depth_score`; 0: off, as in
+    /// `defaults_2026-12-22/` and every older row; unset: the cell's default, 0.7).
     #[arg(long)]
     pub min_raised_depth_score: Option<f32>,
     /// A sweep frees failed spots only within its reach and where the next
@@ -194,8 +195,8 @@ struct PickTrial {
     threshold: Option<f32>,
     /// Attempts picked at a height from the stereo pair, at a loose
     /// match's height, at the fallback Z, and candidates passed over for
-    /// their measured tilt.
-    heights: (u64, u64, u64, u64),
+    /// their measured tilt and as leaning (raised, matched weakly).
+    heights: [u64; 5],
     /// Milliseconds measuring heights per attempt.
     depth_ms_per_attempt: Option<f64>,
     /// (score of the chosen candidate, whether that frame was updated) per attempt.
@@ -301,7 +302,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     let addr = crate::demo::start_server(args.common.models.clone()).await?;
     let url = format!("http://{addr}");
     let mut table = format!(
-        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) | Z from stereo / from a loose match / fallback / passed over tilted (all trials) | depth ms per attempt (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) | Z from stereo / from a loose match / fallback / passed over tilted / leaning (all trials) | depth ms per attempt (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     let mut plotted = Vec::new();
@@ -342,7 +343,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                     updates: r.template_updates,
                     first_attempt_frame: r.first_attempt_frame,
                     threshold: r.threshold,
-                    heights: (r.stereo_heights, r.loose_heights, r.height_fallbacks, r.tilt_refusals),
+                    heights: r.height_counts(),
                     depth_ms_per_attempt: (r.attempts > 0).then(|| r.depth_ms / r.attempts as f64),
                     cycles,
                 });
@@ -368,11 +369,9 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 (Some(lo), Some(hi)) => format!("{lo:.2}–{hi:.2}"),
                 _ => "–".to_string(),
             };
-            let (stereo, loose, fallback, tilted) = results.iter().fold((0, 0, 0, 0), |(s, l, f, r), t| {
-                (s + t.heights.0, l + t.heights.1, f + t.heights.2, r + t.heights.3)
-            });
             let heights = if args.stereo {
-                format!("{stereo} / {loose} / {fallback} / {tilted}")
+                let sums = (0..5).map(|i| results.iter().map(|t| t.heights[i]).sum::<u64>().to_string());
+                sums.collect::<Vec<_>>().join(" / ")
             } else {
                 "–".to_string()
             };
@@ -390,10 +389,11 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 "template_updates": results.iter().map(|t| t.updates).collect::<Vec<_>>(),
                 "first_attempt_frame": results.iter().map(|t| t.first_attempt_frame).collect::<Vec<_>>(),
                 "threshold": results.iter().map(|t| t.threshold).collect::<Vec<_>>(),
-                "z_from_stereo": results.iter().map(|t| t.heights.0).collect::<Vec<_>>(),
-                "z_loose": results.iter().map(|t| t.heights.1).collect::<Vec<_>>(),
-                "z_fallback": results.iter().map(|t| t.heights.2).collect::<Vec<_>>(),
-                "tilt_refusals": results.iter().map(|t| t.heights.3).collect::<Vec<_>>(),
+                "z_from_stereo": results.iter().map(|t| t.heights[0]).collect::<Vec<_>>(),
+                "z_loose": results.iter().map(|t| t.heights[1]).collect::<Vec<_>>(),
+                "z_fallback": results.iter().map(|t| t.heights[2]).collect::<Vec<_>>(),
+                "tilt_refusals": results.iter().map(|t| t.heights[3]).collect::<Vec<_>>(),
+                "leaning_refusals": results.iter().map(|t| t.heights[4]).collect::<Vec<_>>(),
                 "depth_ms_per_attempt": results.iter().map(|t| t.depth_ms_per_attempt).collect::<Vec<_>>(),
                 "score_per_cycle_first_trial": results.first().map(|t| t.cycles.clone()),
             }));
