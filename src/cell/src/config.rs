@@ -352,6 +352,12 @@ impl CellConfig {
                 "pick.min_seal_after_sweeps {after} must lie in 0..=1 (0: no floor once sweeps are spent)"
             ));
         }
+        let share = self.pick.wait_below_reference_share;
+        if !(share.is_finite() && (0.0..1.0).contains(&share)) {
+            return bad(format!(
+                "pick.wait_below_reference_share {share} must lie in 0..1 (a share of the reference score; 0: off)"
+            ));
+        }
         if !self.robot.place.iter().chain([&self.robot.pick_z_mm]).all(|v| v.is_finite()) {
             return bad("robot.place and robot.pick_z_mm must be finite".into());
         }
@@ -527,6 +533,12 @@ mod tests {
         }
         c.pick.min_seal_after_sweeps = 0.5;
         c.validate().expect("0.5 is a floor");
+        for bad in [-0.1, 1.0, f32::NAN] {
+            c.pick.wait_below_reference_share = bad;
+            assert!(c.validate().is_err(), "wait_below_reference_share {bad}");
+        }
+        c.pick.wait_below_reference_share = 0.8;
+        c.validate().expect("0.8 is a share");
     }
 
     #[test]

@@ -301,6 +301,43 @@ async fn once_sweeps_run_out_a_calibrated_floor_under_min_seal_after_sweeps_is_k
 }
 
 #[tokio::test]
+async fn with_wait_below_reference_share_a_weak_match_waits_for_a_sweep_while_one_is_left() {
+    // The first frame's best nut matches at 0.99, the reference; then only
+    // a weak match at 0.75 is left, over the 0.68 threshold but under
+    // 0.82 of the reference.
+    let (strong, weak) = ([200.0, 200.0], [400.0, 300.0]);
+    let script = || {
+        let mut s = vec![template(&[peak(strong, 0.99, 0.99), peak(weak, 0.75, 0.99)])];
+        // Over the threshold, so no template update is asked for.
+        s.extend((0..6).map(|_| matched(&[peak(weak, 0.75, 0.99)])));
+        s
+    };
+    let config = |share: f32, sweeps: u32| {
+        policy(|p| {
+            (p.wait_below_reference_share, p.max_sweeps, p.sweep_after) = (share, sweeps, 2);
+            p.max_attempts = 2;
+        })
+    };
+    let motions = |log: Vec<Motion>| -> Vec<&'static str> {
+        log.iter().map(|m| if matches!(m, Motion::Pick(_)) { "pick" } else { "sweep" }).collect()
+    };
+    // A sweep left: the weak match waits, the pile is swept, then (the one
+    // sweep spent) it is picked.
+    let r = run(config(0.82, 1), script(), vec![], Default::default()).await;
+    assert_eq!(motions(r.arm.log()), ["pick", "sweep", "pick"], "{:?}", r.trial.report);
+    let pick = r.arm.picks()[1];
+    assert_eq!([pick[0], pick[1]], robot_xy(weak));
+    // Off, or with no sweep to wait for: picked at once.
+    for (share, sweeps) in [(0.0, 1), (0.82, 0)] {
+        let r = run(config(share, sweeps), script(), vec![], Default::default()).await;
+        assert_eq!(motions(r.arm.log()), ["pick", "pick"], "share {share}, {sweeps} sweeps");
+    }
+    // A weak match over the share is not held back.
+    let r = run(config(0.7, 1), script(), vec![], Default::default()).await;
+    assert_eq!(motions(r.arm.log()), ["pick", "pick"]);
+}
+
+#[tokio::test]
 async fn sweeps_aim_at_weak_matches_and_the_halt_rule_counts_afresh_after_each() {
     let weak = [peak([320.0, 240.0], 0.5, 0.99)];
     let config = policy(|p| (p.sweep_after, p.max_sweeps, p.halt_after) = (2, 1, 3));

@@ -160,6 +160,14 @@ pub struct PickSettings {
     /// its empty floor at 0.16–0.23 (see
     /// `models/eval/README.md`, "A seal floor once the sweeps are spent").
     pub min_seal_after_sweeps: f32,
+    /// While a sweep is left, a candidate scoring under this share of the
+    /// trial's reference score (the highest best match of its first
+    /// frames, [`crate::reference`]) waits as one under the threshold
+    /// does: the frame counts as below threshold, and the pile is swept
+    /// through its weak matches. Once no sweep is left, the threshold
+    /// alone decides. A share rather than a score, so that a camera on
+    /// which every nut matches lower keeps it in proportion. 0: off.
+    pub wait_below_reference_share: f32,
     /// Set the seal floor from each trial's first frames, what free nuts
     /// seal at on this camera ([`crate::seal`]), rather than to
     /// `min_seal_score` as it is.
@@ -215,6 +223,7 @@ impl Default for PickSettings {
             stuck_until_changed: false,
             min_seal_score: MIN_SEAL_SCORE,
             min_seal_after_sweeps: 0.0,
+            wait_below_reference_share: 0.0,
             calibrate_seal: true,
             seal_margin: crate::seal::DEFAULT_MARGIN,
             pixels_per_mm: None,
@@ -241,6 +250,7 @@ impl PickSettings {
         self.max_sweeps = 0;
         self.min_seal_score = 0.0;
         self.min_seal_after_sweeps = 0.0;
+        self.wait_below_reference_share = 0.0;
         self.calibrate_seal = false;
         self.fallback_pick_threshold = None;
         self.past_edge_px = 0;

@@ -252,6 +252,19 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         }
     }
 
+    /// The score under which a candidate waits for a sweep: while one is
+    /// left, `pick.wait_below_reference_share` of the trial's reference
+    /// score (0 when off, when no sweep is left, or before any frame).
+    pub(super) fn wait_below(&self) -> f32 {
+        let share = self.config.pick.wait_below_reference_share;
+        match self.threshold_calibration.reference() {
+            Some(reference) if share > 0.0 && reference.is_finite() && self.sweeps_left() => {
+                share * reference
+            }
+            _ => 0.0,
+        }
+    }
+
     /// The match score a candidate needs now, judging a frame whose
     /// candidates are `candidates`: the configured threshold, or the one
     /// calibrated from the trial's first frames ([`crate::threshold`]).
@@ -288,7 +301,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     ) -> Option<Chosen> {
         self.spots.forget_old(self.seq);
         let spots = &self.spots;
-        let (threshold, floor) = (self.threshold(&answer.candidates), self.seal_floor(&answer.candidates));
+        let threshold = self.threshold(&answer.candidates).max(self.wait_below());
+        let floor = self.seal_floor(&answer.candidates);
         let eligible: Vec<(usize, Candidate)> = answer
             .candidates
             .iter()

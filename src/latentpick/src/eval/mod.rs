@@ -26,6 +26,7 @@ mod depth;
 mod detection;
 mod generalization;
 mod picking;
+mod picking_describe;
 mod plots;
 mod search;
 mod update_cost;

@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use serde_json::json;
 
-use super::{command_line, mean_sd, plots, write, CommonArgs};
+use super::{command_line, mean_sd, picking_describe, plots, write, CommonArgs};
 
 /// `latentpick eval picking` flags.
 #[derive(Debug, Clone, Args)]
@@ -116,6 +116,11 @@ pub struct PickingArgs {
     /// 0: none, the cell's default).
     #[arg(long, default_value_t = 0.0)]
     pub min_seal_after_sweeps: f32,
+    /// While a sweep is left, a candidate scoring under this share of the
+    /// trial's reference score waits for a sweep
+    /// (`pick.wait_below_reference_share`; 0: off; unset: the cell's default).
+    #[arg(long)]
+    pub wait_below_reference_share: Option<f32>,
     /// With `--stereo`: the least share of a grasp ring that must lie in
     /// the frame for a height (the matcher's default unless set).
     #[arg(long)]
@@ -134,7 +139,7 @@ pub struct PickingArgs {
 impl PickingArgs {
     /// Whether the trials' loop calibrates its threshold: as told, else the
     /// mode's default; never the paper's loop.
-    fn calibrates_threshold(&self) -> bool {
+    pub(super) fn calibrates_threshold(&self) -> bool {
         !self.paper_loop && self.calibrate_threshold.unwrap_or(self.mode.calibrates_threshold())
     }
 }
@@ -240,6 +245,9 @@ fn trial_config(
     config.pick.sweeps_restart_on_pick = args.sweeps_restart_on_pick;
     config.pick.sweep_edge_inward = args.sweep_edge_inward;
     config.pick.min_seal_after_sweeps = args.min_seal_after_sweeps;
+    if let Some(share) = args.wait_below_reference_share {
+        config.pick.wait_below_reference_share = share;
+    }
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -406,78 +414,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     let plot = PLOT;
     plots::score_per_cycle(&args.common.out.join(plot), &plotted)?;
     let command = command_line();
-    let loop_kind = if args.paper_loop {
-        "the paper's loop (no retry memory, no seal check, no sweeps, the paper's fixed threshold)"
-            .to_string()
-    } else {
-        let seal = if args.fixed_seal {
-            format!("a fixed seal floor of {}", args.min_seal_score)
-        } else {
-            format!("a seal floor calibrated from each trial's first frames with margin {}", args.seal_margin)
-        };
-        let threshold =
-            if args.calibrates_threshold() { "a calibrated threshold" } else { "the mode's fixed threshold" };
-        let stuck = if args.stuck_until_changed {
-            "stuck spots freed only by a sweep that changed the pile there"
-        } else {
-            "stuck spots"
-        };
-        let mut edge = if args.past_edge_px > 0 {
-            format!(", template windows reaching {} px past the frame's edges", args.past_edge_px)
-        } else {
-            String::new()
-        };
-        if args.sweeps_restart_on_pick {
-            edge.push_str(", the sweep budget restarting at each successful pick");
-        }
-        if args.sweep_edge_inward {
-            edge.push_str(", weak matches at the frame's or the workspace's edge swept inwards along it");
-        }
-        if args.min_seal_after_sweeps > 0.0 {
-            edge.push_str(&format!(
-                ", a seal floor of {} once the sweeps are spent",
-                args.min_seal_after_sweeps
-            ));
-        }
-        format!("our loop (retry memory, {stuck}, {seal}, {threshold} and pile sweeps on{edge})")
-    };
-    let z = if args.stereo {
-        let fallback = match args.stereo_fallback.unwrap_or_default() {
-            cell::stereo::HeightFallback::FixedZ => "the fixed Z where no height is had",
-            cell::stereo::HeightFallback::FixedZAfterSweeps => {
-                "a candidate without a height passed over while sweeps are left, then picked at the fixed Z"
-            }
-            cell::stereo::HeightFallback::Skip => "a candidate without a height never picked",
-        };
-        let tilt = args.max_tilt_deg.unwrap_or(cell::stereo::settings::DEFAULT_MAX_TILT_DEG);
-        let mut tilt = if tilt < 90.0 {
-            format!("; a face measured tilted more than {tilt}° passed over while sweeps are left")
-        } else {
-            String::new()
-        };
-        let stereo = cell::stereo::StereoSection::default();
-        let raised = args.min_raised_depth_score.unwrap_or(stereo.min_raised_depth_score);
-        if raised > 0.0 {
-            tilt.push_str(&format!(
-                "; a candidate over {} mm up whose depth match scores under {raised} passed over while sweeps are left",
-                stereo.raised_mm
-            ));
-        }
-        let loose = args.loose_left_right_px.unwrap_or(cell::stereo::settings::DEFAULT_LOOSE_LEFT_RIGHT_PX);
-        let loose = if loose > 0.0 {
-            format!(
-                ", or at its match's height where only the left-right check refused it, within {loose} px"
-            )
-        } else {
-            String::new()
-        };
-        format!(
-            "picking each nut at its height from the stereo pair (plausible from {} mm; {fallback}{loose}{tilt})",
-            args.stereo_lowest_mm.unwrap_or(cell::stereo::HeightLimits::default().lowest_mm),
-        )
-    } else {
-        "picking at the fixed table-plane Z".to_string()
-    };
+    let (loop_kind, z) = (picking_describe::loop_kind(args), picking_describe::heights(args));
     let cup = format!("a suction cup that gives {} mm, {z}", args.cup_travel_mm);
     let md = format!(
         "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, {mode_text}, {loop_kind}, {cup}; \
@@ -491,6 +428,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
         "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "min_seal_after_sweeps": args.min_seal_after_sweeps,
+        "wait_below_reference_share": args.wait_below_reference_share,
         "stereo": args.stereo,
         "rows": rows, "plot": plot,
     });
