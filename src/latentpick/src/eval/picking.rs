@@ -139,7 +139,7 @@ pub struct PickingArgs {
 impl PickingArgs {
     /// Whether the trials' loop calibrates its threshold: as told, else the
     /// mode's default; never the paper's loop.
-    pub(super) fn calibrates_threshold(&self) -> bool {
+    fn calibrates_threshold(&self) -> bool {
         !self.paper_loop && self.calibrate_threshold.unwrap_or(self.mode.calibrates_threshold())
     }
 }
@@ -414,7 +414,12 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     let plot = PLOT;
     plots::score_per_cycle(&args.common.out.join(plot), &plotted)?;
     let command = command_line();
-    let (loop_kind, z) = (picking_describe::loop_kind(args), picking_describe::heights(args));
+    // Described from the settings a trial runs with, not from the flags
+    // (the condition and the strategy do not enter the description).
+    let described =
+        trial_config(args, &url, "", api::UpdateStrategyName::Cem, args.common.seed, nuts, &records);
+    let (loop_kind, z) =
+        (picking_describe::loop_kind(args.paper_loop, &described), picking_describe::heights(&described));
     let cup = format!("a suction cup that gives {} mm, {z}", args.cup_travel_mm);
     let md = format!(
         "# Picking trials (Tables 2–7)\n\n`{command}`\n\n{trials} trials × {nuts} nuts per condition and strategy, {mode_text}, {loop_kind}, {cup}; \
