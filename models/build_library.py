@@ -32,7 +32,8 @@ def main() -> None:
         args.randomized_scenes = min(args.randomized_scenes, 1)
 
     work = BUILD / ("smoke" if args.smoke else "yolo")
-    folders, _ = training_data(work, args.seed, args.scenes, args.randomized_scenes, 0, args.clustered_scenes)
+    folders, _ = training_data(work, args.seed, args.scenes, args.randomized_scenes, 0, args.clustered_scenes,
+                                 args.stacked_scenes)
     paths = sorted(p for folder in folders for p in (folder / "crops").glob("*.png"))
     if len(paths) < args.count:
         sys.exit(f"only {len(paths)} crops in {', '.join(map(str, folders))}; need {args.count} (raise --scenes)")
@@ -51,7 +52,8 @@ def main() -> None:
         "outputs": [{"name": "templates", "shape": [len(crops), 64, 64], "type": "uint8"}],
         "command": f"models/build_library.py --seed {args.seed} --scenes {args.scenes} "
                    f"--randomized-scenes {args.randomized_scenes} --count {args.count}",
-        "data": {**{k: v for k, v in data_manifest(args.seed, args.scenes, args.randomized_scenes, 0, 0, 0, args.clustered_scenes).items()
+        "data": {**{k: v for k, v in data_manifest(args.seed, args.scenes, args.randomized_scenes, 0, 0, 0,
+                                                     args.clustered_scenes, args.stacked_scenes).items()
                     if k == "sets"}, "drawn_from": len(paths)},
     })
 

@@ -23,6 +23,9 @@ NUT_ONLY_PRESETS = ("poses", "overlap", "lighting")
 # Crowded bins (nuts poured in tight groups, touching and mostly flat), drawn
 # in the randomized style only: `--clustered-scenes`.
 CLUSTERED_PRESETS = ("clustered",)
+# Stacked bins (flat nuts two and three high on others), drawn in the
+# randomized style only: `--stacked-scenes`.
+STACKED_PRESETS = ("stacked",)
 
 # Seeds of the data sets. The paper style trains on 0.., is held out at
 # HELD_OUT_SEED..; the randomized style trains on RANDOMIZED_SEED.. and is
@@ -82,22 +85,23 @@ def export(out: Path, presets: tuple[str, ...], seed: int, count: int, style: st
     return out
 
 
-def randomized_sets(randomized: int, clustered: int) -> list[tuple[str, tuple[str, ...], int]]:
+def randomized_sets(randomized: int, clustered: int, stacked: int = 0) -> list[tuple[str, tuple[str, ...], int]]:
     """The randomized style's training sets in use, in order: (name, presets, scenes per preset)."""
-    sets = (("randomized", NUT_ONLY_PRESETS, randomized), ("clustered", CLUSTERED_PRESETS, clustered))
+    sets = (("randomized", NUT_ONLY_PRESETS, randomized), ("clustered", CLUSTERED_PRESETS, clustered),
+            ("stacked", STACKED_PRESETS, stacked))
     return [s for s in sets if s[2] > 0]
 
 
 def training_data(work: Path, seed: int, paper: int, randomized: int, held_out: int,
-                  clustered: int = 0) -> tuple[list[Path], list[Path]]:
+                  clustered: int = 0, stacked: int = 0) -> tuple[list[Path], list[Path]]:
     """The training and validation exports: `paper` scenes per preset of the
-    paper style, `randomized` of the randomized style and `clustered`
-    randomized-style scenes of the clustered preset (seeds offset by
+    paper style, `randomized` of the randomized style, and `clustered` and
+    `stacked` randomized-style scenes of those presets (seeds offset by
     `seed`), and `held_out` validation scenes per preset of each set in
     use (none when `held_out` is 0). Returns (training folders, validation folders)."""
     train = [export(work / "train", NUT_ONLY_PRESETS, seed, paper)] if paper > 0 else []
     val = [export(work / "val", NUT_ONLY_PRESETS, HELD_OUT_SEED + seed, held_out)] if paper > 0 and held_out > 0 else []
-    for name, presets, count in randomized_sets(randomized, clustered):
+    for name, presets, count in randomized_sets(randomized, clustered, stacked):
         train.append(export(work / f"train_{name}", presets, RANDOMIZED_SEED + seed, count, "randomized"))
         if held_out > 0:
             val.append(export(work / f"val_{name}", presets, RANDOMIZED_VAL_SEED + seed, held_out, "randomized"))
@@ -105,13 +109,13 @@ def training_data(work: Path, seed: int, paper: int, randomized: int, held_out: 
 
 
 def data_manifest(seed: int, paper: int, randomized: int, held_out: int, frames: int, boxes: int,
-                  clustered: int = 0) -> dict:
+                  clustered: int = 0, stacked: int = 0) -> dict:
     """The manifest's record of the data `training_data` made."""
     sets = []
     if paper > 0:
         sets.append({"style": "paper", "presets": list(NUT_ONLY_PRESETS), "train_seeds": [seed, seed + paper],
                      "held_out_seeds": [HELD_OUT_SEED + seed, HELD_OUT_SEED + seed + held_out]})
-    for _, presets, count in randomized_sets(randomized, clustered):
+    for _, presets, count in randomized_sets(randomized, clustered, stacked):
         sets.append({"style": "randomized", "presets": list(presets),
                      "train_seeds": [RANDOMIZED_SEED + seed, RANDOMIZED_SEED + seed + count],
                      "held_out_seeds": [RANDOMIZED_VAL_SEED + seed, RANDOMIZED_VAL_SEED + seed + held_out]})
@@ -146,3 +150,5 @@ def add_scene_arguments(parser, seed_help: str, randomized_help: str) -> None:
     parser.add_argument("--randomized-scenes", type=int, default=500, help=randomized_help)
     parser.add_argument("--clustered-scenes", type=int, default=0,
                         help="randomized-style scenes of the clustered preset (crowded bins)")
+    parser.add_argument("--stacked-scenes", type=int, default=0,
+                        help="randomized-style scenes of the stacked preset (nuts two and three high)")

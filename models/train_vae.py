@@ -163,7 +163,7 @@ def main() -> None:
     torch.use_deterministic_algorithms(True)
     work = BUILD / ("smoke" if args.smoke else args.work)  # the same exports as the detector's
     train_dirs, val_dirs = training_data(work, args.seed, args.scenes, args.randomized_scenes, args.held_out,
-                                         args.clustered_scenes)
+                                         args.clustered_scenes, args.stacked_scenes)
     parts = [load_crops(d) for d in train_dirs]
     if len(parts) > 1 and len(parts[1]) > args.max_randomized_crops:
         keep = np.random.default_rng(args.seed).permutation(len(parts[1]))[:args.max_randomized_crops]
@@ -228,7 +228,7 @@ def main() -> None:
         f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
         if v is not None and k not in ("smoke", "trial", "work"))
     data_info = data_manifest(args.seed, args.scenes, args.randomized_scenes, args.held_out, len(train), 0,
-                              args.clustered_scenes)
+                              args.clustered_scenes, args.stacked_scenes)
     data_info.pop("train_boxes")
     data_info.pop("train_frames")
     data_info.update({"train_crops": len(train), "held_out_crops": len(held)})

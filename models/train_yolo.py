@@ -96,6 +96,7 @@ def main() -> None:
         args.scenes, args.held_out, args.epochs = 2, 1, 1
         args.randomized_scenes = min(args.randomized_scenes, 1)
         args.clustered_scenes = min(args.clustered_scenes, 1)
+        args.stacked_scenes = min(args.stacked_scenes, 1)
 
     from ultralytics import YOLO
     import torch
@@ -105,7 +106,7 @@ def main() -> None:
     out_dir = BUILD / "smoke" if args.smoke else (BUILD / args.trial if args.trial else MODELS)
     out_dir.mkdir(parents=True, exist_ok=True)
     train_dirs, val_dirs = training_data(work, args.seed, args.scenes, args.randomized_scenes, args.held_out,
-                                         args.clustered_scenes)
+                                         args.clustered_scenes, args.stacked_scenes)
     train_dir, val_dir = train_dirs[0], val_dirs[0]
     added = add_records(train_dir, args.records, args.include_unreviewed)
     if args.records:
@@ -176,7 +177,7 @@ def main() -> None:
             f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
             if v is not None and k not in ("smoke", "reference_only", "trial", "records", "include_unreviewed", "work")),
         "data": data_manifest(args.seed, args.scenes, args.randomized_scenes, args.held_out, n_train, n_boxes,
-                              args.clustered_scenes),
+                              args.clustered_scenes, args.stacked_scenes),
         "held_out": held_out,
         "train_seconds": round(train_seconds),
         "reference": reference,
