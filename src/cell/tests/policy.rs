@@ -892,3 +892,64 @@ async fn with_sweeps_restart_on_pick_a_successful_pick_gives_the_sweep_budget_ba
         (2, 1, "2 frames in a row below threshold")
     );
 }
+
+#[tokio::test]
+async fn with_sweep_aims_from_search_a_box_refused_for_its_height_is_swept_where_a_template_search_aims() {
+    let (bin, calibration, mut heights) = stacked_bin(21);
+    heights.policy.fallback = cell::stereo::HeightFallback::FixedZAfterSweeps;
+    // A box in the frame's corner passes, but its ring leaves the frame: no
+    // height, so it waits for a sweep; the template search finds a peak
+    // in the middle of the bin.
+    let corner = api::RefinedDetection {
+        bbox: [0.0, 0.0, 40.0, 40.0],
+        grasp_point: Some([3.0, 3.0]),
+        seal_score: Some(0.99),
+        score: 0.9,
+        accepted: true,
+        latent: Some([1.0, 0.0, 0.0, 0.0]),
+        ..Default::default()
+    };
+    let refined = || {
+        Scripted::Refine(Ok(api::RefineResponse { detections: vec![corner.clone()], ..Default::default() }))
+    };
+    let middle = [320.0, 240.0];
+    let sweep_mid = |arm: &LoggingArm| {
+        let log = arm.log();
+        let Some(Motion::Sweep(from, to)) = log.first() else { panic!("{log:?}") };
+        [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0]
+    };
+    let hybrid = |aims_from_search: bool| {
+        policy(|p| {
+            (p.mode, p.threshold, p.max_attempts) = (Mode::Hybrid, Some(0.5), 1);
+            (p.max_sweeps, p.sweep_after, p.halt_after) = (1, 1, 5);
+            p.sweep_aims_from_search = aims_from_search;
+        })
+    };
+    let run_with = |aims_from_search: bool, script: Vec<Scripted>| {
+        let camera = cell::simcell::SimCamera::new(Arc::clone(&bin));
+        let arm = LoggingArm::default();
+        let (calibration, heights) = (calibration.clone(), heights.clone());
+        async move {
+            let trial =
+                stereo_trial(hybrid(aims_from_search), camera, arm.clone(), script, calibration, heights)
+                    .await;
+            (trial, arm)
+        }
+    };
+
+    let (trial, arm) = run_with(true, vec![refined(), template(&[peak(middle, 0.6, 0.9)]), refined()]).await;
+    assert!(trial.error.is_none(), "{:?}", trial.error);
+    let aim = calibration.pixel_to_robot([f64::from(middle[0]), f64::from(middle[1])]);
+    let mid = sweep_mid(&arm);
+    assert!(
+        (mid[0] - aim[0]).hypot(mid[1] - aim[1]) < 1e-6,
+        "swept through the search's peak: {mid:?}, {aim:?}"
+    );
+    assert_eq!((trial.report.sweeps, trial.report.height_fallbacks), (1, 1), "{:?}", trial.report);
+
+    // Off, the refused box is the sweep's only aim, and no search is asked.
+    let (trial, arm) = run_with(false, vec![refined(), refined()]).await;
+    assert_eq!(trial.report.sweeps, 1, "{:?}", trial.report);
+    let mid = sweep_mid(&arm);
+    assert!((mid[0] - aim[0]).hypot(mid[1] - aim[1]) > 20.0, "swept at the corner box: {mid:?}");
+}

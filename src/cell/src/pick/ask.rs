@@ -122,7 +122,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// template search, warm from `latent`, shows where the nuts lie, so a
     /// sweep can free them; its peaks are aims only, unless
     /// `pick.fallback_pick_threshold` is set and they reach it.
-    async fn fallback_search(
+    pub(super) async fn fallback_search(
         &mut self,
         image: &GrayImage,
         latent: Option<api::Latent>,

@@ -168,6 +168,14 @@ pub struct PickSettings {
     /// alone decides. A share rather than a score, so that a camera on
     /// which every nut matches lower keeps it in proportion. 0: off.
     pub wait_below_reference_share: f32,
+    /// Hybrid mode: when a frame's boxes pass the threshold and the seal
+    /// floor but the loop picks none of them (no stereo height, a leaning
+    /// nut) and sweeps, run the full-frame template search and aim the
+    /// sweep at its peaks, as for a frame where no box passes. Off, those
+    /// boxes are the only aims, and when they sit at the frame's edge
+    /// their sweeps may never reach a tangle the detector does not see
+    /// (`models/eval/round5/README.md`).
+    pub sweep_aims_from_search: bool,
     /// Set the seal floor from each trial's first frames, what free nuts
     /// seal at on this camera ([`crate::seal`]), rather than to
     /// `min_seal_score` as it is.
@@ -224,6 +232,7 @@ impl Default for PickSettings {
             min_seal_score: MIN_SEAL_SCORE,
             min_seal_after_sweeps: 0.0,
             wait_below_reference_share: 0.0,
+            sweep_aims_from_search: false,
             calibrate_seal: true,
             seal_margin: crate::seal::DEFAULT_MARGIN,
             pixels_per_mm: None,
@@ -251,6 +260,7 @@ impl PickSettings {
         self.min_seal_score = 0.0;
         self.min_seal_after_sweeps = 0.0;
         self.wait_below_reference_share = 0.0;
+        self.sweep_aims_from_search = false;
         self.calibrate_seal = false;
         self.fallback_pick_threshold = None;
         self.past_edge_px = 0;

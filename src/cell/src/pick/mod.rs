@@ -332,7 +332,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         if !(due && self.sweeps_left()) {
             return Ok(None);
         }
-        let Some((from, to)) = self.plan_sweep(answer, frame.image.dimensions()) else { return Ok(None) };
+        let Some((from, to)) = self.sweep_for(&frame.image, answer).await else { return Ok(None) };
         self.motion_epoch += 1;
         let robot_started = Instant::now();
         let swept = self.robot.sweep(from, to).await;

@@ -2,7 +2,7 @@
 //! many sweeps it may still make, and which failed spots a sweep gives
 //! another chance.
 
-use super::config::SWEEP_AIMS;
+use super::config::{Mode, SWEEP_AIMS};
 use super::policy::{Answer, Candidate};
 use super::PickLoop;
 use crate::camera::Camera;
@@ -49,6 +49,27 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             self.sweeps
         };
         spent < u64::from(self.config.pick.max_sweeps)
+    }
+
+    /// The sweep for a frame `image` with nothing to pick, from its
+    /// `answer` ([`PickLoop::plan_sweep`]). With `pick.sweep_aims_from_search`
+    /// in hybrid mode, a frame whose boxes passed the threshold and the
+    /// seal floor, yet none was picked, is aimed by a full-frame template
+    /// search's peaks instead (by its boxes where the search finds none,
+    /// or fails: a sweep's aim is worth no trial).
+    pub(super) async fn sweep_for(&mut self, image: &image::GrayImage, answer: &Answer) -> Option<Stroke> {
+        let size = image.dimensions();
+        // In hybrid mode a refine answer reaches a sweep only when a box
+        // passed (otherwise the fallback search answered, `updated`).
+        let boxes_passed = self.config.pick.mode == Mode::Hybrid && !answer.updated;
+        if self.config.pick.sweep_aims_from_search && boxes_passed && !answer.candidates.is_empty() {
+            match self.fallback_search(image, answer.latent).await {
+                Ok(aims) if !aims.candidates.is_empty() => return self.plan_sweep(&aims, size),
+                Ok(_) => {}
+                Err(e) => tracing::warn!("template search for sweep aims failed, aiming at the boxes: {e}"),
+            }
+        }
+        self.plan_sweep(answer, size)
     }
 
     /// The sweep for a frame of `frame_size` (width, height, pixels) with

@@ -121,6 +121,10 @@ pub struct PickingArgs {
     /// (`pick.wait_below_reference_share`; 0: off; unset: the cell's default).
     #[arg(long)]
     pub wait_below_reference_share: Option<f32>,
+    /// Hybrid mode: when boxes pass but none is picked, aim the sweep at a
+    /// full-frame template search's peaks (`pick.sweep_aims_from_search`).
+    #[arg(long)]
+    pub sweep_aims_from_search: bool,
     /// With `--stereo`: the least share of a grasp ring that must lie in
     /// the frame for a height (the matcher's default unless set).
     #[arg(long)]
@@ -248,6 +252,7 @@ fn trial_config(
     if let Some(share) = args.wait_below_reference_share {
         config.pick.wait_below_reference_share = share;
     }
+    config.pick.sweep_aims_from_search |= args.sweep_aims_from_search;
     if args.paper_loop {
         config.pick.paper_loop();
     }
@@ -434,6 +439,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "calibrate_threshold": args.calibrates_threshold(),
         "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "min_seal_after_sweeps": args.min_seal_after_sweeps,
         "wait_below_reference_share": args.wait_below_reference_share,
+        "sweep_aims_from_search": args.sweep_aims_from_search,
         "stereo": args.stereo,
         "rows": rows, "plot": plot,
     });

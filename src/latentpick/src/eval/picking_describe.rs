@@ -40,6 +40,9 @@ pub(super) fn loop_kind(paper_loop: bool, config: &CellConfig) -> String {
             ", a candidate under {share} of the first frames' best match waiting for a sweep while one is left"
         ));
     }
+    if pick.sweep_aims_from_search {
+        edge.push_str(", sweeps aimed by a template search when boxes pass but none is picked");
+    }
     if pick.min_seal_after_sweeps > 0.0 {
         edge.push_str(&format!(", a seal floor of {} once the sweeps are spent", pick.min_seal_after_sweeps));
     }
