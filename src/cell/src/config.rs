@@ -570,6 +570,10 @@ mod tests {
         assert!(e.to_string().contains("refine_strategy") && e.to_string().contains("cem_warm"), "{e}");
         let e = CellConfig::parse("[pick]\nupdate_strategy = \"linear:0\"\n").expect_err("linear:0");
         assert!(e.to_string().contains("update_strategy") && e.to_string().contains("linear:N"), "{e}");
+        let c = CellConfig::parse("[pick]\nbox_order = \"match_times_confidence\"\n").expect("an order");
+        assert_eq!(c.pick.box_order, crate::pick::BoxOrder::MatchTimesConfidence);
+        let e = CellConfig::parse("[pick]\nbox_order = \"confidence\"\n").expect_err("not an order");
+        assert!(e.to_string().contains("box_order"), "{e}");
     }
 
     #[test]

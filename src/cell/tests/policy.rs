@@ -9,7 +9,7 @@ use cell::calibration::{Calibration, MapKind, PointPair};
 use cell::camera::{Camera, CameraError};
 use cell::client::{Backoff, ClientError};
 use cell::detector::{Asked, Scripted, ScriptedDetector};
-use cell::pick::{LoopConfig, Mode, PickJudge, PickLoop, PickSettings, Trial};
+use cell::pick::{BoxOrder, LoopConfig, Mode, PickJudge, PickLoop, PickSettings, Trial};
 use cell::robot::Robot;
 use cell::status::StatusBoard;
 use dobot::RobotError;
@@ -445,6 +445,41 @@ async fn hybrid_picks_an_accepted_box_at_its_grasp_point() {
     assert_eq!([pick[0], pick[1]], robot_xy(grasp), "the template's grasp point, not the box centre");
     let Asked::Refine(p) = &r.detector.asked[0] else { panic!() };
     assert_eq!((p.strategy.as_deref(), p.accept_threshold), (Some("cem_warm"), Some(0.5)));
+}
+
+#[tokio::test]
+async fn with_box_order_match_times_confidence_a_confident_box_goes_first_but_the_threshold_still_judges_the_match(
+) {
+    let boxed = |x: f32, score: f32, yolo_confidence: f32, accepted: bool| api::RefinedDetection {
+        bbox: [x - 40.0, 200.0, x + 40.0, 280.0],
+        grasp_point: Some([x, 240.0]),
+        seal_score: Some(0.99),
+        yolo_confidence,
+        score,
+        accepted,
+        latent: Some([1.0, 0.0, 0.0, 0.0]),
+        ..Default::default()
+    };
+    // Match × confidence: 0.27, 0.40, and 0.49 for a box under the threshold.
+    let (matched_best, confident, under) = (100.0, 300.0, 500.0);
+    let frame = || {
+        Scripted::Refine(Ok(api::RefineResponse {
+            detections: vec![
+                boxed(matched_best, 0.9, 0.3, true),
+                boxed(confident, 0.8, 0.5, true),
+                boxed(under, 0.49, 1.0, false),
+            ],
+            ..Default::default()
+        }))
+    };
+    for (order, expected) in [(BoxOrder::Match, matched_best), (BoxOrder::MatchTimesConfidence, confident)] {
+        let config = policy(|p| {
+            (p.mode, p.threshold, p.max_attempts, p.box_order) = (Mode::Hybrid, Some(0.5), 1, order);
+        });
+        let r = run(config, vec![frame()], vec![], Default::default()).await;
+        let pick = r.arm.picks()[0];
+        assert_eq!([pick[0], pick[1]], robot_xy([expected, 240.0]), "{order:?}");
+    }
 }
 
 #[tokio::test]

@@ -12,6 +12,7 @@ use super::PickLoop;
 use crate::camera::Camera;
 use crate::client::ClientError;
 use crate::detector::Detector;
+use crate::reference::best_finite;
 use crate::robot::Robot;
 use crate::status::CellState;
 use image::GrayImage;
@@ -38,6 +39,7 @@ fn box_candidate(d: &api::RefinedDetection, threshold: f32) -> Candidate {
         bbox: d.bbox,
         score: if d.accepted { d.score } else { d.score.min(threshold - f32::EPSILON) },
         seal_score: d.seal_score,
+        confidence: Some(d.yolo_confidence),
     }
 }
 
@@ -93,8 +95,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .filter(|d| d.accepted || keep_rejected)
             .map(|d| box_candidate(d, asked))
             .collect();
-        candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
-        let best_score = candidates.first().map(|c| c.score);
+        let order = self.config.pick.box_order;
+        candidates.sort_by(|a, b| b.order_key(order).total_cmp(&a.order_key(order)));
+        let best_score = best_finite(candidates.iter().map(|c| c.score));
         // The best accepted box's template: the warm start of a search for
         // sweep aims when no box can be picked.
         let latent = r

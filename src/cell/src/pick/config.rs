@@ -66,6 +66,21 @@ impl Mode {
     }
 }
 
+/// Hybrid mode: the order in which the boxes that pass are tried. The
+/// thresholds and seal floor judge the match score either way; only the
+/// order changes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum BoxOrder {
+    /// Best match score first.
+    #[default]
+    Match,
+    /// Best match score times YOLO's confidence first, the server's own
+    /// ranking (`rank=combined`): YOLO was trained to pass over tilted and
+    /// covered nuts, which a template may still match well.
+    MatchTimesConfidence,
+}
+
 /// The pick loop's policy: the `[pick]` section of the cell's
 /// configuration, read as it is by the loop ([`LoopConfig::pick`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -96,6 +111,9 @@ pub struct PickSettings {
     pub update_strategy: api::UpdateStrategyName,
     /// Hybrid refine strategy: `cem_warm`, `cem`, `reconstruction` or `none`.
     pub refine_strategy: api::RefineStrategyName,
+    /// Hybrid mode: which boxes are tried first, `match` (the default) or
+    /// `match_times_confidence` ([`BoxOrder`]).
+    pub box_order: BoxOrder,
     /// Oldest a frame may be when its answer is acted on, ms.
     pub max_frame_age_ms: u64,
     /// Seed of the server's searches (reproducible trials), if any.
@@ -229,6 +247,7 @@ impl Default for PickSettings {
             max_attempts: 100,
             update_strategy: api::UpdateStrategyName::Cem,
             refine_strategy: api::RefineStrategyName::CemWarm,
+            box_order: BoxOrder::Match,
             max_frame_age_ms: 3000,
             seed: None,
             avoid_repeat_px: 15.0,

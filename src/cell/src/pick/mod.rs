@@ -41,7 +41,7 @@ use rand::SeedableRng;
 use tokio_util::sync::CancellationToken;
 
 pub use config::{
-    pixels_per_mm_to_send, LoopConfig, Mode, PickSettings, MIN_SEAL_SCORE, SCALE_SNAP, SWEEP_AIMS,
+    pixels_per_mm_to_send, BoxOrder, LoopConfig, Mode, PickSettings, MIN_SEAL_SCORE, SCALE_SNAP, SWEEP_AIMS,
     SWEEP_HINT_SCORE, TEMPLATE_PIXELS_PER_MM,
 };
 pub use height::{Heights, PickHeight};

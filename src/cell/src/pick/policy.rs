@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use super::config::PickSettings;
+use super::config::{BoxOrder, PickSettings};
 use super::height::{PickHeight, ZChoice};
 use super::report::{Outcome, TrialReport};
 use super::PickLoop;
@@ -192,12 +192,25 @@ pub struct Candidate {
     /// The match's score over the cup's seal disk (from servers that
     /// report it).
     pub seal_score: Option<f32>,
+    /// YOLO's confidence in the box (hybrid mode's boxes; `None` for
+    /// template peaks).
+    pub confidence: Option<f32>,
 }
 
 impl Candidate {
     /// A full-frame matching peak as a candidate, at its own score.
     pub(super) fn from_peak(p: &api::MatchPeak) -> Self {
-        Self { center: p.center, bbox: p.bbox, score: p.score, seal_score: p.seal_score }
+        Self { center: p.center, bbox: p.bbox, score: p.score, seal_score: p.seal_score, confidence: None }
+    }
+
+    /// What `order` sorts it by, higher first: its score, times its
+    /// confidence for [`BoxOrder::MatchTimesConfidence`] (a candidate
+    /// without one counts as fully confident).
+    pub fn order_key(&self, order: BoxOrder) -> f32 {
+        match order {
+            BoxOrder::Match => self.score,
+            BoxOrder::MatchTimesConfidence => self.score * self.confidence.unwrap_or(1.0),
+        }
     }
 
     /// Whether the loop may pick it: its score reaches `threshold` and its
@@ -399,7 +412,13 @@ mod tests {
 
     #[test]
     fn a_candidate_needs_its_score_and_its_seal() {
-        let c = |score, seal_score| Candidate { center: [0.0; 2], bbox: [0.0; 4], score, seal_score };
+        let c = |score, seal_score| Candidate {
+            center: [0.0; 2],
+            bbox: [0.0; 4],
+            score,
+            seal_score,
+            confidence: None,
+        };
         assert!(c(0.9, Some(0.97)).pickable(0.68, 0.95));
         assert!(!c(0.9, Some(0.80)).pickable(0.68, 0.95), "another part over the grasp point");
         assert!(!c(0.6, Some(0.99)).pickable(0.68, 0.95), "below threshold");

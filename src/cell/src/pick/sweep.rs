@@ -252,7 +252,13 @@ mod tests {
 
     fn window(center: [f32; 2], half: f32) -> Candidate {
         let [x, y] = center;
-        Candidate { center, bbox: [x - half, y - half, x + half, y + half], score: 0.6, seal_score: None }
+        Candidate {
+            center,
+            bbox: [x - half, y - half, x + half, y + half],
+            score: 0.6,
+            seal_score: None,
+            confidence: None,
+        }
     }
 
     #[test]

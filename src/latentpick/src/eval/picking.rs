@@ -132,6 +132,10 @@ pub struct PickingArgs {
     /// 0 for the `sweep_aims/` rows of 2026-12-23).
     #[arg(long)]
     pub sweep_aims_from_search_after: Option<u32>,
+    /// Hybrid mode: the order in which passing boxes are tried
+    /// (`pick.box_order`; unset: the cell's default, `match`).
+    #[arg(long, value_enum)]
+    pub box_order: Option<cell::pick::BoxOrder>,
     /// With `--stereo`: the least share of a grasp ring that must lie in
     /// the frame for a height (the matcher's default unless set).
     #[arg(long)]
@@ -264,6 +268,9 @@ fn trial_config(
     }
     if let Some(after) = args.sweep_aims_from_search_after {
         config.pick.sweep_aims_from_search_after = after;
+    }
+    if let Some(order) = args.box_order {
+        config.pick.box_order = order;
     }
     if args.paper_loop {
         config.pick.paper_loop();
@@ -453,6 +460,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "wait_below_reference_share": args.wait_below_reference_share,
         "sweep_aims_from_search": args.sweep_aims_from_search,
         "sweep_aims_from_search_after": args.sweep_aims_from_search_after,
+        "box_order": args.box_order,
         "stereo": args.stereo,
         "rows": rows, "plot": plot,
     });
@@ -483,14 +491,18 @@ mod tests {
     }
 
     /// `eval picking`'s arguments parsed from `flags`.
-    fn parse_picking(flags: &[&str]) -> PickingArgs {
+    fn try_parse_picking(flags: &[&str]) -> Result<PickingArgs, clap::Error> {
         #[derive(clap::Parser)]
         struct Cli {
             #[command(flatten)]
             picking: PickingArgs,
         }
         let argv = std::iter::once("picking").chain(flags.iter().copied());
-        <Cli as clap::Parser>::try_parse_from(argv).expect("parses").picking
+        <Cli as clap::Parser>::try_parse_from(argv).map(|cli| cli.picking)
+    }
+
+    fn parse_picking(flags: &[&str]) -> PickingArgs {
+        try_parse_picking(flags).expect("parses")
     }
 
     #[test]
@@ -530,5 +542,15 @@ mod tests {
         let cell = cell::pick::config::PickSettings::default();
         assert!(cell.sweep_aims_from_search);
         assert_eq!(cell.sweep_aims_from_search_after, 3);
+    }
+
+    #[test]
+    fn box_order_defaults_to_the_cell_and_takes_match_times_confidence() {
+        use cell::pick::BoxOrder;
+        assert_eq!(parse_picking(&[]).box_order, None, "unset: the cell's default");
+        assert_eq!(cell::pick::config::PickSettings::default().box_order, BoxOrder::Match);
+        let args = parse_picking(&["--box-order", "match-times-confidence"]);
+        assert_eq!(args.box_order, Some(BoxOrder::MatchTimesConfidence));
+        assert!(try_parse_picking(&["--box-order", "confidence"]).is_err(), "not an order");
     }
 }

@@ -47,6 +47,11 @@ pub(super) fn loop_kind(paper_loop: bool, config: &CellConfig) -> String {
             edge.push_str(&format!(" (after {after} sweeps since the last pick)"));
         }
     }
+    if pick.box_order == cell::pick::BoxOrder::MatchTimesConfidence
+        && pick.mode == cell::pick::config::Mode::Hybrid
+    {
+        edge.push_str(", boxes tried by match × YOLO confidence, best first");
+    }
     if pick.min_seal_after_sweeps > 0.0 {
         edge.push_str(&format!(", a seal floor of {} once the sweeps are spent", pick.min_seal_after_sweeps));
     }
