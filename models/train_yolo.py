@@ -1,6 +1,7 @@
 """Trains the detector: YOLOv8n from `yolov8n.yaml` (no pretrained weights), one class `nut`.
 
-    .venv-train/bin/python models/train_yolo.py            # the shipped model
+    .venv-train/bin/python models/train_yolo.py            # the first training of the shipped model's chain
+                                                           # (models/README.md lists the --init steps after it)
     .venv-train/bin/python models/train_yolo.py --smoke    # tiny data, one epoch
     .venv-train/bin/python models/train_yolo.py --reexport --export-imgsz 320 416
         # the shipped weights again, exported for another input size (no training)
