@@ -40,7 +40,8 @@ pub struct ExportArgs {
     #[arg(long, default_value_t = 64)]
     crop_size: usize,
     /// How scenes are rendered: paper (the presets' overhead look),
-    /// randomized (the training style) or held_out (never train on it).
+    /// randomized (the training style), held_out or held_out_5 (the
+    /// held-out families: never train on them).
     #[arg(long, default_value = "paper", value_parser = parse_style)]
     style: Style,
     /// Nuts per scene; styled scenes draw 10–35 from their seed when unset,
@@ -70,7 +71,7 @@ pub struct RenderArgs {
     /// Number of nuts.
     #[arg(long, default_value_t = 25)]
     nuts: usize,
-    /// How the scene is rendered: paper, randomized or held_out.
+    /// How the scene is rendered: paper, randomized, held_out or held_out_5.
     #[arg(long, default_value = "paper", value_parser = parse_style)]
     style: Style,
     /// The rendered frame (PNG).

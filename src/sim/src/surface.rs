@@ -263,6 +263,55 @@ pub(crate) fn floor_material(f: &Floor, x: f64, y: f64) -> Material {
                 plain(scaled(f.color, 1.0 + 0.08 * fbm(x / 40.0, y / 40.0, seed ^ 43, 2, 0.5)), n)
             }
         }
+        FloorFamily::Spangle => {
+            // Zinc crystals: jittered points, one per cell, each nearest
+            // region a crystal of its own shade, gloss and facet tilt,
+            // with fine dendrites along its own direction.
+            let (gx, gy) = ((x / sc).floor() as i64, (y / sc).floor() as i64);
+            let mut nearest = (f64::MAX, 0, 0);
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let (cx, cy) = (gx + dx, gy + dy);
+                    let px = (cx as f64 + cell_random(cx, cy, seed)) * sc;
+                    let py = (cy as f64 + cell_random(cx, cy, seed ^ 1)) * sc;
+                    let d = (x - px).hypot(y - py);
+                    if d < nearest.0 {
+                        nearest = (d, cx, cy);
+                    }
+                }
+            }
+            let (_, cx, cy) = nearest;
+            let r = |k: u64| cell_random(cx, cy, seed ^ k);
+            let turn = r(2) * std::f64::consts::PI;
+            let dendrite = gradient_noise((x * turn.cos() + y * turn.sin()) / 0.4, 0.0, seed ^ 3) * 0.1;
+            let facet = Vec3::new((r(4) - 0.5) * f.bump, (r(5) - 0.5) * f.bump, 1.0).normalized();
+            Material {
+                albedo: scaled(mix(f.color, f.accent, r(6)), 1.0 + dendrite),
+                f0: [(f.f0 * (0.7 + 0.5 * r(7))).min(0.95); 3],
+                roughness: (f.roughness * (0.6 + 0.8 * r(8))).clamp(0.05, 0.9),
+                normal: facet,
+            }
+        }
+        FloorFamily::Concrete => {
+            // Cement mottle and sand grains, dark pits of trapped air, and
+            // large oil stains `scale_mm` across.
+            let h = |x: f64, y: f64| fbm(x / 0.6, y / 0.6, seed, 3, 0.5) * 0.15;
+            let (n, _) = bumped(&h, f.bump);
+            let mottle = fbm(x / 4.0, y / 4.0, seed ^ 5, 3, 0.5);
+            let (gx, gy) = ((x / 1.5).floor() as i64, (y / 1.5).floor() as i64);
+            let grain = cell_random(gx, gy, seed ^ 7) - 0.5;
+            let pit = {
+                let (px, py) = ((gx as f64 + 0.5) * 1.5, (gy as f64 + 0.5) * 1.5);
+                cell_random(gx, gy, seed ^ 11) < 0.08
+                    && (x - px).hypot(y - py) < 0.3 + 0.4 * cell_random(gx, gy, seed ^ 13)
+            };
+            let stain = ((fbm(x / sc, y / sc, seed ^ 17, 3, 0.5) - 0.2) / 0.25).clamp(0.0, 1.0);
+            let albedo = scaled(f.color, 1.0 + 0.25 * mottle + 0.15 * grain);
+            let albedo = if pit { f.accent } else { mix(albedo, f.accent, 0.7 * stain) };
+            // Oil is glossier than the bare cement.
+            let roughness = f.roughness - 0.45 * stain;
+            Material { albedo, f0: [f.f0 + 0.02 * stain; 3], roughness, normal: n }
+        }
         FloorFamily::CuttingMat => {
             // Thin printed lines every 10 mm, bold ones every 50 mm, over
             // the mat's faint knife scores and mottle.

@@ -70,7 +70,7 @@ impl SimBinConfig {
     pub fn style(&self) -> Result<Style, String> {
         let name = if self.style.is_empty() { "paper" } else { self.style.as_str() };
         Style::from_name(name)
-            .ok_or_else(|| format!("unknown style {name:?}: use paper, randomized or held_out"))
+            .ok_or_else(|| format!("unknown style {name:?}: use paper, randomized, held_out or held_out_5"))
     }
 }
 

@@ -8,7 +8,10 @@
 //! - out of style: our held-out family (`held_out`: a machine-vision dome,
 //!   pale felt and chipped safety-painted steel floors, mirror-polished
 //!   stainless nuts, a bright soft-focus camera; see `sim::look`), never
-//!   trained or tuned on, and
+//!   trained on, the fifth held-out family (`held_out_5`: fluorescent
+//!   tubes, spangled galvanised sheet and stained concrete, bead-blasted
+//!   nuts, a steep tone curve with strong sharpening), never trained,
+//!   tuned or chosen on (`--styles held_out_5`; not in the defaults), and
 //!   scenes from another renderer (`blender`: Cycles path tracing, rigid-body
 //!   piles, committed under `models/eval/blender/` by
 //!   `models/blender_bins.py`).
@@ -43,7 +46,7 @@ pub struct GeneralizationArgs {
     /// PNG frames with their truth JSON beside them.
     #[arg(long, default_value = "models/eval/blender")]
     pub blender: PathBuf,
-    /// Styles to evaluate (paper, randomized, held_out, blender).
+    /// Styles to evaluate (paper, randomized, held_out, held_out_5, blender).
     #[arg(long, value_delimiter = ',', default_value = "paper,randomized,held_out,blender")]
     pub styles: Vec<String>,
     /// Conditions (presets) to evaluate in each style: the distractor sets,
@@ -403,6 +406,6 @@ mod tests {
     #[test]
     fn styles_are_told_in_or_out() {
         assert!(in_style("paper") && in_style("randomized"));
-        assert!(!in_style("held_out") && !in_style("blender"));
+        assert!(!in_style("held_out") && !in_style("held_out_5") && !in_style("blender"));
     }
 }

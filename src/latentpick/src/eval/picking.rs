@@ -18,8 +18,9 @@ pub struct PickingArgs {
     #[arg(long, value_delimiter = ',', default_value = "poses,overlap,lighting")]
     pub conditions: Vec<String>,
     /// How the bin is seen: paper (the presets' overhead camera),
-    /// randomized or held_out (a pinhole camera and a look drawn per trial;
-    /// held_out is the style no model was trained or tuned on).
+    /// randomized, held_out or held_out_5 (a pinhole camera and a look
+    /// drawn per trial; the held-out styles were never trained on, and
+    /// held_out_5 never tuned or chosen on either).
     #[arg(long, default_value = "paper", value_parser = crate::simulate::parse_style)]
     pub style: sim::look::Style,
     /// Update strategies: cem, cem_warm, linear:N. In hybrid mode they

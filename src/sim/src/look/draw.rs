@@ -16,9 +16,12 @@ impl Look {
     /// `Style::Paper` has no look; it is drawn as the training style.
     pub fn draw(style: Style, width: usize, height: usize, rng: &mut impl Rng) -> Look {
         let held_out = style == Style::HeldOut;
-        let (camera, bin_mm) = draw_camera(held_out, width, height, rng);
+        let fifth = style == Style::HeldOutFifth;
+        let (camera, bin_mm) = draw_camera(held_out || fifth, width, height, rng);
         let lights = if held_out {
             dome_light(rng)
+        } else if fifth {
+            fluorescent_tubes(rng)
         } else {
             match rng.random_range(0..20) {
                 0..=4 => ring_light(rng),
@@ -27,8 +30,14 @@ impl Look {
             }
         };
         let room = draw_room(held_out, rng);
-        let floor = draw_floor(held_out, rng);
-        let nut = if held_out { polished_stainless(rng) } else { nut_finish(rng) };
+        let floor = draw_floor(style, rng);
+        let nut = if held_out {
+            polished_stainless(rng)
+        } else if fifth {
+            bead_blasted(rng)
+        } else {
+            nut_finish(rng)
+        };
         let coin = match rng.random_range(0..3) {
             0 => Finish { albedo: tinted(rng, 0.35, 0.03), f0: tinted(rng, 0.65, 0.03), ..steel(rng) },
             1 => Finish { albedo: [0.35, 0.22, 0.08], f0: [0.85, 0.62, 0.3], ..steel(rng) },
@@ -41,7 +50,7 @@ impl Look {
             thread_pitch_mm: rng.random_range(1.0..1.5),
             turning_marks: rng.random_range(0.0..1.0),
         };
-        let effects = draw_effects(held_out, rng);
+        let effects = if fifth { cheap_camera(rng) } else { draw_effects(held_out, rng) };
         Look {
             style,
             camera,
@@ -187,6 +196,35 @@ fn dome_light(rng: &mut impl Rng) -> Vec<Light> {
         .collect()
 }
 
+/// The fifth held-out family's light: two or three overhead fluorescent
+/// tubes, each a row of five small lamps 4° apart, 50–85° up, cool white
+/// with the green cast of fluorescent phosphors.
+fn fluorescent_tubes(rng: &mut impl Rng) -> Vec<Light> {
+    let tubes = rng.random_range(2..=3);
+    let white = color_temperature(rng.random_range(3800.0..4600.0));
+    let green = rng.random_range(0.06..0.15);
+    let tint = [white[0] * (1.0 - green), white[1] * (1.0 + green), white[2] * (1.0 - green)];
+    let strength = rng.random_range(0.9..1.6) / f64::from(tubes * 5);
+    let along = rng.random_range(0.0..std::f64::consts::TAU);
+    let axis = Vec3::new(along.cos(), along.sin(), 0.0);
+    let mut lamps = Vec::new();
+    for _ in 0..tubes {
+        let centre = from_angles(
+            rng.random_range(50f64.to_radians()..85f64.to_radians()),
+            rng.random_range(0.0..std::f64::consts::TAU),
+        );
+        let radius = rng.random_range(0.03..0.06);
+        for k in -2..=2 {
+            lamps.push(Light {
+                direction: (centre + axis * (f64::from(k) * 4f64.to_radians())).normalized(),
+                radius,
+                color: tint.map(|c| c * strength),
+            });
+        }
+    }
+    lamps
+}
+
 fn draw_room(held_out: bool, rng: &mut impl Rng) -> Room {
     let warmth = color_temperature(rng.random_range(3000.0..8000.0));
     // The held-out dome's inside is bright all round, and the polished
@@ -267,6 +305,18 @@ fn polished_stainless(rng: &mut impl Rng) -> Finish {
     }
 }
 
+/// The fifth held-out family's finish: bead-blasted stainless steel,
+/// bright and fully matte.
+fn bead_blasted(rng: &mut impl Rng) -> Finish {
+    Finish {
+        albedo: grey(rng, 0.4, 0.55, 0.02),
+        f0: grey(rng, 0.3, 0.45, 0.02),
+        roughness: rng.random_range(0.9..1.0),
+        grime: rng.random_range(0.0..0.2),
+        variation: rng.random_range(0.0..0.2),
+    }
+}
+
 /// Black oxide, dark and dull with a faint sheen.
 fn black_oxide(rng: &mut impl Rng) -> Finish {
     Finish {
@@ -307,5 +357,31 @@ fn draw_effects(held_out: bool, rng: &mut impl Rng) -> Effects {
         monochrome: !held_out && rng.random_bool(0.2),
         sharpen: if !held_out && rng.random_bool(0.3) { rng.random_range(0.3..1.5) } else { 0.0 },
         jpeg_quality: jpeg,
+    }
+}
+
+/// The fifth held-out family's camera: a cheap sensor's tone curve, with a
+/// steep gamma (2.7–3.1) and contrast (1.3–1.5) and strong sharpening
+/// (1.8–2.5), beyond the training style's ranges; some vignetting and
+/// light JPEG, no motion blur or aberration.
+fn cheap_camera(rng: &mut impl Rng) -> Effects {
+    Effects {
+        exposure: rng.random_range(0.7..1.0),
+        white_balance: {
+            let warm = rng.random_range(-0.08..0.08);
+            [1.0 + warm, 1.0, 1.0 - warm]
+        },
+        gamma: rng.random_range(2.7..3.1),
+        contrast: rng.random_range(1.3..1.5),
+        vignette: rng.random_range(0.1..0.3),
+        defocus_px: rng.random_range(0.3..0.8),
+        motion_px: 0.0,
+        motion_angle: 0.0,
+        shot_noise: log_uniform(rng, 0.0003, 0.004),
+        read_noise: log_uniform(rng, 0.002, 0.02),
+        chromatic_px: 0.0,
+        monochrome: false,
+        sharpen: rng.random_range(1.8..2.5),
+        jpeg_quality: Some(rng.random_range(85..=95)),
     }
 }

@@ -6,13 +6,15 @@ use rand::Rng;
 use super::draws::{grey, log_uniform, scale, tinted};
 use super::*;
 
-/// A floor from the training families, or the held-out ones.
-pub(super) fn draw_floor(held_out: bool, rng: &mut impl Rng) -> Floor {
-    let family = if held_out {
-        FloorFamily::HELD_OUT[rng.random_range(0..FloorFamily::HELD_OUT.len())]
-    } else {
-        FloorFamily::TRAINING[rng.random_range(0..FloorFamily::TRAINING.len())]
+/// A floor from the families of `style` (the training families for
+/// [`Style::Paper`] and [`Style::Randomized`]).
+pub(super) fn draw_floor(style: Style, rng: &mut impl Rng) -> Floor {
+    let families: &[FloorFamily] = match style {
+        Style::HeldOut => &FloorFamily::HELD_OUT,
+        Style::HeldOutFifth => &FloorFamily::HELD_OUT_FIFTH,
+        Style::Paper | Style::Randomized => &FloorFamily::TRAINING,
     };
+    let family = families[rng.random_range(0..families.len())];
     let angle = rng.random_range(0.0..std::f64::consts::PI);
     let seed = rng.random();
     let base = Floor {
@@ -174,6 +176,26 @@ pub(super) fn draw_floor(held_out: bool, rng: &mut impl Rng) -> Floor {
                 ..base
             }
         }
+        FloorFamily::Spangle => Floor {
+            color: grey(rng, 0.12, 0.28, 0.02),
+            accent: grey(rng, 0.05, 0.15, 0.02),
+            // The crystals' size.
+            scale_mm: rng.random_range(6.0..18.0),
+            bump: rng.random_range(0.05..0.15),
+            f0: rng.random_range(0.3..0.5),
+            roughness: rng.random_range(0.15..0.35),
+            ..base
+        },
+        FloorFamily::Concrete => Floor {
+            color: grey(rng, 0.25, 0.5, 0.04),
+            accent: grey(rng, 0.04, 0.14, 0.05),
+            // The oil stains' size.
+            scale_mm: rng.random_range(20.0..60.0),
+            bump: rng.random_range(0.2..0.5),
+            f0: 0.03,
+            roughness: 0.85,
+            ..base
+        },
         FloorFamily::CuttingMat => {
             let hue = [150.0, 210.0, 0.0][rng.random_range(0..3)];
             let c = hsv(

@@ -2,7 +2,7 @@
 //! the lights and the room the metal reflects, the bin floor, the parts'
 //! finish and the camera's effects.
 //!
-//! Two families share one renderer ([`crate::shade`]) but draw from
+//! Three families share one renderer ([`crate::shade`]) but draw from
 //! disjoint sets:
 //!
 //! - [`Style::Randomized`], the training style: 1–4 lights of random
@@ -23,6 +23,14 @@
 //!   and a bright room, nearly shadowless), pale felt and chipped
 //!   safety-painted steel floors, mirror-polished stainless nuts, and a
 //!   bright, soft-focus camera without compression.
+//! - [`Style::HeldOutFifth`] (`held_out_5`), the fifth held-out family,
+//!   drawn on 2026-12-24 before any model, threshold or option had seen
+//!   it, after the fourth had been looked at while models and options were
+//!   chosen: overhead fluorescent tubes (two or three rows of small
+//!   green-tinged cool-white lamps), spangled galvanised sheet and stained,
+//!   pitted concrete floors, bead-blasted stainless nuts (bright, fully
+//!   matte), and a cheap camera's tone curve: steep gamma and contrast
+//!   with strong sharpening.
 //!
 //! Each held-out family serves once. The first (a ring light, perforated
 //! steel and terrazzo, yellow zinc, strong barrel distortion, chromatic
@@ -55,11 +63,14 @@ pub enum Style {
     Randomized,
     /// The held-out family: lights, floors, finishes and lens never trained on.
     HeldOut,
+    /// The fifth held-out family, drawn blind: never trained, tuned or
+    /// chosen on, apart from the fourth as well as from training.
+    HeldOutFifth,
 }
 
 impl Style {
     /// Every style, in a fixed order.
-    pub const ALL: [Style; 3] = [Style::Paper, Style::Randomized, Style::HeldOut];
+    pub const ALL: [Style; 4] = [Style::Paper, Style::Randomized, Style::HeldOut, Style::HeldOutFifth];
 
     /// The style's command-line name.
     pub fn name(self) -> &'static str {
@@ -67,6 +78,7 @@ impl Style {
             Style::Paper => "paper",
             Style::Randomized => "randomized",
             Style::HeldOut => "held_out",
+            Style::HeldOutFifth => "held_out_5",
         }
     }
 
@@ -141,6 +153,10 @@ pub enum FloorFamily {
     Felt,
     /// Glossy safety-painted steel, chipped (held out).
     PaintedSteel,
+    /// Hot-dip galvanised sheet with its crystal spangle (the fifth held-out family).
+    Spangle,
+    /// Stained, pitted concrete (the fifth held-out family).
+    Concrete,
 }
 
 impl FloorFamily {
@@ -160,6 +176,8 @@ impl FloorFamily {
     ];
     /// The floors only the held-out style has.
     pub const HELD_OUT: [FloorFamily; 2] = [FloorFamily::Felt, FloorFamily::PaintedSteel];
+    /// The floors only the fifth held-out family has.
+    pub const HELD_OUT_FIFTH: [FloorFamily; 2] = [FloorFamily::Spangle, FloorFamily::Concrete];
 }
 
 /// The bin floor.
@@ -416,6 +434,37 @@ mod tests {
             training.iter().any(|l| l.lights.iter().any(|light| light.direction.z < low)),
             "raking light"
         );
+    }
+
+    #[test]
+    fn the_fifth_held_out_family_shares_no_floor_light_finish_or_tone_curve_with_the_others() {
+        let (mut others, mut fifth) = (Vec::new(), Vec::new());
+        for seed in 0..120 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            others.push(Look::draw(Style::Randomized, 640, 480, &mut rng));
+            others.push(Look::draw(Style::HeldOut, 640, 480, &mut rng));
+            fifth.push(Look::draw(Style::HeldOutFifth, 640, 480, &mut rng));
+        }
+        for l in &others {
+            assert!(!FloorFamily::HELD_OUT_FIFTH.contains(&l.floor.family));
+            assert!(l.nut.roughness < 0.9, "no bead-blasted finish");
+            assert!(l.effects.gamma <= 2.6 && l.effects.contrast <= 1.25 && l.effects.sharpen <= 1.5);
+        }
+        for l in &fifth {
+            assert!(FloorFamily::HELD_OUT_FIFTH.contains(&l.floor.family));
+            assert!([10, 15].contains(&l.lights.len()), "two or three tubes of five lamps");
+            let warmest = color_temperature(3800.0);
+            assert!(
+                l.lights
+                    .iter()
+                    .all(|x| x.radius <= 0.06 && x.color[1] / x.color[0] > warmest[1] / warmest[0]),
+                "small lamps, greener than the warmest white drawn"
+            );
+            assert!(l.nut.roughness >= 0.9 && l.nut.albedo[0] >= 0.38, "bright and matte");
+            assert!(l.effects.gamma > 2.6 && l.effects.contrast > 1.25 && l.effects.sharpen > 1.5);
+        }
+        let families: std::collections::HashSet<_> = fifth.iter().map(|l| l.floor.family as u8).collect();
+        assert_eq!(families.len(), FloorFamily::HELD_OUT_FIFTH.len(), "both floors are drawn");
     }
 
     #[test]
