@@ -11,7 +11,7 @@
 //!   trained on, the fifth held-out family (`held_out_5`: fluorescent
 //!   tubes, spangled galvanised sheet and stained concrete, bead-blasted
 //!   nuts, a steep tone curve with strong sharpening), never trained,
-//!   tuned or chosen on (`--styles held_out_5`; not in the defaults), and
+//!   tuned or chosen on, and
 //!   scenes from another renderer (`blender`: Cycles path tracing, rigid-body
 //!   piles, committed under `models/eval/blender/` by
 //!   `models/blender_bins.py`).
@@ -47,7 +47,7 @@ pub struct GeneralizationArgs {
     #[arg(long, default_value = "models/eval/blender")]
     pub blender: PathBuf,
     /// Styles to evaluate (paper, randomized, held_out, held_out_5, blender).
-    #[arg(long, value_delimiter = ',', default_value = "paper,randomized,held_out,blender")]
+    #[arg(long, value_delimiter = ',', default_value = "paper,randomized,held_out,held_out_5,blender")]
     pub styles: Vec<String>,
     /// Conditions (presets) to evaluate in each style: the distractor sets,
     /// or e.g. `clustered` (crowded bins; the Blender style has only coins
@@ -259,7 +259,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     }
     let command = command_line();
     let md = format!(
-        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained or tuned on: our held-out family and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The hybrid by match is the paper's ranking (and the cell's); by match × confidence keeps the same accepted boxes and orders them by their match score times YOLO's confidence, as `/v1/refine` does by default (`rank`). The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}\n## Seal scores of the hybrid's accepted boxes\n\nThe seal score (the template's ZNCC over the suction cup's disk at the grasp point) by what the box lies on: the cell's seal check must keep the first and pass over the second, in every style.\n\n{seal_table}"
+        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained on: our fourth held-out family (`held_out`, looked at while models and options were chosen), the fifth (`held_out_5`, drawn on 2026-12-24 and first measured with the models and options as they stood then) and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The hybrid by match is the paper's ranking (and the cell's); by match × confidence keeps the same accepted boxes and orders them by their match score times YOLO's confidence, as `/v1/refine` does by default (`rank`). The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}\n## Seal scores of the hybrid's accepted boxes\n\nThe seal score (the template's ZNCC over the suction cup's disk at the grasp point) by what the box lies on: the cell's seal check must keep the first and pass over the second, in every style.\n\n{seal_table}"
     );
     print!("{md}");
     write(&args.common.out, "generalization.md", &md)?;
