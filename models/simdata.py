@@ -62,8 +62,8 @@ def export(out: Path, presets: tuple[str, ...], seed: int, count: int, style: st
 
     A folder that already holds an export of the same request is reused.
     """
-    if style == "held_out":
-        raise SystemExit("the held_out style is for evaluation only; never train on it")
+    if style in ("held_out", "held_out_5"):
+        raise SystemExit(f"the {style} style is for evaluation only; never train on it")
     request = {"presets": list(presets), "seed": seed, "count": count, "simulator": simulator_digest()}
     if style != "paper":
         request["style"] = style
