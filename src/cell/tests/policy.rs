@@ -27,6 +27,19 @@ impl Camera for Blank {
     }
 }
 
+/// A camera that always sees the same textured 640×480 workspace (a
+/// floor whose patches a sweep leaves as they were).
+struct Textured;
+
+impl Camera for Textured {
+    fn capture(&mut self) -> Result<GrayImage, CameraError> {
+        Ok(GrayImage::from_fn(640, 480, |x, y| image::Luma([((x * 7 + y * 13 + x * y) % 251) as u8])))
+    }
+    fn describe(&self) -> String {
+        "textured".into()
+    }
+}
+
 /// What the fake arm was asked to do.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Motion {
@@ -136,10 +149,21 @@ struct Run {
 }
 
 async fn run(config: LoopConfig, script: Vec<Scripted>, outcomes: Vec<bool>, board: StatusBoard) -> Run {
+    run_seeing(Blank, config, script, outcomes, board).await
+}
+
+/// [`run`] with frames from `camera`.
+async fn run_seeing(
+    camera: impl Camera,
+    config: LoopConfig,
+    script: Vec<Scripted>,
+    outcomes: Vec<bool>,
+    board: StatusBoard,
+) -> Run {
     let arm = LoggingArm::default();
     let mut pick = PickLoop::new(
         config,
-        Blank,
+        camera,
         arm.clone(),
         ScriptedDetector::new(script),
         calibration(),
@@ -204,6 +228,28 @@ async fn a_spot_that_keeps_failing_waits_for_a_sweep_and_then_gets_another_chanc
     );
     assert_eq!((r.trial.report.sweeps, r.trial.report.attempts, r.trial.report.successes), (1, 3, 1));
     assert_eq!(r.detector.left(), 0);
+}
+
+#[tokio::test]
+async fn with_the_cells_default_a_stuck_spot_that_a_sweep_leaves_as_it_was_is_not_tried_again() {
+    // The bin of the test above with the cell's default for
+    // `stuck_until_changed` (on since 2026-12-24): the sweep goes through
+    // the stuck spot, but the next frame shows the same pixels there (an
+    // empty patch of floor that only looks like a nut), so the spot stays
+    // stuck and the trial stops instead of trying it after every sweep.
+    let default = LoopConfig::new(Mode::Template).pick.stuck_until_changed;
+    assert!(default, "on by default");
+    let a = [320.0, 240.0];
+    let only = [peak(a, 0.9, 0.99)];
+    let config = policy(|p| {
+        (p.stuck_after, p.sweep_after, p.max_sweeps, p.max_attempts, p.halt_after) = (2, 1, 1, 3, 2);
+        p.stuck_until_changed = default;
+    });
+    let script = vec![template(&only), matched(&only), matched(&only), matched(&only), matched(&only)];
+    let r = run_seeing(Textured, config, script, vec![false, false], Default::default()).await;
+    let log = r.arm.log();
+    assert!(matches!(log.as_slice(), [Motion::Pick(_), Motion::Pick(_), Motion::Sweep(..)]), "{log:?}");
+    assert_eq!((r.trial.report.attempts, r.trial.report.successes), (2, 0));
 }
 
 #[tokio::test]

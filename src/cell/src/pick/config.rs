@@ -157,9 +157,10 @@ pub struct PickSettings {
     /// A sweep starts failure counts afresh (and frees stuck spots) only
     /// within `sweep_length_mm` of its stroke, and only where the next
     /// frame shows the pile changed around the spot; off: every sweep
-    /// starts every count afresh. Off by default: on one stacked bin it
-    /// cut 16 failed attempts at a part against the wall but left 6 nuts
-    /// unpicked (see `models/eval/README.md`).
+    /// starts every count afresh. On by default since 2026-12-24: off, a
+    /// cell on the fifth held-out family's floors tried three empty spots
+    /// 91 times in one bin, each freed by every sweep; on, it changed no
+    /// attempt on the tuning seeds (see `models/eval/held_out_5/`).
     pub stuck_until_changed: bool,
     /// Seal score (the match's ZNCC over the cup's seal disk) a candidate
     /// needs to be picked, in either mode; below it another part likely
@@ -258,7 +259,7 @@ impl Default for PickSettings {
             sweep_length_mm: 40.0,
             sweep_edge_inward: true,
             stuck_after: 3,
-            stuck_until_changed: false,
+            stuck_until_changed: true,
             min_seal_score: MIN_SEAL_SCORE,
             min_seal_after_sweeps: 0.0,
             wait_below_reference_share: 0.0,

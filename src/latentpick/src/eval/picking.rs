@@ -94,8 +94,10 @@ pub struct PickingArgs {
     #[arg(long)]
     pub min_raised_depth_score: Option<f32>,
     /// A sweep frees failed spots only within its reach and where the next
-    /// frame shows the pile changed (`pick.stuck_until_changed`).
-    #[arg(long)]
+    /// frame shows the pile changed (`pick.stuck_until_changed`; true, the
+    /// cell's default since 2026-12-24, also given bare; `false` for the
+    /// rows run before).
+    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_value_t = true, default_missing_value = "true")]
     pub stuck_until_changed: bool,
     /// How far the full-frame template searches' windows may reach past
     /// the frame's edges, template pixels (`pick.past_edge_px`; 0: inside
