@@ -4,7 +4,7 @@
 Renders two scenes (seeds 1 and 2) of each preset with `latentpick sim render`, keeps the
 centre 320x240 (true scale: a nut spans about 45 px), and tiles 32 training
 crops from `latentpick sim export` into one grid. Then whole frames of the
-styled scenes (`--style randomized` and `held_out`, seeds 1-3 of `lighting`
+styled scenes (`--style randomized`, `held_out` and `held_out_5`, seeds 1-3 of `lighting`
 and of `coins`), halved to 320x240.
 
 Usage: gallery.py path/to/latentpick   (needs numpy and opencv; see
@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 PRESETS = ["poses", "overlap", "lighting", "coins", "washers"]
-STYLES = ["randomized", "held_out"]
+STYLES = ["randomized", "held_out", "held_out_5"]
 STYLED_PRESETS = ["lighting", "coins"]
 HERE = Path(__file__).resolve().parent
 
