@@ -459,7 +459,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "min_seal_after_sweeps": args.min_seal_after_sweeps,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "min_seal_after_sweeps": args.min_seal_after_sweeps,
         "wait_below_reference_share": args.wait_below_reference_share,
         "sweep_aims_from_search": args.sweep_aims_from_search,
         "sweep_aims_from_search_after": args.sweep_aims_from_search_after,
