@@ -92,10 +92,7 @@ pub fn parse_preset(name: &str) -> Result<Preset, String> {
 
 /// Parses a style name for clap.
 pub fn parse_style(name: &str) -> Result<Style, String> {
-    Style::from_name(name).ok_or_else(|| {
-        let names: Vec<_> = Style::ALL.iter().map(|s| s.name()).collect();
-        format!("unknown style {name:?}: use one of {}", names.join(", "))
-    })
+    Style::parse(name)
 }
 
 /// The configuration of export scene `seed` of `preset` in `style`: paper

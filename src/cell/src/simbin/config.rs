@@ -69,8 +69,7 @@ impl SimBinConfig {
     /// The style, `paper` when unset.
     pub fn style(&self) -> Result<Style, String> {
         let name = if self.style.is_empty() { "paper" } else { self.style.as_str() };
-        Style::from_name(name)
-            .ok_or_else(|| format!("unknown style {name:?}: use paper, randomized, held_out or held_out_5"))
+        Style::parse(name)
     }
 }
 

@@ -86,6 +86,14 @@ impl Style {
     pub fn from_name(name: &str) -> Option<Style> {
         Style::ALL.into_iter().find(|s| s.name() == name)
     }
+
+    /// The style with this name, or an error naming every style there is.
+    pub fn parse(name: &str) -> Result<Style, String> {
+        Style::from_name(name).ok_or_else(|| {
+            let names: Vec<_> = Style::ALL.iter().map(|s| s.name()).collect();
+            format!("unknown style {name:?}: use one of {}", names.join(", "))
+        })
+    }
 }
 
 /// A distant light of some size: a lamp, a window, a softbox.
@@ -375,6 +383,8 @@ mod tests {
             assert_eq!(Style::from_name(s.name()), Some(s));
         }
         assert_eq!(Style::from_name("photoreal"), None);
+        let error = Style::parse("photoreal").expect_err("no such style");
+        assert!(Style::ALL.iter().all(|s| error.contains(s.name())), "{error}");
     }
 
     #[test]
