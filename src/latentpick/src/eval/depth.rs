@@ -163,7 +163,7 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
     );
     let mut rows = Vec::new();
     for style_name in &args.styles {
-        let style = Style::from_name(style_name).with_context(|| format!("unknown style {style_name:?}"))?;
+        let style = Style::parse(style_name).map_err(anyhow::Error::msg)?;
         for condition in &args.conditions {
             let preset =
                 Preset::from_name(condition).with_context(|| format!("unknown condition {condition:?}"))?;

@@ -111,7 +111,7 @@ fn scenes(
             pngs.iter().map(|p| EvalScene::load(p)).collect()
         }
         name => {
-            let style = Style::from_name(name).with_context(|| format!("unknown style {name:?}"))?;
+            let style = Style::parse(name).map_err(anyhow::Error::msg)?;
             Ok(seeds.map(|seed| EvalScene::generate(SceneConfig::styled(preset, style, seed))).collect())
         }
     }
