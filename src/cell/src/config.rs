@@ -489,6 +489,7 @@ mod tests {
                     avoid_repeat_frames: p.avoid_repeat_frames,
                     stuck_after: p.stuck_after,
                     stuck_until_changed: p.stuck_until_changed,
+                    stir_unmoved: p.stir_unmoved,
                     max_sweeps: p.max_sweeps,
                     min_seal_score: p.min_seal_score,
                     calibrate_seal: p.calibrate_seal,

@@ -253,6 +253,80 @@ async fn with_the_cells_default_a_stuck_spot_that_a_sweep_leaves_as_it_was_is_no
 }
 
 #[tokio::test]
+async fn with_the_cells_default_a_sweep_aim_left_as_it_was_is_passed_over_and_the_workspace_stirred() {
+    // A weak match on a textured floor that no sweep moves (the fifth
+    // held-out family's spangle, which the template matches): with
+    // `stir_unmoved` (on by default since 2026-12-24) the first sweep goes
+    // through it, the next frame shows it as it was, and the next sweeps
+    // go where the trial has not swept; off, every sweep goes through it.
+    let default = LoopConfig::new(Mode::Template).pick.stir_unmoved;
+    assert!(default, "on by default");
+    let a = [320.0, 240.0];
+    let weak = [peak(a, 0.5, 0.99)];
+    let midpoints = |stir: bool| async move {
+        let config = policy(|p| {
+            (p.sweep_after, p.max_sweeps, p.halt_after, p.stir_unmoved) = (1, 3, 2, stir);
+        });
+        let mut script = vec![template(&weak)];
+        for _ in 0..6 {
+            script.extend([matched(&weak), template(&weak)]);
+        }
+        let r = run_seeing(Textured, config, script, vec![], Default::default()).await;
+        assert_eq!(r.trial.report.stopped, "2 frames in a row below threshold", "{:?}", r.arm.log());
+        let sweeps: Vec<[f64; 2]> = r
+            .arm
+            .log()
+            .iter()
+            .filter_map(|m| match m {
+                Motion::Sweep(f, t) => Some([(f[0] + t[0]) / 2.0, (f[1] + t[1]) / 2.0]),
+                Motion::Pick(_) => None,
+            })
+            .collect();
+        assert_eq!(sweeps.len(), 3, "{:?}", r.arm.log());
+        sweeps
+    };
+    let distance = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
+    let aim = robot_xy(a);
+    let stirred = midpoints(true).await;
+    assert!(distance(stirred[0], aim) < 1e-6, "the first sweep through the match: {stirred:?}");
+    for (k, m) in stirred.iter().enumerate().skip(1) {
+        assert!(distance(*m, aim) > 40.0, "sweep {k} is not aimed at the unmoved match again: {stirred:?}");
+    }
+    assert!(distance(stirred[1], stirred[2]) > 40.0, "nor where the last stir went: {stirred:?}");
+    for m in midpoints(false).await {
+        assert!(distance(m, aim) < 1e-6, "off: every sweep through the match: {m:?}");
+    }
+}
+
+#[tokio::test]
+async fn after_two_sweeps_in_a_row_that_moved_nothing_a_new_weak_match_is_not_trusted_and_the_sweep_stirs() {
+    // Each frame shows one new weak match on a floor no sweep moves (a
+    // template search whose peaks wander over the floor): the first two
+    // sweeps go through their matches, the third stirs instead.
+    let (a, b, c) = ([320.0, 240.0], [160.0, 120.0], [560.0, 100.0]);
+    let config = policy(|p| (p.sweep_after, p.max_sweeps, p.halt_after, p.stir_unmoved) = (1, 3, 2, true));
+    let mut script = vec![template(&[peak(a, 0.5, 0.99)])];
+    for at in [b, c, c, c] {
+        let weak = [peak(at, 0.5, 0.99)];
+        script.extend([matched(&weak), template(&weak)]);
+    }
+    let r = run_seeing(Textured, config, script, vec![], Default::default()).await;
+    let log = r.arm.log();
+    let sweeps: Vec<[f64; 2]> = log
+        .iter()
+        .filter_map(|m| match m {
+            Motion::Sweep(f, t) => Some([(f[0] + t[0]) / 2.0, (f[1] + t[1]) / 2.0]),
+            Motion::Pick(_) => None,
+        })
+        .collect();
+    let distance = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
+    assert_eq!(sweeps.len(), 3, "{log:?}");
+    assert!(distance(sweeps[0], robot_xy(a)) < 1e-6, "{sweeps:?}");
+    assert!(distance(sweeps[1], robot_xy(b)) < 1e-6, "one unmoved aim is still trusted: {sweeps:?}");
+    assert!(distance(sweeps[2], robot_xy(c)) > 40.0, "two in a row are not: {sweeps:?}");
+}
+
+#[tokio::test]
 async fn with_stuck_until_changed_a_stuck_spot_stays_stuck_after_a_sweep_out_of_its_reach() {
     // Two failed picks make the spot stuck; the frame after shows only a
     // weak match 140 mm away, and the sweep through it (a 40 mm stroke)

@@ -162,6 +162,11 @@ pub struct PickSettings {
     /// 91 times in one bin, each freed by every sweep; on, it changed no
     /// attempt on the tuning seeds (see `models/eval/held_out_5/`).
     pub stuck_until_changed: bool,
+    /// A sweep aim that the next frame shows as it was (bare floor the
+    /// template matches, or a part the stroke cannot move) is not aimed at
+    /// again while it looks so; a frame whose every aim is such is stirred
+    /// where the trial has not swept yet. On by default since 2026-12-24.
+    pub stir_unmoved: bool,
     /// Seal score (the match's ZNCC over the cup's seal disk) a candidate
     /// needs to be picked, in either mode; below it another part likely
     /// lies over the grasp point, and the frame counts as below threshold,
@@ -260,6 +265,7 @@ impl Default for PickSettings {
             sweep_edge_inward: true,
             stuck_after: 3,
             stuck_until_changed: true,
+            stir_unmoved: true,
             min_seal_score: MIN_SEAL_SCORE,
             min_seal_after_sweeps: 0.0,
             wait_below_reference_share: 0.0,
@@ -289,6 +295,7 @@ impl PickSettings {
         self.avoid_repeat_frames = 0;
         self.stuck_after = 0;
         self.stuck_until_changed = false;
+        self.stir_unmoved = false;
         self.max_sweeps = 0;
         self.min_seal_score = 0.0;
         self.min_seal_after_sweeps = 0.0;

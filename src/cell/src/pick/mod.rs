@@ -332,14 +332,14 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         if !(due && self.sweeps_left()) {
             return Ok(None);
         }
-        let Some((from, to)) = self.sweep_for(&frame.image, answer).await else { return Ok(None) };
+        let Some(((from, to), aim)) = self.sweep_for(&frame.image, answer).await else { return Ok(None) };
         self.motion_epoch += 1;
         let robot_started = Instant::now();
         let swept = self.robot.sweep(from, to).await;
         report.t_robot_s += robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
         self.sweeps += 1;
         self.counters.sweeps_since_pick += 1;
-        self.note_sweep(&frame.image, (from, to));
+        self.note_sweep(&frame.image, ((from, to), aim));
         // A new pile: the halt rule counts its frames afresh.
         *below = 0;
         if let Err(e) = swept {

@@ -33,6 +33,16 @@ pub struct SpotMemory {
     /// around each from before it: the next frame shows whether the pile
     /// changed there.
     swept: Vec<([f32; 2], Vec<f32>)>,
+    /// The last sweep's aim, with the frame's patch around it from before:
+    /// the next frame shows whether the sweep moved anything there.
+    aim: Option<([f32; 2], Vec<f32>)>,
+    /// Aims a sweep left as they were (bare floor, or a part it cannot
+    /// move), with their patches: not aimed at while they still look so.
+    unmoved: Vec<([f32; 2], Vec<f32>)>,
+    /// Every sweep aim of the trial, pixels.
+    aimed: Vec<[f32; 2]>,
+    /// Sweeps in a row that moved nothing at their aims.
+    unmoved_in_a_row: u32,
 }
 
 /// Half the side of the patch compared around a stuck spot before and
@@ -93,6 +103,19 @@ fn patch_zncc(a: &[f32], b: &[f32]) -> f32 {
     }
 }
 
+/// Whether `image` shows the pile as `before` (its patch around `at`)
+/// did: a shift of up to [`PATCH_SHIFT_PX`] (a stroke that nudged a part a
+/// pixel or two) still counts as unchanged, a plain patch never does.
+fn unchanged(before: &[f32], image: &image::GrayImage, at: [f32; 2]) -> bool {
+    let r = PATCH_SHIFT_PX as f32;
+    let best = (-PATCH_SHIFT_PX..=PATCH_SHIFT_PX)
+        .flat_map(|dy| (-PATCH_SHIFT_PX..=PATCH_SHIFT_PX).map(move |dx| (dx as f32, dy as f32)))
+        .filter(|(dx, dy)| dx.hypot(*dy) <= r)
+        .map(|(dx, dy)| patch_zncc(before, &patch(image, [at[0] + dx, at[1] + dy])))
+        .fold(f32::NEG_INFINITY, f32::max);
+    best >= PILE_UNCHANGED_ZNCC
+}
+
 impl SpotMemory {
     /// Empty memory with the policy's radius, window and stuck count.
     pub fn new(pick: &PickSettings) -> Self {
@@ -103,6 +126,10 @@ impl SpotMemory {
             missed: Vec::new(),
             failures: Vec::new(),
             swept: Vec::new(),
+            aim: None,
+            unmoved: Vec::new(),
+            aimed: Vec::new(),
+            unmoved_in_a_row: 0,
         }
     }
 
@@ -162,21 +189,47 @@ impl SpotMemory {
     /// Forgets the failures at the spots of the last sweep around which
     /// `image` (the frame after it) shows the pile changed; the others
     /// keep their counts, and a stuck one stays stuck.
+    /// It also notes whether the last sweep moved anything at its aim.
     pub fn review(&mut self, image: &image::GrayImage) {
         for (at, before) in std::mem::take(&mut self.swept) {
-            // A stroke that nudged the part a pixel or two left it as it was.
-            let r = PATCH_SHIFT_PX as f32;
-            let best = (-PATCH_SHIFT_PX..=PATCH_SHIFT_PX)
-                .flat_map(|dy| (-PATCH_SHIFT_PX..=PATCH_SHIFT_PX).map(move |dx| (dx as f32, dy as f32)))
-                .filter(|(dx, dy)| dx.hypot(*dy) <= r)
-                .map(|(dx, dy)| patch_zncc(&before, &patch(image, [at[0] + dx, at[1] + dy])))
-                .fold(f32::NEG_INFINITY, f32::max);
-            if best < PILE_UNCHANGED_ZNCC {
-                self.failures.retain(|(m, _)| *m != at);
-            } else {
+            if unchanged(&before, image, at) {
                 tracing::debug!(?at, "the sweep left a failed spot as it was: its failures still count");
+            } else {
+                self.failures.retain(|(m, _)| *m != at);
             }
         }
+        if let Some((at, before)) = self.aim.take() {
+            if unchanged(&before, image, at) {
+                tracing::debug!(?at, "the sweep moved nothing at its aim");
+                self.unmoved.push((at, before));
+                self.unmoved_in_a_row += 1;
+            } else {
+                self.unmoved_in_a_row = 0;
+            }
+        }
+    }
+
+    /// A sweep is aimed at `at` on a pile last seen in `image`.
+    pub fn aimed_at(&mut self, image: &image::GrayImage, at: [f32; 2]) {
+        self.aim = Some((at, patch(image, at)));
+        self.aimed.push(at);
+    }
+
+    /// Whether a sweep aimed near `at` moved nothing there, and `image`
+    /// still shows it as it was.
+    pub fn unmoved_aim(&self, image: &image::GrayImage, at: [f32; 2]) -> bool {
+        self.unmoved.iter().any(|(u, before)| self.near(*u, at) && unchanged(before, image, *u))
+    }
+
+    /// The trial's sweep aims so far, pixels.
+    pub fn aims(&self) -> &[[f32; 2]] {
+        &self.aimed
+    }
+
+    /// How many sweeps in a row, up to the last one reviewed, moved
+    /// nothing at their aims.
+    pub fn unmoved_in_a_row(&self) -> u32 {
+        self.unmoved_in_a_row
     }
 }
 

@@ -22,11 +22,27 @@ const NEAR_WALL_MM: f64 = 15.0;
 /// A stroke, `(from, to)`, robot coordinates, mm.
 type Stroke = ([f64; 3], [f64; 3]);
 
+/// A stroke and the pixel it was aimed at.
+pub(super) type Aimed = (Stroke, [f32; 2]);
+
+/// After this many sweeps in a row that moved nothing at their aims, the
+/// frame's aims are not trusted and the next sweep stirs (set in advance:
+/// one unmoved aim may be a part wedged against the wall, two in a row
+/// say the matches are floor).
+const STIR_AFTER_UNMOVED: u32 = 2;
+
+/// The spacing, pixels, of the points a stir may be aimed at (about 9 mm
+/// at 3.4 px/mm, under an M8 nut's 13 mm across its flats).
+const STIR_GRID_PX: u32 = 32;
+
 impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// The pile was swept along `stroke` after the frame `image`: the
     /// failed spots get another chance (with `pick.stuck_until_changed`,
     /// only those in its reach where the next frame shows a change).
-    pub(super) fn note_sweep(&mut self, image: &image::GrayImage, (from, to): Stroke) {
+    pub(super) fn note_sweep(&mut self, image: &image::GrayImage, ((from, to), aim): Aimed) {
+        if self.config.pick.stir_unmoved {
+            self.spots.aimed_at(image, aim);
+        }
         if !self.config.pick.stuck_until_changed {
             self.spots.pile_changed();
             return;
@@ -58,9 +74,10 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// search's peaks instead (by its boxes where the search finds none,
     /// or fails: a sweep's aim is worth no trial), once
     /// `pick.sweep_aims_from_search_after` sweeps since the last pick have
-    /// been made.
-    pub(super) async fn sweep_for(&mut self, image: &image::GrayImage, answer: &Answer) -> Option<Stroke> {
-        let size = image.dimensions();
+    /// been made. With `pick.stir_unmoved`, aims where an earlier sweep
+    /// moved nothing are passed over, and a frame left with none is stirred
+    /// ([`PickLoop::stir`]).
+    pub(super) async fn sweep_for(&mut self, image: &image::GrayImage, answer: &Answer) -> Option<Aimed> {
         // In hybrid mode a refine answer reaches a sweep only when a box
         // passed (otherwise the fallback search answered, `updated`).
         let boxes_passed = self.config.pick.mode == Mode::Hybrid && !answer.updated;
@@ -69,12 +86,53 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             && self.counters.sweeps_since_pick >= u64::from(pick.sweep_aims_from_search_after);
         if search_due && boxes_passed && !answer.candidates.is_empty() {
             match self.fallback_search(image, answer.latent).await {
-                Ok(aims) if !aims.candidates.is_empty() => return self.plan_sweep(&aims, size),
+                Ok(aims) if !aims.candidates.is_empty() => return self.sweep_live(image, &aims),
                 Ok(_) => {}
                 Err(e) => tracing::warn!("template search for sweep aims failed, aiming at the boxes: {e}"),
             }
         }
-        self.plan_sweep(answer, size)
+        self.sweep_live(image, answer)
+    }
+
+    /// [`PickLoop::plan_sweep`] over the aims of `answer` where no sweep
+    /// was seen to move nothing; a stir when it had aims and all were such,
+    /// or when the last [`STIR_AFTER_UNMOVED`] sweeps moved nothing.
+    fn sweep_live(&mut self, image: &image::GrayImage, answer: &Answer) -> Option<Aimed> {
+        if !self.config.pick.stir_unmoved {
+            return self.plan_sweep(answer, image.dimensions());
+        }
+        let mut live = answer.clone();
+        live.candidates.retain(|c| !self.spots.unmoved_aim(image, c.center));
+        let distrusted = self.spots.unmoved_in_a_row() >= STIR_AFTER_UNMOVED;
+        if !answer.candidates.is_empty() && (live.candidates.is_empty() || distrusted) {
+            return self.stir(image.dimensions());
+        }
+        self.plan_sweep(&live, image.dimensions())
+    }
+
+    /// A stroke through the point of the calibrated workspace in view
+    /// farthest from every sweep aim of the trial: for a frame whose every
+    /// aim a sweep was seen to leave as it was (a floor the template
+    /// matches, with the parts it does not find elsewhere). Strokes turn
+    /// as [`PickLoop::sweep_stroke`]'s do. `None` when no point fits.
+    pub(super) fn stir(&self, (width, height): (u32, u32)) -> Option<Aimed> {
+        let z = self.config.pick_z_mm;
+        let aims = self.spots.aims();
+        let grid = (STIR_GRID_PX / 2..width).step_by(STIR_GRID_PX as usize).flat_map(|x| {
+            (STIR_GRID_PX / 2..height).step_by(STIR_GRID_PX as usize).map(move |y| [x as f32, y as f32])
+        });
+        let farthest = |p: &[f32; 2]| {
+            aims.iter().map(|a| (a[0] - p[0]).hypot(a[1] - p[1])).fold(f32::INFINITY, f32::min)
+        };
+        grid.filter_map(|px| {
+            let mm = self.calibration.pixel_to_robot([f64::from(px[0]), f64::from(px[1])]);
+            self.calibration.check(mm[0], mm[1], z).ok()?;
+            Some((farthest(&px), px, mm))
+        })
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .and_then(|(_, px, mm)| {
+            Some((self.stroke_through(mm, (self.sweeps as f64 * 67.0).to_radians())?, px))
+        })
     }
 
     /// The sweep for a frame of `frame_size` (width, height, pixels) with
@@ -84,7 +142,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// (a stacked pair against the wall) or that the detector drops
     /// between frames stop showing, and a sweep where they were last seen
     /// moves them; a bin that is clear has few such aims left to spend.
-    pub(super) fn plan_sweep(&mut self, answer: &Answer, frame_size: (u32, u32)) -> Option<Stroke> {
+    pub(super) fn plan_sweep(&mut self, answer: &Answer, frame_size: (u32, u32)) -> Option<Aimed> {
         if !answer.candidates.is_empty() {
             return self.sweep_stroke(&answer.candidates, self.sweeps, frame_size);
         }
@@ -112,9 +170,14 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         candidates: &[Candidate],
         done: u64,
         frame_size: (u32, u32),
-    ) -> Option<Stroke> {
+    ) -> Option<Aimed> {
         let aims = candidates.len().min(SWEEP_AIMS);
         let aim = candidates.get(done as usize % aims.max(1))?;
+        self.stroke_at(aim, done, frame_size).map(|stroke| (stroke, aim.center))
+    }
+
+    /// [`PickLoop::sweep_stroke`]'s stroke for one aim.
+    fn stroke_at(&self, aim: &Candidate, done: u64, frame_size: (u32, u32)) -> Option<Stroke> {
         let inward = self
             .config
             .pick

@@ -99,6 +99,12 @@ pub struct PickingArgs {
     /// rows run before).
     #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_value_t = true, default_missing_value = "true")]
     pub stuck_until_changed: bool,
+    /// A sweep aim the next frame shows as it was is not aimed at again, and
+    /// a frame with only such aims is stirred where the trial has not swept
+    /// (`pick.stir_unmoved`; true, the cell's default since 2026-12-24, also
+    /// given bare; `false` for the rows run before).
+    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_value_t = true, default_missing_value = "true")]
+    pub stir_unmoved: bool,
     /// How far the full-frame template searches' windows may reach past
     /// the frame's edges, template pixels (`pick.past_edge_px`; 0: inside
     /// only, the cell's default).
@@ -259,6 +265,7 @@ fn trial_config(
         config.pick.fallback_pick_threshold = on.then_some(cell::pick::config::FALLBACK_PICK_THRESHOLD);
     }
     config.pick.stuck_until_changed = args.stuck_until_changed;
+    config.pick.stir_unmoved = args.stir_unmoved;
     config.pick.past_edge_px = args.past_edge_px;
     config.pick.sweeps_restart_on_pick = args.sweeps_restart_on_pick;
     config.pick.sweep_edge_inward = args.sweep_edge_inward;
@@ -459,7 +466,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "min_seal_after_sweeps": args.min_seal_after_sweeps,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "min_seal_after_sweeps": args.min_seal_after_sweeps,
         "wait_below_reference_share": args.wait_below_reference_share,
         "sweep_aims_from_search": args.sweep_aims_from_search,
         "sweep_aims_from_search_after": args.sweep_aims_from_search_after,

@@ -28,6 +28,9 @@ pub(super) fn loop_kind(paper_loop: bool, config: &CellConfig) -> String {
     } else {
         String::new()
     };
+    if pick.stir_unmoved {
+        edge.push_str(", sweep aims a sweep left unmoved passed over (a frame with only such aims stirred)");
+    }
     if pick.sweeps_restart_on_pick {
         edge.push_str(", the sweep budget restarting at each successful pick");
     }
