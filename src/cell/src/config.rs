@@ -358,6 +358,10 @@ impl CellConfig {
                 "pick.wait_below_reference_share {share} must lie in 0..1 (a share of the reference score; 0: off)"
             ));
         }
+        let confidence = self.pick.min_box_confidence;
+        if !(confidence.is_finite() && (0.0..1.0).contains(&confidence)) {
+            return bad(format!("pick.min_box_confidence {confidence} must lie in 0..1 (0: off)"));
+        }
         if !self.robot.place.iter().chain([&self.robot.pick_z_mm]).all(|v| v.is_finite()) {
             return bad("robot.place and robot.pick_z_mm must be finite".into());
         }
@@ -490,6 +494,7 @@ mod tests {
                     stuck_after: p.stuck_after,
                     stuck_until_changed: p.stuck_until_changed,
                     stir_unmoved: p.stir_unmoved,
+                    min_box_confidence: p.min_box_confidence,
                     max_sweeps: p.max_sweeps,
                     min_seal_score: p.min_seal_score,
                     calibrate_seal: p.calibrate_seal,
@@ -542,6 +547,12 @@ mod tests {
         }
         c.pick.wait_below_reference_share = 0.8;
         c.validate().expect("0.8 is a share");
+        for bad in [-0.1, 1.0, f32::NAN] {
+            c.pick.min_box_confidence = bad;
+            assert!(c.validate().is_err(), "min_box_confidence {bad}");
+        }
+        c.pick.min_box_confidence = 0.0;
+        c.validate().expect("0 turns the confidence floor off");
     }
 
     #[test]

@@ -603,6 +603,48 @@ async fn with_box_order_match_times_confidence_a_confident_box_goes_first_but_th
 }
 
 #[tokio::test]
+async fn with_the_cells_default_a_box_yolo_doubts_waits_for_a_sweep_and_a_confident_one_goes_first() {
+    let default = LoopConfig::new(Mode::Hybrid).pick.min_box_confidence;
+    assert_eq!(default, 0.5, "YOLO's own operating point");
+    let boxed = |x: f32, score: f32, yolo_confidence: f32| api::RefinedDetection {
+        bbox: [x - 40.0, 200.0, x + 40.0, 280.0],
+        grasp_point: Some([x, 240.0]),
+        seal_score: Some(0.99),
+        yolo_confidence,
+        score,
+        accepted: true,
+        ..Default::default()
+    };
+    let frame = |boxes: Vec<api::RefinedDetection>| {
+        Scripted::Refine(Ok(api::RefineResponse { detections: boxes, ..Default::default() }))
+    };
+    let (doubted, confident) = (100.0, 400.0);
+    let hybrid = |max_sweeps: u32, attempts: u32| {
+        policy(|p| {
+            (p.mode, p.threshold, p.max_attempts) = (Mode::Hybrid, Some(0.5), attempts);
+            (p.min_box_confidence, p.max_sweeps, p.sweep_after) = (default, max_sweeps, 1);
+        })
+    };
+    // The doubted box matches better, but the confident one is picked.
+    let both = || frame(vec![boxed(doubted, 0.9, 0.3), boxed(confident, 0.7, 0.8)]);
+    let r = run(hybrid(1, 1), vec![both()], vec![], Default::default()).await;
+    let pick = r.arm.picks()[0];
+    assert_eq!([pick[0], pick[1]], robot_xy([confident, 240.0]));
+    // Alone, it waits for the sweep; with none left it is picked.
+    let alone = || frame(vec![boxed(doubted, 0.9, 0.3)]);
+    let r = run(hybrid(1, 1), vec![alone(), alone()], vec![], Default::default()).await;
+    let log = r.arm.log();
+    assert!(matches!(log.as_slice(), [Motion::Sweep(..), Motion::Pick(_)]), "{log:?}");
+    let pick = r.arm.picks()[0];
+    assert_eq!([pick[0], pick[1]], robot_xy([doubted, 240.0]));
+    // Off (0), it is picked at once.
+    let mut off = hybrid(1, 1);
+    off.pick.min_box_confidence = 0.0;
+    let r = run(off, vec![alone()], vec![], Default::default()).await;
+    assert!(matches!(r.arm.log().as_slice(), [Motion::Pick(_)]), "{:?}", r.arm.log());
+}
+
+#[tokio::test]
 async fn each_trial_reports_its_own_updates_and_retries_though_the_board_is_shared() {
     let board = StatusBoard::default();
     let good = [peak([320.0, 240.0], 0.9, 0.99)];

@@ -192,6 +192,16 @@ pub struct PickSettings {
     /// alone decides. A share rather than a score, so that a camera on
     /// which every nut matches lower keeps it in proportion. 0: off.
     pub wait_below_reference_share: f32,
+    /// Hybrid mode: while a sweep is left, a box YOLO is less confident of
+    /// than this waits as one under the threshold does (the pile is swept
+    /// through it); once no sweep is left the match alone decides. 0.5 is
+    /// YOLO's own operating point (`/v1/refine` with strategy `none`
+    /// accepts from it). YOLO's confidence in free nuts holds across
+    /// styles where the template's match does not: p10 0.60–0.78 in every
+    /// simulated style, while the fifth held-out family's empty floor and
+    /// tilted nuts, which the template matches as well as free nuts, got
+    /// 0.12–0.42 (`models/eval/box_confidence/README.md`). 0: off.
+    pub min_box_confidence: f32,
     /// Hybrid mode: when a frame's boxes pass the threshold and the seal
     /// floor but the loop picks none of them (no stereo height, a leaning
     /// nut) and sweeps, run the full-frame template search and aim the
@@ -269,6 +279,7 @@ impl Default for PickSettings {
             min_seal_score: MIN_SEAL_SCORE,
             min_seal_after_sweeps: 0.0,
             wait_below_reference_share: 0.0,
+            min_box_confidence: 0.5,
             sweep_aims_from_search: true,
             sweep_aims_from_search_after: SWEEP_AIMS as u32,
             calibrate_seal: true,
@@ -300,6 +311,7 @@ impl PickSettings {
         self.min_seal_score = 0.0;
         self.min_seal_after_sweeps = 0.0;
         self.wait_below_reference_share = 0.0;
+        self.min_box_confidence = 0.0;
         self.sweep_aims_from_search = false;
         self.calibrate_seal = false;
         self.fallback_pick_threshold = None;

@@ -266,6 +266,12 @@ impl Candidate {
         }
     }
 
+    /// Whether YOLO's confidence in it (a template peak has none) reaches
+    /// `min_confidence`.
+    pub fn confident(&self, min_confidence: f32) -> bool {
+        self.confidence.is_none_or(|c| c >= min_confidence)
+    }
+
     /// Whether the loop may pick it: its score reaches `threshold` and its
     /// seal score (when the server reports one) reaches `min_seal_score`
     /// (0 or less: no seal check).
@@ -369,12 +375,15 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let spots = &self.spots;
         let threshold = self.threshold(&answer.candidates).max(self.wait_below());
         let floor = self.seal_floor(&answer.candidates);
+        let min_confidence = if self.sweeps_left() { self.config.pick.min_box_confidence } else { 0.0 };
         let eligible: Vec<(usize, Candidate)> = answer
             .candidates
             .iter()
             .copied()
             .enumerate()
-            .filter(|(_, c)| c.pickable(threshold, floor) && !spots.passes_over(c.center))
+            .filter(|(_, c)| {
+                c.pickable(threshold, floor) && c.confident(min_confidence) && !spots.passes_over(c.center)
+            })
             .collect();
         let mut depth_ms = 0.0;
         let mut refused = 0;

@@ -105,6 +105,12 @@ pub struct PickingArgs {
     /// given bare; `false` for the rows run before).
     #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_value_t = true, default_missing_value = "true")]
     pub stir_unmoved: bool,
+    /// Hybrid mode: while a sweep is left, a box YOLO is less confident of
+    /// than this waits for a sweep (`pick.min_box_confidence`; 0: off, as
+    /// in every row before 2026-12-24's `box_confidence/`; unset: the
+    /// cell's default, 0.5).
+    #[arg(long)]
+    pub min_box_confidence: Option<f32>,
     /// How far the full-frame template searches' windows may reach past
     /// the frame's edges, template pixels (`pick.past_edge_px`; 0: inside
     /// only, the cell's default).
@@ -266,6 +272,9 @@ fn trial_config(
     }
     config.pick.stuck_until_changed = args.stuck_until_changed;
     config.pick.stir_unmoved = args.stir_unmoved;
+    if let Some(c) = args.min_box_confidence {
+        config.pick.min_box_confidence = c;
+    }
     config.pick.past_edge_px = args.past_edge_px;
     config.pick.sweeps_restart_on_pick = args.sweeps_restart_on_pick;
     config.pick.sweep_edge_inward = args.sweep_edge_inward;
@@ -466,7 +475,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "min_seal_after_sweeps": args.min_seal_after_sweeps,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "min_box_confidence": args.min_box_confidence.unwrap_or(cell::pick::PickSettings::default().min_box_confidence), "min_seal_after_sweeps": args.min_seal_after_sweeps,
         "wait_below_reference_share": args.wait_below_reference_share,
         "sweep_aims_from_search": args.sweep_aims_from_search,
         "sweep_aims_from_search_after": args.sweep_aims_from_search_after,

@@ -28,6 +28,12 @@ pub(super) fn loop_kind(paper_loop: bool, config: &CellConfig) -> String {
     } else {
         String::new()
     };
+    if pick.mode == cell::pick::Mode::Hybrid && pick.min_box_confidence > 0.0 {
+        edge.push_str(&format!(
+            ", boxes under YOLO confidence {} waiting for a sweep while one is left",
+            pick.min_box_confidence
+        ));
+    }
     if pick.stir_unmoved {
         edge.push_str(", sweep aims a sweep left unmoved passed over (a frame with only such aims stirred)");
     }
