@@ -603,9 +603,9 @@ async fn with_box_order_match_times_confidence_a_confident_box_goes_first_but_th
 }
 
 #[tokio::test]
-async fn with_the_cells_default_a_box_yolo_doubts_waits_for_a_sweep_and_a_confident_one_goes_first() {
-    let default = LoopConfig::new(Mode::Hybrid).pick.min_box_confidence;
-    assert_eq!(default, 0.5, "YOLO's own operating point");
+async fn with_min_box_confidence_a_box_yolo_doubts_waits_for_a_sweep_and_a_confident_one_goes_first() {
+    assert_eq!(LoopConfig::new(Mode::Hybrid).pick.min_box_confidence, 0.0, "off by default");
+    let yolos_own = 0.5;
     let boxed = |x: f32, score: f32, yolo_confidence: f32| api::RefinedDetection {
         bbox: [x - 40.0, 200.0, x + 40.0, 280.0],
         grasp_point: Some([x, 240.0]),
@@ -622,7 +622,7 @@ async fn with_the_cells_default_a_box_yolo_doubts_waits_for_a_sweep_and_a_confid
     let hybrid = |max_sweeps: u32, attempts: u32| {
         policy(|p| {
             (p.mode, p.threshold, p.max_attempts) = (Mode::Hybrid, Some(0.5), attempts);
-            (p.min_box_confidence, p.max_sweeps, p.sweep_after) = (default, max_sweeps, 1);
+            (p.min_box_confidence, p.max_sweeps, p.sweep_after) = (yolos_own, max_sweeps, 1);
         })
     };
     // The doubted box matches better, but the confident one is picked.

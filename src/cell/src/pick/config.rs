@@ -194,13 +194,13 @@ pub struct PickSettings {
     pub wait_below_reference_share: f32,
     /// Hybrid mode: while a sweep is left, a box YOLO is less confident of
     /// than this waits as one under the threshold does (the pile is swept
-    /// through it); once no sweep is left the match alone decides. 0.5 is
-    /// YOLO's own operating point (`/v1/refine` with strategy `none`
-    /// accepts from it). YOLO's confidence in free nuts holds across
-    /// styles where the template's match does not: p10 0.60–0.78 in every
-    /// simulated style, while the fifth held-out family's empty floor and
-    /// tilted nuts, which the template matches as well as free nuts, got
-    /// 0.12–0.42 (`models/eval/box_confidence/README.md`). 0: off.
+    /// through it); once no sweep is left the match alone decides. 0: off,
+    /// the default. At 0.5 (YOLO's own operating point) it lifted the
+    /// fifth held-out family's success from 53.3 to 64.5 %, where the
+    /// template matches empty floor and tilted nuts as well as free ones
+    /// and YOLO doubts them, but it left a stacked pair in a tuning-seed
+    /// bin and cost an attempt in style and on the fourth family, so it
+    /// is not on (`models/eval/box_confidence/README.md`).
     pub min_box_confidence: f32,
     /// Hybrid mode: when a frame's boxes pass the threshold and the seal
     /// floor but the loop picks none of them (no stereo height, a leaning
@@ -279,7 +279,7 @@ impl Default for PickSettings {
             min_seal_score: MIN_SEAL_SCORE,
             min_seal_after_sweeps: 0.0,
             wait_below_reference_share: 0.0,
-            min_box_confidence: 0.5,
+            min_box_confidence: 0.0,
             sweep_aims_from_search: true,
             sweep_aims_from_search_after: SWEEP_AIMS as u32,
             calibrate_seal: true,

@@ -106,9 +106,9 @@ pub struct PickingArgs {
     #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_value_t = true, default_missing_value = "true")]
     pub stir_unmoved: bool,
     /// Hybrid mode: while a sweep is left, a box YOLO is less confident of
-    /// than this waits for a sweep (`pick.min_box_confidence`; 0: off, as
-    /// in every row before 2026-12-24's `box_confidence/`; unset: the
-    /// cell's default, 0.5).
+    /// than this waits for a sweep (`pick.min_box_confidence`; unset: the
+    /// cell's default, 0: off; 0.5 in `box_confidence/`, tried, not
+    /// adopted).
     #[arg(long)]
     pub min_box_confidence: Option<f32>,
     /// How far the full-frame template searches' windows may reach past
