@@ -58,6 +58,14 @@ impl LoggingArm {
     fn picks(&self) -> Vec<[f64; 3]> {
         self.log().into_iter().filter_map(|m| if let Motion::Pick(t) = m { Some(t) } else { None }).collect()
     }
+    /// The midpoint of each sweep stroke, robot mm.
+    fn sweep_midpoints(&self) -> Vec<[f64; 2]> {
+        let mid = |f: [f64; 3], t: [f64; 3]| [(f[0] + t[0]) / 2.0, (f[1] + t[1]) / 2.0];
+        self.log()
+            .into_iter()
+            .filter_map(|m| if let Motion::Sweep(f, t) = m { Some(mid(f, t)) } else { None })
+            .collect()
+    }
 }
 
 impl Robot for LoggingArm {
@@ -98,6 +106,11 @@ fn calibration() -> Calibration {
     let pair = |u: f64, v: f64| PointPair { pixel: [u, v], robot_mm: [150.0 + v / 4.0, -80.0 + u / 4.0] };
     let pairs = [pair(0.0, 0.0), pair(640.0, 0.0), pair(640.0, 480.0), pair(0.0, 480.0), pair(320.0, 240.0)];
     Calibration::fit(MapKind::Affine, &pairs, [640, 480], None, None, [-100.0, 100.0]).expect("calibration")
+}
+
+/// Distance between two robot points, mm.
+fn distance(p: [f64; 2], q: [f64; 2]) -> f64 {
+    (p[0] - q[0]).hypot(p[1] - q[1])
 }
 
 fn robot_xy(pixel: [f32; 2]) -> [f64; 2] {
@@ -273,19 +286,10 @@ async fn with_the_cells_default_a_sweep_aim_left_as_it_was_is_passed_over_and_th
         }
         let r = run_seeing(Textured, config, script, vec![], Default::default()).await;
         assert_eq!(r.trial.report.stopped, "2 frames in a row below threshold", "{:?}", r.arm.log());
-        let sweeps: Vec<[f64; 2]> = r
-            .arm
-            .log()
-            .iter()
-            .filter_map(|m| match m {
-                Motion::Sweep(f, t) => Some([(f[0] + t[0]) / 2.0, (f[1] + t[1]) / 2.0]),
-                Motion::Pick(_) => None,
-            })
-            .collect();
+        let sweeps = r.arm.sweep_midpoints();
         assert_eq!(sweeps.len(), 3, "{:?}", r.arm.log());
         sweeps
     };
-    let distance = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
     let aim = robot_xy(a);
     let stirred = midpoints(true).await;
     assert!(distance(stirred[0], aim) < 1e-6, "the first sweep through the match: {stirred:?}");
@@ -311,16 +315,8 @@ async fn after_two_sweeps_in_a_row_that_moved_nothing_a_new_weak_match_is_not_tr
         script.extend([matched(&weak), template(&weak)]);
     }
     let r = run_seeing(Textured, config, script, vec![], Default::default()).await;
-    let log = r.arm.log();
-    let sweeps: Vec<[f64; 2]> = log
-        .iter()
-        .filter_map(|m| match m {
-            Motion::Sweep(f, t) => Some([(f[0] + t[0]) / 2.0, (f[1] + t[1]) / 2.0]),
-            Motion::Pick(_) => None,
-        })
-        .collect();
-    let distance = |p: [f64; 2], q: [f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
-    assert_eq!(sweeps.len(), 3, "{log:?}");
+    let sweeps = r.arm.sweep_midpoints();
+    assert_eq!(sweeps.len(), 3, "{:?}", r.arm.log());
     assert!(distance(sweeps[0], robot_xy(a)) < 1e-6, "{sweeps:?}");
     assert!(distance(sweeps[1], robot_xy(b)) < 1e-6, "one unmoved aim is still trusted: {sweeps:?}");
     assert!(distance(sweeps[2], robot_xy(c)) > 40.0, "two in a row are not: {sweeps:?}");
