@@ -193,8 +193,10 @@ pub struct PickSettings {
     /// which every nut matches lower keeps it in proportion. 0: off.
     pub wait_below_reference_share: f32,
     /// Hybrid mode: while a sweep is left, a box YOLO is less confident of
-    /// than this waits as one under the threshold does (the pile is swept
-    /// through it); once no sweep is left the match alone decides. 0: off,
+    /// than this is not picked: the frame counts as below threshold and the
+    /// sweep aims at its boxes (unlike a frame whose boxes all fail the
+    /// threshold, it runs no fallback template search); once no sweep is
+    /// left the match alone decides. 0: off,
     /// the default. At 0.5 (YOLO's own operating point) it lifted the
     /// fifth held-out family's success from 53.3 to 64.5 %, where the
     /// template matches empty floor and tilted nuts as well as free ones

@@ -112,7 +112,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
 
     /// A stroke through the point of the calibrated workspace in view
     /// farthest from every sweep aim of the trial: for a frame whose every
-    /// aim a sweep was seen to leave as it was (a floor the template
+    /// aim a sweep was seen to leave as it was, or after
+    /// [`STIR_AFTER_UNMOVED`] such sweeps in a row (a floor the template
     /// matches, with the parts it does not find elsewhere). Strokes turn
     /// as [`PickLoop::sweep_stroke`]'s do. `None` when no point fits.
     pub(super) fn stir(&self, (width, height): (u32, u32)) -> Option<Aimed> {
@@ -121,13 +122,14 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let grid = (STIR_GRID_PX / 2..width).step_by(STIR_GRID_PX as usize).flat_map(|x| {
             (STIR_GRID_PX / 2..height).step_by(STIR_GRID_PX as usize).map(move |y| [x as f32, y as f32])
         });
-        let farthest = |p: &[f32; 2]| {
+        // How far a grid point lies from the nearest aim so far, pixels.
+        let clearance = |p: &[f32; 2]| {
             aims.iter().map(|a| (a[0] - p[0]).hypot(a[1] - p[1])).fold(f32::INFINITY, f32::min)
         };
         grid.filter_map(|px| {
             let mm = self.calibration.pixel_to_robot([f64::from(px[0]), f64::from(px[1])]);
             self.calibration.check(mm[0], mm[1], z).ok()?;
-            Some((farthest(&px), px, mm))
+            Some((clearance(&px), px, mm))
         })
         .max_by(|a, b| a.0.total_cmp(&b.0))
         .and_then(|(_, px, mm)| {
