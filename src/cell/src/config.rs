@@ -494,6 +494,7 @@ mod tests {
                     stuck_after: p.stuck_after,
                     stuck_until_changed: p.stuck_until_changed,
                     stir_unmoved: p.stir_unmoved,
+                    halt_after_failures: p.halt_after_failures,
                     min_box_confidence: p.min_box_confidence,
                     max_sweeps: p.max_sweeps,
                     min_seal_score: p.min_seal_score,

@@ -856,6 +856,64 @@ async fn with_stereo_the_top_most_of_near_equal_candidates_is_picked_at_its_own_
 }
 
 #[tokio::test]
+async fn with_stereo_and_stir_at_raised_a_stir_goes_through_a_raised_nut() {
+    let (bin, calibration, heights) = stacked_bin(21);
+    let (truth, bin_mm) = {
+        let bin = bin.lock().expect("bin");
+        (sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene())), bin.scene().bin_mm)
+    };
+    let raised: Vec<[f64; 2]> = truth
+        .iter()
+        .filter(|t| t.grasp_mm[2] > cell::simbin::MARKER_HEIGHT_MM + 5.0)
+        .map(|t| cell::simbin::workspace_to_robot(bin_mm, [t.grasp_mm[0], t.grasp_mm[1]]))
+        .collect();
+    assert!(!raised.is_empty(), "the bin has stacked nuts");
+    // A weak match on bare floor, away from every part: the one sweep
+    // through it moves nothing, so the next sweep stirs.
+    let floor = (0..20u32)
+        .flat_map(|i| (0..15u32).map(move |j| [16.0 + 32.0 * i as f32, 16.0 + 32.0 * j as f32]))
+        .filter(|p| calibration.check(robot_xy(*p)[0], robot_xy(*p)[1], template_loop().pick_z_mm).is_ok())
+        .max_by(|a, b| {
+            let clear = |p: &[f32; 2]| {
+                truth
+                    .iter()
+                    .map(|t| (t.grasp_px[0] as f32 - p[0]).hypot(t.grasp_px[1] as f32 - p[1]))
+                    .fold(f32::MAX, f32::min)
+            };
+            clear(a).total_cmp(&clear(b))
+        })
+        .expect("a floor point");
+    let weak = [peak(floor, 0.5, 0.99)];
+    let script = || {
+        let mut script = vec![template(&weak)];
+        for _ in 0..3 {
+            script.extend([matched(&weak), template(&weak)]);
+        }
+        script
+    };
+    let mut strokes = Vec::new();
+    for at_raised in [true, false] {
+        let mut heights = heights.clone();
+        heights.policy.stir_at_raised = at_raised;
+        let config =
+            policy(|p| (p.sweep_after, p.max_sweeps, p.halt_after, p.stir_unmoved) = (1, 2, 2, true));
+        let arm = LoggingArm::default();
+        let camera = cell::simcell::SimCamera::new(Arc::clone(&bin));
+        let trial = stereo_trial(config, camera, arm.clone(), script(), calibration.clone(), heights).await;
+        assert_eq!(trial.report.sweeps, 2, "{:?}", trial.report);
+        let Some(&Motion::Sweep(from, to)) = arm.log().last() else { panic!("{:?}", arm.log()) };
+        // The stroke's middle is its aim (the stroke fits the workspace).
+        let mid = [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0];
+        strokes.push(raised.iter().map(|&n| distance(n, mid)).fold(f64::MAX, f64::min));
+    }
+    // The stir's grid is 32 px, about 9 mm: its aim lies on a stacked nut
+    // to within a grid step, and without the setting elsewhere.
+    let [at_raised, farthest] = strokes[..] else { unreachable!() };
+    assert!(at_raised < 12.0, "the stir aims {at_raised:.1} mm from the nearest stacked nut");
+    assert!(farthest > 15.0, "without it the stir aims elsewhere ({farthest:.1} mm from one)");
+}
+
+#[tokio::test]
 async fn with_stereo_a_one_eyed_camera_fails_the_trial_with_a_clear_error() {
     let (_, _, heights) = stacked_bin(21);
     let trial =
@@ -1097,6 +1155,43 @@ async fn with_sweeps_restart_on_pick_a_successful_pick_gives_the_sweep_budget_ba
         (report.sweeps, report.successes, report.stopped.as_str()),
         (2, 1, "2 frames in a row below threshold")
     );
+}
+
+#[tokio::test]
+async fn with_halt_after_failures_failed_attempts_with_no_sweep_left_end_the_trial() {
+    let (weak, strong) = (peak([100.0, 100.0], 0.5, 0.99), |x: f32| peak([x, 300.0], 0.9, 0.99));
+    let config = |halt: u32| {
+        policy(|p| {
+            (p.sweep_after, p.max_sweeps, p.halt_after, p.max_attempts) = (1, 1, 2, 10);
+            (p.sweeps_restart_on_pick, p.halt_after_failures) = (false, halt);
+        })
+    };
+    // A failed pick while the sweep is left; a frame with only a weak
+    // match (the one sweep); two failed picks with none left; a success.
+    let script = || {
+        let mut script = vec![template(&[strong(200.0)]), matched(&[weak]), template(&[weak])];
+        script.extend([matched(&[strong(300.0)]), matched(&[strong(400.0)]), matched(&[strong(500.0)])]);
+        for _ in 0..2 {
+            script.extend([matched(&[weak]), template(&[weak])]);
+        }
+        script
+    };
+    let outcomes = vec![false, false, false, true];
+    let halted = run(config(2), script(), outcomes.clone(), Default::default()).await;
+    let log = halted.arm.log();
+    assert!(
+        matches!(log.as_slice(), [Motion::Pick(_), Motion::Sweep(..), Motion::Pick(_), Motion::Pick(_)]),
+        "{log:?}"
+    );
+    let report = &halted.trial.report;
+    assert!(halted.trial.error.is_none(), "{:?}", halted.trial.error);
+    assert_eq!(report.stopped, "2 failed attempts in a row with no sweep left");
+    assert_eq!((report.attempts, report.successes), (3, 0), "the failure with a sweep left did not count");
+    let off = run(config(0), script(), outcomes, Default::default()).await;
+    let report = &off.trial.report;
+    assert_eq!((report.attempts, report.successes), (4, 1));
+    assert_eq!(report.stopped, "2 frames in a row below threshold");
+    assert_eq!(off.detector.left(), 0);
 }
 
 #[tokio::test]

@@ -184,6 +184,18 @@ pub struct PickSettings {
     /// its empty floor at 0.16–0.23 (see
     /// `models/eval/README.md`, "A seal floor once the sweeps are spent").
     pub min_seal_after_sweeps: f32,
+    /// Once no sweep is left, this many failed attempts in a row end the
+    /// trial. With the sweeps spent the seal floor is dropped, and a bin
+    /// whose last nut has gone (or whose last parts cannot be had) is
+    /// otherwise tried at its floor's matches until `max_attempts`: on the
+    /// fifth held-out family's floors, 37 of 40 empty attempts came after
+    /// each bin's last success. Only judged failures count, and only those
+    /// made with no sweep left (an unverified pick counts neither way); a
+    /// success starts the count afresh. 0: never (the paper's loop). The
+    /// default, 3, was set from the records of the rows on record: no row
+    /// in style, of the fourth family or on the tuning seeds has three
+    /// failures in a row anywhere (`models/eval/failure_halt/`).
+    pub halt_after_failures: u32,
     /// While a sweep is left, a candidate scoring under this share of the
     /// trial's reference score (the highest best match of its first
     /// frames, [`crate::reference`]) waits as one under the threshold
@@ -280,6 +292,7 @@ impl Default for PickSettings {
             stir_unmoved: true,
             min_seal_score: MIN_SEAL_SCORE,
             min_seal_after_sweeps: 0.0,
+            halt_after_failures: 3,
             wait_below_reference_share: 0.0,
             min_box_confidence: 0.0,
             sweep_aims_from_search: true,
@@ -312,6 +325,7 @@ impl PickSettings {
         self.max_sweeps = 0;
         self.min_seal_score = 0.0;
         self.min_seal_after_sweeps = 0.0;
+        self.halt_after_failures = 0;
         self.wait_below_reference_share = 0.0;
         self.min_box_confidence = 0.0;
         self.sweep_aims_from_search = false;

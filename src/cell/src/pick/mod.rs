@@ -91,6 +91,8 @@ struct Counters {
     server_retries: u64,
     /// Sweeps since the last successful pick (`pick.sweeps_restart_on_pick`).
     sweeps_since_pick: u64,
+    /// Failed attempts since the last success made with no sweep left.
+    failures_unswept: u32,
 }
 
 /// The pick loop over a camera, an arm and a detector (the server, by default).
@@ -285,7 +287,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             return Ok(None);
         }
         self.attempt(&frame, &answer, chosen, t_compute, report).await?;
-        Ok(None)
+        Ok(self.failure_halt())
     }
 
     fn discard_stale(&mut self, report: &mut TrialReport) {
@@ -332,7 +334,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         if !(due && self.sweeps_left()) {
             return Ok(None);
         }
-        let Some(((from, to), aim)) = self.sweep_for(&frame.image, answer).await else { return Ok(None) };
+        let Some(((from, to), aim)) = self.sweep_for(frame, answer).await else { return Ok(None) };
         self.motion_epoch += 1;
         let robot_started = Instant::now();
         let swept = self.robot.sweep(from, to).await;
@@ -380,9 +382,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let moved = self.robot.pick_and_place(target, self.config.place).await;
         let t_robot = robot_started.elapsed().as_secs_f64() * self.config.robot_time_scale;
         let (outcome, detail) = self.judge_pick(&moved);
-        if outcome == Outcome::Success {
-            self.counters.sweeps_since_pick = 0;
-        }
+        self.count_outcome(outcome);
         self.spots.attempted(candidate.center, frame.seq, outcome);
         report.count_attempt(frame.seq, outcome, t_robot);
         let record = AttemptRecord {

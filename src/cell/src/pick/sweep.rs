@@ -1,10 +1,11 @@
 //! Where the loop sweeps the pile when a frame has nothing to pick, how
-//! many sweeps it may still make, and which failed spots a sweep gives
-//! another chance.
+//! many sweeps it may still make, which failed spots a sweep gives
+//! another chance, and when failures with no sweep left end the trial.
 
 use super::config::{Mode, SWEEP_AIMS};
 use super::policy::{Answer, Candidate};
-use super::PickLoop;
+use super::sense::Frame;
+use super::{Outcome, PickLoop};
 use crate::camera::Camera;
 use crate::detector::Detector;
 use crate::robot::Robot;
@@ -67,6 +68,29 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         spent < u64::from(self.config.pick.max_sweeps)
     }
 
+    /// Counts an attempt's outcome: a success gives the sweep budget back
+    /// (with `sweeps_restart_on_pick`) and starts the failure count
+    /// afresh; a failure made with no sweep left adds to it.
+    pub(super) fn count_outcome(&mut self, outcome: Outcome) {
+        match outcome {
+            Outcome::Success => {
+                self.counters.sweeps_since_pick = 0;
+                self.counters.failures_unswept = 0;
+            }
+            Outcome::Failure if !self.sweeps_left() => self.counters.failures_unswept += 1,
+            Outcome::Failure | Outcome::Unverified | Outcome::RobotError => {}
+        }
+    }
+
+    /// Why the trial ends after its last attempt, if it does: with
+    /// `pick.halt_after_failures`, that many failed attempts in a row
+    /// with no sweep left.
+    pub(super) fn failure_halt(&self) -> Option<String> {
+        let (failed, limit) = (self.counters.failures_unswept, self.config.pick.halt_after_failures);
+        (limit > 0 && failed >= limit)
+            .then(|| format!("{failed} failed attempts in a row with no sweep left"))
+    }
+
     /// The sweep for a frame `image` with nothing to pick, from its
     /// `answer` ([`PickLoop::plan_sweep`]). With `pick.sweep_aims_from_search`
     /// in hybrid mode, a frame whose boxes passed the threshold and the
@@ -77,7 +101,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// been made. With `pick.stir_unmoved`, aims where an earlier sweep
     /// moved nothing are passed over, and a frame left with none is stirred
     /// ([`PickLoop::stir`]).
-    pub(super) async fn sweep_for(&mut self, image: &image::GrayImage, answer: &Answer) -> Option<Aimed> {
+    pub(super) async fn sweep_for(&mut self, frame: &Frame, answer: &Answer) -> Option<Aimed> {
+        let image = &frame.image;
         // In hybrid mode a refine answer reaches a sweep only when a box
         // passed (otherwise the fallback search answered, `updated`).
         let boxes_passed = self.config.pick.mode == Mode::Hybrid && !answer.updated;
@@ -86,18 +111,19 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             && self.counters.sweeps_since_pick >= u64::from(pick.sweep_aims_from_search_after);
         if search_due && boxes_passed && !answer.candidates.is_empty() {
             match self.fallback_search(image, answer.latent).await {
-                Ok(aims) if !aims.candidates.is_empty() => return self.sweep_live(image, &aims),
+                Ok(aims) if !aims.candidates.is_empty() => return self.sweep_live(frame, &aims),
                 Ok(_) => {}
                 Err(e) => tracing::warn!("template search for sweep aims failed, aiming at the boxes: {e}"),
             }
         }
-        self.sweep_live(image, answer)
+        self.sweep_live(frame, answer)
     }
 
     /// [`PickLoop::plan_sweep`] over the aims of `answer` where no sweep
     /// was seen to move nothing; a stir when it had aims and all were such,
     /// or when the last [`STIR_AFTER_UNMOVED`] sweeps moved nothing.
-    fn sweep_live(&mut self, image: &image::GrayImage, answer: &Answer) -> Option<Aimed> {
+    fn sweep_live(&mut self, frame: &Frame, answer: &Answer) -> Option<Aimed> {
+        let image = &frame.image;
         if !self.config.pick.stir_unmoved {
             return self.plan_sweep(answer, image.dimensions());
         }
@@ -105,36 +131,73 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         live.candidates.retain(|c| !self.spots.unmoved_aim(image, c.center));
         let distrusted = self.spots.unmoved_in_a_row() >= STIR_AFTER_UNMOVED;
         if !answer.candidates.is_empty() && (live.candidates.is_empty() || distrusted) {
-            return self.stir(image.dimensions());
+            return self.stir(image, frame.eyes.as_ref());
         }
         self.plan_sweep(&live, image.dimensions())
     }
 
-    /// A stroke through the point of the calibrated workspace in view
-    /// farthest from every sweep aim of the trial: for a frame whose every
-    /// aim a sweep was seen to leave as it was, or after
+    /// A stroke through a point of the calibrated workspace in view, for a
+    /// frame whose every aim a sweep was seen to leave as it was, or after
     /// [`STIR_AFTER_UNMOVED`] such sweeps in a row (a floor the template
-    /// matches, with the parts it does not find elsewhere). Strokes turn
-    /// as [`PickLoop::sweep_stroke`]'s do. `None` when no point fits.
-    pub(super) fn stir(&self, (width, height): (u32, u32)) -> Option<Aimed> {
-        let z = self.config.pick_z_mm;
+    /// matches, with the parts it does not find elsewhere): with heights
+    /// and `stereo.stir_at_raised`, the highest raised point
+    /// ([`PickLoop::raised_point`]); else the point farthest from every
+    /// sweep aim of the trial. Strokes turn as [`PickLoop::sweep_stroke`]'s
+    /// do. `None` when no point fits.
+    pub(super) fn stir(
+        &self,
+        image: &image::GrayImage,
+        eyes: Option<&(image::GrayImage, image::GrayImage)>,
+    ) -> Option<Aimed> {
+        let points = self.stir_points(image.dimensions());
         let aims = self.spots.aims();
-        let grid = (STIR_GRID_PX / 2..width).step_by(STIR_GRID_PX as usize).flat_map(|x| {
-            (STIR_GRID_PX / 2..height).step_by(STIR_GRID_PX as usize).map(move |y| [x as f32, y as f32])
-        });
         // How far a grid point lies from the nearest aim so far, pixels.
         let clearance = |p: &[f32; 2]| {
             aims.iter().map(|a| (a[0] - p[0]).hypot(a[1] - p[1])).fold(f32::INFINITY, f32::min)
         };
+        let farthest = || points.iter().copied().max_by(|a, b| clearance(&a.0).total_cmp(&clearance(&b.0)));
+        let (px, mm) = self.raised_point(&points, image, eyes).or_else(farthest)?;
+        Some((self.stroke_through(mm, (self.sweeps as f64 * 67.0).to_radians())?, px))
+    }
+
+    /// The points of a [`STIR_GRID_PX`] grid over a frame of `width` ×
+    /// `height` that lie in the calibrated workspace: pixel and robot mm.
+    fn stir_points(&self, (width, height): (u32, u32)) -> Vec<([f32; 2], [f64; 2])> {
+        let z = self.config.pick_z_mm;
+        let grid = (STIR_GRID_PX / 2..width).step_by(STIR_GRID_PX as usize).flat_map(|x| {
+            (STIR_GRID_PX / 2..height).step_by(STIR_GRID_PX as usize).map(move |y| [x as f32, y as f32])
+        });
         grid.filter_map(|px| {
             let mm = self.calibration.pixel_to_robot([f64::from(px[0]), f64::from(px[1])]);
             self.calibration.check(mm[0], mm[1], z).ok()?;
-            Some((clearance(&px), px, mm))
+            Some((px, mm))
         })
-        .max_by(|a, b| a.0.total_cmp(&b.0))
-        .and_then(|(_, px, mm)| {
-            Some((self.stroke_through(mm, (self.sweeps as f64 * 67.0).to_radians())?, px))
-        })
+        .collect()
+    }
+
+    /// With heights and `stereo.stir_at_raised`, the highest of `points`
+    /// that the pair measures over `stereo.raised_mm` up and where no sweep
+    /// was seen to move nothing (`image` still shows it as it was): a pile
+    /// or a stacked pair stands there.
+    fn raised_point(
+        &self,
+        points: &[([f32; 2], [f64; 2])],
+        image: &image::GrayImage,
+        eyes: Option<&(image::GrayImage, image::GrayImage)>,
+    ) -> Option<([f32; 2], [f64; 2])> {
+        let (Some(heights), Some((left, right))) = (self.heights.as_ref(), eyes) else { return None };
+        if !heights.policy.stir_at_raised {
+            return None;
+        }
+        points
+            .iter()
+            .filter(|(px, _)| !self.spots.unmoved_aim(image, *px))
+            .filter_map(|&(px, mm)| {
+                let up = heights.gauge.height_at(left, right, px).ok()?.height_mm;
+                (up > heights.policy.raised_mm).then_some((up, px, mm))
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, px, mm)| (px, mm))
     }
 
     /// The sweep for a frame of `frame_size` (width, height, pixels) with

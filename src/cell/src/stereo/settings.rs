@@ -79,6 +79,14 @@ pub struct StereoSection {
     /// The height over which `min_raised_depth_score` applies, mm: a nut
     /// lying on something rather than on the floor.
     pub raised_mm: f64,
+    /// With `pick.stir_unmoved`, a stir goes through the highest point of
+    /// the calibrated workspace in view (on its 32 px grid) that the pair
+    /// measures over `raised_mm` up, and where no sweep was seen to move
+    /// nothing: a pile or a stacked pair, which YOLO passes over and the
+    /// template may not find. Where no point is raised, the stir goes
+    /// through the point farthest from every aim, as without stereo. Off
+    /// by default.
+    pub stir_at_raised: bool,
 }
 
 /// The default loose left-right limit, pixels (see
@@ -100,6 +108,7 @@ impl Default for StereoSection {
             min_ring_in_view: DepthParams::default().min_ring_in_view,
             min_raised_depth_score: DEFAULT_MIN_RAISED_DEPTH_SCORE,
             raised_mm: DEFAULT_RAISED_MM,
+            stir_at_raised: false,
         }
     }
 }
@@ -121,6 +130,8 @@ pub struct HeightPolicy {
     pub min_raised_depth_score: f32,
     /// Heights over this are raised, mm.
     pub raised_mm: f64,
+    /// Stir through the highest raised point ([`StereoSection::stir_at_raised`]).
+    pub stir_at_raised: bool,
 }
 
 /// The default least depth-match score of a raised candidate picked while
@@ -194,6 +205,7 @@ impl StereoSection {
             loose_left_right_px: self.loose_left_right_px,
             min_raised_depth_score: self.min_raised_depth_score,
             raised_mm: self.raised_mm,
+            stir_at_raised: self.stir_at_raised,
         }
     }
 

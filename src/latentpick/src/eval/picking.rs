@@ -93,6 +93,11 @@ pub struct PickingArgs {
     /// `defaults_2026-12-22/` and every older row; unset: the cell's default, 0.7).
     #[arg(long)]
     pub min_raised_depth_score: Option<f32>,
+    /// With `--stereo`: a stir goes through the highest point of the
+    /// workspace the pair measures raised (`stereo.stir_at_raised`; unset:
+    /// the cell's default, off; also given bare).
+    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_missing_value = "true")]
+    pub stir_at_raised: Option<bool>,
     /// A sweep frees failed spots only within its reach and where the next
     /// frame shows the pile changed (`pick.stuck_until_changed`; true, the
     /// cell's default since 2026-12-24, also given bare; `false` for the
@@ -111,6 +116,11 @@ pub struct PickingArgs {
     /// adopted).
     #[arg(long)]
     pub min_box_confidence: Option<f32>,
+    /// Once no sweep is left, this many failed attempts in a row end the
+    /// trial (`pick.halt_after_failures`; unset: the cell's default, 3
+    /// since 2026-12-24; 0: never, as in the rows run before).
+    #[arg(long)]
+    pub halt_after_failures: Option<u32>,
     /// How far the full-frame template searches' windows may reach past
     /// the frame's edges, template pixels (`pick.past_edge_px`; 0: inside
     /// only, the cell's default).
@@ -177,42 +187,13 @@ impl PickingArgs {
 /// The plot's name in `--out`.
 const PLOT: &str = "picking_scores.svg";
 
-/// Panels of the score-per-cycle plot from a picking.json document: one per
-/// condition, in the order the rows name them.
-fn panels_from_json(doc: &serde_json::Value) -> anyhow::Result<Vec<plots::Panel>> {
-    let rows = doc["rows"].as_array().context("picking.json has no rows")?;
-    let mut panels: Vec<plots::Panel> = Vec::new();
-    for row in rows {
-        let (Some(condition), Some(strategy)) = (row["condition"].as_str(), row["strategy"].as_str()) else {
-            anyhow::bail!("a picking.json row lacks its condition or strategy: {row}");
-        };
-        let cycles = row["score_per_cycle_first_trial"]
-            .as_array()
-            .map(|cycles| {
-                cycles
-                    .iter()
-                    .map(|c| (c[0].as_f64().unwrap_or(f64::NAN), c[1].as_bool().unwrap_or(false)))
-                    .collect()
-            })
-            .unwrap_or_default();
-        match panels.iter_mut().find(|p| p.title == condition) {
-            Some(panel) => panel.series.push((strategy.to_string(), cycles)),
-            None => panels.push(plots::Panel {
-                title: condition.to_string(),
-                series: vec![(strategy.to_string(), cycles)],
-            }),
-        }
-    }
-    Ok(panels)
-}
-
 /// `--replot`: redraws the plot from `out/picking.json`.
 fn replot(out: &std::path::Path) -> anyhow::Result<()> {
     let path = out.join("picking.json");
     let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
     let doc: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))?;
-    plots::score_per_cycle(&out.join(PLOT), &panels_from_json(&doc)?)?;
+    plots::score_per_cycle(&out.join(PLOT), &plots::picking_panels(&doc)?)?;
     eprintln!("redrew {} from {}", out.join(PLOT).display(), path.display());
     Ok(())
 }
@@ -275,6 +256,9 @@ fn trial_config(
     if let Some(c) = args.min_box_confidence {
         config.pick.min_box_confidence = c;
     }
+    if let Some(n) = args.halt_after_failures {
+        config.pick.halt_after_failures = n;
+    }
     config.pick.past_edge_px = args.past_edge_px;
     config.pick.sweeps_restart_on_pick = args.sweeps_restart_on_pick;
     config.pick.sweep_edge_inward = args.sweep_edge_inward;
@@ -316,6 +300,7 @@ fn trial_config(
     }
     config.stereo.min_raised_depth_score =
         args.min_raised_depth_score.unwrap_or(config.stereo.min_raised_depth_score);
+    config.stereo.stir_at_raised = args.stir_at_raised.unwrap_or(config.stereo.stir_at_raised);
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
     config.record.dir = Some(records.join(condition).join(strategy.to_string().replace(':', "-")));
@@ -475,7 +460,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "min_box_confidence": args.min_box_confidence.unwrap_or(cell::pick::PickSettings::default().min_box_confidence), "min_seal_after_sweeps": args.min_seal_after_sweeps,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "stir_at_raised": described.stereo.enabled && described.stereo.stir_at_raised, "min_box_confidence": args.min_box_confidence.unwrap_or(cell::pick::PickSettings::default().min_box_confidence), "halt_after_failures": described.pick.halt_after_failures, "min_seal_after_sweeps": args.min_seal_after_sweeps,
         "wait_below_reference_share": args.wait_below_reference_share,
         "sweep_aims_from_search": args.sweep_aims_from_search,
         "sweep_aims_from_search_after": args.sweep_aims_from_search_after,
@@ -498,15 +483,15 @@ mod tests {
             {"condition": "overlap", "strategy": "cem", "score_per_cycle_first_trial": [[0.8, false]]},
             {"condition": "poses", "strategy": "linear:150", "score_per_cycle_first_trial": null},
         ]});
-        let panels = panels_from_json(&doc).expect("panels");
+        let panels = plots::picking_panels(&doc).expect("panels");
         let titles: Vec<&str> = panels.iter().map(|p| p.title.as_str()).collect();
         assert_eq!(titles, ["poses", "overlap"]);
         assert_eq!(panels[0].series.len(), 2);
         assert_eq!(panels[0].series[0].1[0], (0.9, true));
         assert!(panels[0].series[0].1[1].0.is_nan(), "null (a NaN score) reads back as NaN");
         assert!(panels[0].series[1].1.is_empty());
-        assert!(panels_from_json(&json!({"rows": [{"strategy": "cem"}]})).is_err());
-        assert!(panels_from_json(&json!({})).is_err());
+        assert!(plots::picking_panels(&json!({"rows": [{"strategy": "cem"}]})).is_err());
+        assert!(plots::picking_panels(&json!({})).is_err());
     }
 
     /// `eval picking`'s arguments parsed from `flags`.

@@ -61,6 +61,12 @@ pub(super) fn loop_kind(paper_loop: bool, config: &CellConfig) -> String {
     {
         edge.push_str(", boxes tried by match × YOLO confidence, best first");
     }
+    if pick.halt_after_failures > 0 {
+        edge.push_str(&format!(
+            ", a trial ended after {} failed attempts in a row with no sweep left",
+            pick.halt_after_failures
+        ));
+    }
     if pick.min_seal_after_sweeps > 0.0 {
         edge.push_str(&format!(", a seal floor of {} once the sweeps are spent", pick.min_seal_after_sweeps));
     }
@@ -95,6 +101,9 @@ pub(super) fn heights(config: &CellConfig) -> String {
             "; a candidate over {} mm up whose depth match scores under {raised} passed over while sweeps are left",
             stereo.raised_mm
         ));
+    }
+    if stereo.stir_at_raised && config.pick.stir_unmoved {
+        tilt.push_str(&format!("; stirs through the highest point measured over {} mm up", stereo.raised_mm));
     }
     let loose = if stereo.loose_left_right_px > 0.0 {
         format!(

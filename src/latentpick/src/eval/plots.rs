@@ -286,6 +286,33 @@ fn xml_escape(text: &str) -> String {
     text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
+/// Panels of the score-per-cycle plot from a picking.json document: one per
+/// condition, in the order the rows name them.
+pub(super) fn picking_panels(doc: &serde_json::Value) -> anyhow::Result<Vec<Panel>> {
+    let rows = doc["rows"].as_array().context("picking.json has no rows")?;
+    let mut panels: Vec<Panel> = Vec::new();
+    for row in rows {
+        let (Some(condition), Some(strategy)) = (row["condition"].as_str(), row["strategy"].as_str()) else {
+            anyhow::bail!("a picking.json row lacks its condition or strategy: {row}");
+        };
+        let cycles = row["score_per_cycle_first_trial"]
+            .as_array()
+            .map(|cycles| {
+                cycles
+                    .iter()
+                    .map(|c| (c[0].as_f64().unwrap_or(f64::NAN), c[1].as_bool().unwrap_or(false)))
+                    .collect()
+            })
+            .unwrap_or_default();
+        match panels.iter_mut().find(|p| p.title == condition) {
+            Some(panel) => panel.series.push((strategy.to_string(), cycles)),
+            None => panels
+                .push(Panel { title: condition.to_string(), series: vec![(strategy.to_string(), cycles)] }),
+        }
+    }
+    Ok(panels)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
