@@ -84,8 +84,12 @@ pub struct StereoSection {
     /// measures over `raised_mm` up, and where no sweep was seen to move
     /// nothing: a pile or a stacked pair, which YOLO passes over and the
     /// template may not find. Where no point is raised, the stir goes
-    /// through the point farthest from every aim, as without stereo. Off
-    /// by default.
+    /// through the point farthest from every aim, as without stereo. On by
+    /// default since 2026-12-24: with `stir_unmoved`'s farthest-point
+    /// stirs an in-style stacked bin stopped at 48 % cleared, its stacks
+    /// never swept; with it every stacked bin cleared, and the fifth
+    /// held-out family's `overlap` bins cleared 99.2 % against 91.2 %
+    /// (`models/eval/stir_at_raised/`).
     pub stir_at_raised: bool,
 }
 
@@ -108,7 +112,7 @@ impl Default for StereoSection {
             min_ring_in_view: DepthParams::default().min_ring_in_view,
             min_raised_depth_score: DEFAULT_MIN_RAISED_DEPTH_SCORE,
             raised_mm: DEFAULT_RAISED_MM,
-            stir_at_raised: false,
+            stir_at_raised: true,
         }
     }
 }

@@ -95,7 +95,7 @@ pub struct PickingArgs {
     pub min_raised_depth_score: Option<f32>,
     /// With `--stereo`: a stir goes through the highest point of the
     /// workspace the pair measures raised (`stereo.stir_at_raised`; unset:
-    /// the cell's default, off; also given bare).
+    /// the cell's default, on since 2026-12-24; `false` for the rows run before).
     #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_missing_value = "true")]
     pub stir_at_raised: Option<bool>,
     /// A sweep frees failed spots only within its reach and where the next
