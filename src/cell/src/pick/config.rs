@@ -192,9 +192,9 @@ pub struct PickSettings {
     /// each bin's last success. Only judged failures count, and only those
     /// made with no sweep left (an unverified pick counts neither way); a
     /// success starts the count afresh. 0: never (the paper's loop). The
-    /// default, 3, was set from the records of the rows on record: no row
+    /// default, 3, was set from the records of the rows on record: no bin
     /// in style, of the fourth family or on the tuning seeds has three
-    /// failures in a row anywhere (`models/eval/failure_halt/`).
+    /// failures in a row with no sweep left (`models/eval/failure_halt/`).
     pub halt_after_failures: u32,
     /// While a sweep is left, a candidate scoring under this share of the
     /// trial's reference score (the highest best match of its first
