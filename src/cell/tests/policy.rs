@@ -901,6 +901,9 @@ async fn with_stereo_and_stir_at_raised_a_stir_goes_through_a_raised_nut() {
         let camera = cell::simcell::SimCamera::new(Arc::clone(&bin));
         let trial = stereo_trial(config, camera, arm.clone(), script(), calibration.clone(), heights).await;
         assert_eq!(trial.report.sweeps, 2, "{:?}", trial.report);
+        // No candidate was measured (none passed): only a stir at raised
+        // points measures depths, and its time is the report's.
+        assert_eq!(trial.report.depth_ms > 0.0, at_raised, "depth time {}", trial.report.depth_ms);
         let Some(&Motion::Sweep(from, to)) = arm.log().last() else { panic!("{:?}", arm.log()) };
         // The stroke's middle is its aim (the stroke fits the workspace).
         let mid = [(from[0] + to[0]) / 2.0, (from[1] + to[1]) / 2.0];

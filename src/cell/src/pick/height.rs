@@ -228,7 +228,7 @@ fn loose_height(
 
 /// One candidate's height (and its face's tilt when `with_tilt`), timed
 /// into `depth_ms`.
-fn measure(
+pub(super) fn measure(
     gauge: &HeightGauge,
     (left, right): &(image::GrayImage, image::GrayImage),
     at: [f32; 2],

@@ -334,7 +334,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         if !(due && self.sweeps_left()) {
             return Ok(None);
         }
-        let Some(((from, to), aim)) = self.sweep_for(frame, answer).await else { return Ok(None) };
+        let Some(((from, to), aim)) = self.sweep_for(frame, answer, &mut report.depth_ms).await else {
+            return Ok(None);
+        };
         self.motion_epoch += 1;
         let robot_started = Instant::now();
         let swept = self.robot.sweep(from, to).await;

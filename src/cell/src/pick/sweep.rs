@@ -3,6 +3,7 @@
 //! another chance, and when failures with no sweep left end the trial.
 
 use super::config::{Mode, SWEEP_AIMS};
+use super::height::measure;
 use super::policy::{Answer, Candidate};
 use super::sense::Frame;
 use super::{Outcome, PickLoop};
@@ -100,8 +101,14 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// `pick.sweep_aims_from_search_after` sweeps since the last pick have
     /// been made. With `pick.stir_unmoved`, aims where an earlier sweep
     /// moved nothing are passed over, and a frame left with none is stirred
-    /// ([`PickLoop::stir`]).
-    pub(super) async fn sweep_for(&mut self, frame: &Frame, answer: &Answer) -> Option<Aimed> {
+    /// ([`PickLoop::stir`]). Depths a stir measures are timed into
+    /// `depth_ms`.
+    pub(super) async fn sweep_for(
+        &mut self,
+        frame: &Frame,
+        answer: &Answer,
+        depth_ms: &mut f64,
+    ) -> Option<Aimed> {
         let image = &frame.image;
         // In hybrid mode a refine answer reaches a sweep only when a box
         // passed (otherwise the fallback search answered, `updated`).
@@ -111,18 +118,18 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             && self.counters.sweeps_since_pick >= u64::from(pick.sweep_aims_from_search_after);
         if search_due && boxes_passed && !answer.candidates.is_empty() {
             match self.fallback_search(image, answer.latent).await {
-                Ok(aims) if !aims.candidates.is_empty() => return self.sweep_live(frame, &aims),
+                Ok(aims) if !aims.candidates.is_empty() => return self.sweep_live(frame, &aims, depth_ms),
                 Ok(_) => {}
                 Err(e) => tracing::warn!("template search for sweep aims failed, aiming at the boxes: {e}"),
             }
         }
-        self.sweep_live(frame, answer)
+        self.sweep_live(frame, answer, depth_ms)
     }
 
     /// [`PickLoop::plan_sweep`] over the aims of `answer` where no sweep
     /// was seen to move nothing; a stir when it had aims and all were such,
     /// or when the last [`STIR_AFTER_UNMOVED`] sweeps moved nothing.
-    fn sweep_live(&mut self, frame: &Frame, answer: &Answer) -> Option<Aimed> {
+    fn sweep_live(&mut self, frame: &Frame, answer: &Answer, depth_ms: &mut f64) -> Option<Aimed> {
         let image = &frame.image;
         if !self.config.pick.stir_unmoved {
             return self.plan_sweep(answer, image.dimensions());
@@ -131,7 +138,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         live.candidates.retain(|c| !self.spots.unmoved_aim(image, c.center));
         let distrusted = self.spots.unmoved_in_a_row() >= STIR_AFTER_UNMOVED;
         if !answer.candidates.is_empty() && (live.candidates.is_empty() || distrusted) {
-            return self.stir(image, frame.eyes.as_ref());
+            return self.stir(image, frame.eyes.as_ref(), depth_ms);
         }
         self.plan_sweep(&live, image.dimensions())
     }
@@ -143,11 +150,12 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// and `stereo.stir_at_raised`, the highest raised point
     /// ([`PickLoop::raised_point`]); else the point farthest from every
     /// sweep aim of the trial. Strokes turn as [`PickLoop::sweep_stroke`]'s
-    /// do. `None` when no point fits.
+    /// do. `None` when no point fits. Its depths are timed into `depth_ms`.
     pub(super) fn stir(
         &self,
         image: &image::GrayImage,
         eyes: Option<&(image::GrayImage, image::GrayImage)>,
+        depth_ms: &mut f64,
     ) -> Option<Aimed> {
         let points = self.stir_points(image.dimensions());
         let aims = self.spots.aims();
@@ -156,7 +164,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             aims.iter().map(|a| (a[0] - p[0]).hypot(a[1] - p[1])).fold(f32::INFINITY, f32::min)
         };
         let farthest = || points.iter().copied().max_by(|a, b| clearance(&a.0).total_cmp(&clearance(&b.0)));
-        let (px, mm) = self.raised_point(&points, image, eyes).or_else(farthest)?;
+        let (px, mm) = self.raised_point(&points, image, eyes, depth_ms).or_else(farthest)?;
         Some((self.stroke_through(mm, (self.sweeps as f64 * 67.0).to_radians())?, px))
     }
 
@@ -178,14 +186,15 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// With heights and `stereo.stir_at_raised`, the highest of `points`
     /// that the pair measures over `stereo.raised_mm` up and where no sweep
     /// was seen to move nothing (`image` still shows it as it was): a pile
-    /// or a stacked pair stands there.
+    /// or a stacked pair stands there. Each depth is timed into `depth_ms`.
     fn raised_point(
         &self,
         points: &[([f32; 2], [f64; 2])],
         image: &image::GrayImage,
         eyes: Option<&(image::GrayImage, image::GrayImage)>,
+        depth_ms: &mut f64,
     ) -> Option<([f32; 2], [f64; 2])> {
-        let (Some(heights), Some((left, right))) = (self.heights.as_ref(), eyes) else { return None };
+        let (Some(heights), Some(eyes)) = (self.heights.as_ref(), eyes) else { return None };
         if !heights.policy.stir_at_raised {
             return None;
         }
@@ -193,7 +202,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .iter()
             .filter(|(px, _)| !self.spots.unmoved_aim(image, *px))
             .filter_map(|&(px, mm)| {
-                let up = heights.gauge.height_at(left, right, px).ok()?.height_mm;
+                let up = measure(&heights.gauge, eyes, px, false, depth_ms).ok()?.height_mm;
                 (up > heights.policy.raised_mm).then_some((up, px, mm))
             })
             .max_by(|a, b| a.0.total_cmp(&b.0))
