@@ -27,14 +27,15 @@ use serde_json::json;
 use sim::look::Style;
 use sim::scene::Preset;
 
-use super::{command_line, write, CommonArgs};
+use super::{command_line, in_style, write, CommonArgs};
 
 /// `latentpick eval depth` flags.
 #[derive(Debug, Clone, Args)]
 pub struct DepthArgs {
     #[command(flatten)]
     pub common: CommonArgs,
-    /// Styles (those with a pinhole camera: randomized, held_out).
+    /// Styles (those with a pinhole camera: randomized, held_out,
+    /// held_out_5).
     #[arg(long, value_delimiter = ',', default_value = "randomized,held_out")]
     pub styles: Vec<String>,
     /// Bin presets (`overlap` piles nuts on each other, `stacked` puts them
@@ -193,9 +194,9 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
             let h_worst = height_abs.last().copied().unwrap_or(f64::NAN);
             let refused: Vec<String> = tally.refusals.iter().map(|(k, n)| format!("{n} {k}")).collect();
             let given = tally.errors.len();
-            let in_style = if style == Style::HeldOut { "no" } else { "yes" };
+            let trained_on = if in_style(style_name) { "yes" } else { "no" };
             table.push_str(&format!(
-                "| {style_name} | {in_style} | {condition} | {scenes} | {} | {given} ({:.0} %) | {median:.2} mm | {p95:.2} mm | {worst:.1} mm | {bias:+.2} mm | {h_median:.2} mm | {h_p95:.2} mm | {h_worst:.1} mm | {} | {ms_median:.1} |\n",
+                "| {style_name} | {trained_on} | {condition} | {scenes} | {} | {given} ({:.0} %) | {median:.2} mm | {p95:.2} mm | {worst:.1} mm | {bias:+.2} mm | {h_median:.2} mm | {h_p95:.2} mm | {h_worst:.1} mm | {} | {ms_median:.1} |\n",
                 tally.nuts,
                 100.0 * given as f64 / tally.nuts.max(1) as f64,
                 if refused.is_empty() { "none".to_string() } else { refused.join(", ") },
@@ -208,7 +209,7 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
             tilt_ms.sort_by(f64::total_cmp);
             let over = |v: &[TiltPair]| v.iter().filter(|(_, m)| m.is_some_and(|m| m > limit)).count();
             tilt_table.push_str(&format!(
-                "| {style_name} | {in_style} | {condition} | {} | {:.1}° | {:.1}° | {} | {} | {} | {} | {:.1} |\n",
+                "| {style_name} | {trained_on} | {condition} | {} | {:.1}° | {:.1}° | {} | {} | {} | {} | {:.1} |\n",
                 tilt_abs.len(),
                 quantile(&tilt_abs, 0.5),
                 quantile(&tilt_abs, 0.95),

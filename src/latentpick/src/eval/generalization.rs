@@ -35,7 +35,7 @@ use serde_json::json;
 use sim::look::Style;
 use sim::scene::{Preset, SceneConfig};
 
-use super::{command_line, load_engine, mean_sd, write, CommonArgs, EvalScene, NotGraspable};
+use super::{command_line, in_style, load_engine, mean_sd, write, CommonArgs, EvalScene, NotGraspable};
 
 /// `latentpick eval generalization` flags.
 #[derive(Debug, Clone, Args)]
@@ -81,11 +81,6 @@ const METHODS: [(Method, &str); 5] = [
     (Method::HybridTimesConfidence, "hybrid, ranked by match × confidence"),
     (Method::HybridWithPeaks, "hybrid + template-peak proposals"),
 ];
-
-/// Whether a style is one the models were trained on.
-fn in_style(style: &str) -> bool {
-    matches!(style, "paper" | "randomized")
-}
 
 /// The scenes of one condition.
 fn scenes(

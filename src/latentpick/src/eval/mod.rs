@@ -115,6 +115,12 @@ pub fn run(command: &EvalCommand) -> anyhow::Result<()> {
     }
 }
 
+/// Whether a style is one the models were trained on (the paper presets
+/// and `randomized`); every other style is held out.
+fn in_style(style: &str) -> bool {
+    matches!(style, "paper" | "randomized")
+}
+
 /// Mean and sample standard deviation (0 for one value).
 pub fn mean_sd(values: &[f64]) -> (f64, f64) {
     if values.is_empty() {
