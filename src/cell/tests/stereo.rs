@@ -255,3 +255,43 @@ fn a_nut_cut_by_the_frames_lower_edge_is_matched_on_the_part_of_its_ring_in_view
     }
     assert!(measured >= 3, "cut rings measured: {measured}");
 }
+
+#[test]
+fn the_stereo_sections_ring_and_uniqueness_reach_the_gauge() {
+    use cell::calibration::{Calibration, MapKind};
+    use cell::simbin::{SimBin, SimBinConfig, MARKER_HEIGHT_MM};
+    let config = SimBinConfig {
+        preset: "poses".into(),
+        style: "randomized".into(),
+        seed: 5,
+        ..SimBinConfig::default()
+    };
+    let mut bin = SimBin::new(config).expect("bin");
+    let pairs = bin.marker_pairs(4, 24.0, 0.3, 7);
+    let calibration = Calibration::fit(MapKind::Homography, &pairs, [640, 480], None, None, [-60.0, 120.0])
+        .expect("calibrates");
+    let gauge = |section: &cell::stereo::StereoSection| {
+        cell::simcell::height_gauge(&bin, &calibration, section, None).expect("two eyes").expect("gauge")
+    };
+    let shipped = gauge(&Default::default());
+    let small =
+        cell::stereo::StereoSection { ring_outer_mm: 6.5, min_uniqueness: 0.06, ..Default::default() };
+    let small = gauge(&small);
+    assert_eq!((small.params().outer_radius_mm, small.params().min_uniqueness), (6.5, 0.06));
+    assert_eq!(shipped.params().outer_radius_mm, DepthParams::default().outer_radius_mm);
+    let (left, right) = bin.capture_stereo().expect("two eyes");
+    let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+    let (mut measured, mut differ) = (0, 0);
+    for nut in truth.iter().filter(|t| t.graspable) {
+        let at = [nut.grasp_px[0] as f32, nut.grasp_px[1] as f32];
+        let (a, b) = (shipped.height_at(&left, &right, at), small.height_at(&left, &right, at));
+        if let Ok(h) = &b {
+            measured += 1;
+            let error = h.height_mm - (nut.grasp_mm[2] - MARKER_HEIGHT_MM);
+            assert!(error.abs() < 3.0, "the 6.5 mm ring is {error:.1} mm off");
+        }
+        differ += usize::from(a.map(|h| h.height_mm).ok() != b.map(|h| h.height_mm).ok());
+    }
+    assert!(measured >= 5, "the smaller ring measured {measured} graspable nuts");
+    assert!(differ > 0, "the smaller ring matched exactly as the shipped one at every nut");
+}

@@ -69,6 +69,15 @@ pub struct StereoSection {
     /// Least share of a grasp ring that must lie in the frame for its
     /// part in view to be matched (a nut cut by the frame's edge).
     pub min_ring_in_view: f64,
+    /// Outer radius of the matched grasp ring, mm (its inner one, 3 mm,
+    /// lies inside an M8 nut's hole). The default, 7.5 mm, reaches the
+    /// hexagon's corners; 6.5 mm with `min_uniqueness` 0.06 measured more
+    /// nuts with smaller worst errors on the tuning seeds and the fifth
+    /// held-out family (`models/eval/held_out_5/README.md`), not adopted.
+    pub ring_outer_mm: f64,
+    /// Least margin of the depth match's best score over its best more
+    /// than 2 px of disparity away: a repeated texture matches at several.
+    pub min_uniqueness: f32,
     /// A candidate measured over `raised_mm` above the markers' plane
     /// whose depth match (one disparity over the whole ring) scores under
     /// this is passed over while a sweep can still change the pile: a nut
@@ -110,6 +119,8 @@ impl Default for StereoSection {
             max_tilt_deg: DEFAULT_MAX_TILT_DEG,
             loose_left_right_px: DEFAULT_LOOSE_LEFT_RIGHT_PX,
             min_ring_in_view: DepthParams::default().min_ring_in_view,
+            ring_outer_mm: DepthParams::default().outer_radius_mm,
+            min_uniqueness: DepthParams::default().min_uniqueness,
             min_raised_depth_score: DEFAULT_MIN_RAISED_DEPTH_SCORE,
             raised_mm: DEFAULT_RAISED_MM,
             stir_at_raised: true,
@@ -183,6 +194,18 @@ impl StereoSection {
         {
             return Err(format!("stereo.min_ring_in_view {} must lie in (0, 1]", self.min_ring_in_view));
         }
+        let inner = DepthParams::default().inner_radius_mm;
+        if !(self.ring_outer_mm.is_finite() && self.ring_outer_mm > inner + 1.0 && self.ring_outer_mm <= 15.0)
+        {
+            return Err(format!(
+                "stereo.ring_outer_mm {} must lie in ({}, 15]: over the ring's inner radius, {inner} mm, by more than 1 mm",
+                self.ring_outer_mm,
+                inner + 1.0
+            ));
+        }
+        if !(self.min_uniqueness.is_finite() && (0.0..=1.0).contains(&self.min_uniqueness)) {
+            return Err(format!("stereo.min_uniqueness {} must lie in 0..=1", self.min_uniqueness));
+        }
         if !(self.min_raised_depth_score.is_finite() && (0.0..=1.0).contains(&self.min_raised_depth_score)) {
             return Err(format!(
                 "stereo.min_raised_depth_score {} must lie in 0..=1 (0: off)",
@@ -241,6 +264,8 @@ impl StereoSection {
         let params = DepthParams {
             pixels_per_mm: calibration.pixels_per_mm(),
             min_ring_in_view: self.min_ring_in_view,
+            outer_radius_mm: self.ring_outer_mm,
+            min_uniqueness: self.min_uniqueness,
             ..DepthParams::default()
         };
         let origin = crop.map_or([0.0, 0.0], |[x, y, _, _]| [f64::from(x), f64::from(y)]);
@@ -268,12 +293,20 @@ mod tests {
             StereoSection { loose_left_right_px: f64::NAN, ..StereoSection::default() },
             StereoSection { min_ring_in_view: 0.0, ..StereoSection::default() },
             StereoSection { min_ring_in_view: 1.5, ..StereoSection::default() },
+            StereoSection { ring_outer_mm: 3.5, ..StereoSection::default() },
+            StereoSection { ring_outer_mm: f64::INFINITY, ..StereoSection::default() },
+            StereoSection { min_uniqueness: -0.1, ..StereoSection::default() },
+            StereoSection { min_uniqueness: f32::NAN, ..StereoSection::default() },
         ];
         for (section, name) in bad.iter().zip([
             "loose_left_right_px",
             "loose_left_right_px",
             "min_ring_in_view",
             "min_ring_in_view",
+            "ring_outer_mm",
+            "ring_outer_mm",
+            "min_uniqueness",
+            "min_uniqueness",
         ]) {
             let e = section.validate().expect_err("refused");
             assert!(e.contains(name), "{e}");

@@ -52,6 +52,14 @@ pub struct DepthArgs {
     /// cell's default unless set).
     #[arg(long)]
     pub max_left_right_px: Option<f64>,
+    /// The grasp ring's outer radius, mm (the cell's `stereo.ring_outer_mm`
+    /// unless set).
+    #[arg(long)]
+    pub ring_outer_mm: Option<f64>,
+    /// Least margin of the best match over one more than 2 px away (the
+    /// cell's `stereo.min_uniqueness` unless set).
+    #[arg(long)]
+    pub min_uniqueness: Option<f32>,
     /// The tilt past which the loop passes a nut over, degrees, for the
     /// tilt table's counts (the cell's `stereo.max_tilt_deg` unless set).
     #[arg(long)]
@@ -86,10 +94,24 @@ fn quantile(v: &[f64], q: f64) -> f64 {
     v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
 }
 
+/// The cell's `[stereo]` section with the flags' ring and uniqueness,
+/// checked as the cell checks it.
+fn stereo_section(args: &DepthArgs) -> anyhow::Result<cell::stereo::StereoSection> {
+    let shipped = cell::stereo::StereoSection::default();
+    let section = cell::stereo::StereoSection {
+        ring_outer_mm: args.ring_outer_mm.unwrap_or(shipped.ring_outer_mm),
+        min_uniqueness: args.min_uniqueness.unwrap_or(shipped.min_uniqueness),
+        ..shipped
+    };
+    section.validate().map_err(|e| anyhow::anyhow!("eval depth: {e}"))?;
+    Ok(section)
+}
+
 /// Measures one bin into `tally`.
 fn measure(
     bin: &cell::simbin::SimBin,
     args: &DepthArgs,
+    section: &cell::stereo::StereoSection,
     jitter: &Normal<f64>,
     rng: &mut rand_chacha::ChaCha8Rng,
     tilt_rng: &mut rand_chacha::ChaCha8Rng,
@@ -98,8 +120,7 @@ fn measure(
     let scene = bin.scene();
     let rig = bin.stereo_rig().context("the style has no pinhole camera")?;
     let calibration = cell::simcell::calibrate(bin).map_err(|e| anyhow::anyhow!(e))?;
-    let gauge = cell::simcell::height_gauge(bin, &calibration, &Default::default(), None)
-        .context("no right eye")??;
+    let gauge = cell::simcell::height_gauge(bin, &calibration, section, None).context("no right eye")??;
     let params = cell::stereo::DepthParams {
         min_score: args.min_score.unwrap_or(gauge.params().min_score),
         max_left_right_px: args.max_left_right_px.unwrap_or(gauge.params().max_left_right_px),
@@ -153,6 +174,7 @@ fn measure(
 /// Runs `latentpick eval depth`.
 pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
     let scenes = args.common.trials(10, 2);
+    let section = stereo_section(args)?;
     let jitter = Normal::new(0.0, args.grasp_jitter_px.max(0.0)).context("--grasp-jitter-px")?;
     let mut table = String::from(
         "| style | in style? | condition | scenes | graspable nuts | depth given | median abs error | 95th percentile | worst | mean error (bias) | height: median abs error | height: 95th percentile | height: worst | refused (why) | ms per depth (median, one core) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
@@ -179,7 +201,7 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
                     ..Default::default()
                 };
                 let bin = cell::simbin::SimBin::new(config).map_err(|e| anyhow::anyhow!(e))?;
-                measure(&bin, args, &jitter, &mut rng, &mut tilt_rng, &mut tally)?;
+                measure(&bin, args, &section, &jitter, &mut rng, &mut tilt_rng, &mut tally)?;
             }
             let mut abs: Vec<f64> = tally.errors.iter().map(|e| e.abs()).collect();
             abs.sort_by(f64::total_cmp);
@@ -230,7 +252,7 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
     let limits = cell::stereo::HeightLimits::default();
     let md = format!(
         "# Depth at graspable nuts from the stereo pair\n\n`{command}`\n\nThe simulated ZED 2i (120 mm baseline; 640×480 crops of each eye, about 1100 px focal length), \
-         each graspable nut's grasp point moved by a detection error of σ = {} px, measured by the cell's height gauge (the disparity search bounded to heights of {} to {} mm above the calibration markers' plane, the plane found from the cell's own hand-eye calibration); \
+         each graspable nut's grasp point moved by a detection error of σ = {} px, measured by the cell's height gauge (a grasp ring of {inner}–{outer} mm radius matched with a uniqueness margin of at least {uniq}; the disparity search bounded to heights of {} to {} mm above the calibration markers' plane, the plane found from the cell's own hand-eye calibration); \
          depth error = measured − true depth of the nut's top-face centre along the left eye's axis; height error = measured − true height of that point above the markers' plane, what the pick's Z is made of.\n\n{table}\n\n\
          ## The top face's tilt\n\nThe same nuts' tilt from the markers' plane, measured by matching the grasp ring with a disparity slope (the loop measures it only for the candidate it is about to pick, and passes over one tilted past `stereo.max_tilt_deg` while a sweep is left), against the truth; \
          and the nuts the gripper cannot take only for their tilt (top-most, at least {visible:.0} % in view, tilted past {max}°), which the measure should find too steep.\n\n{tilt_table}",
@@ -239,10 +261,16 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
         limits.highest_mm,
         visible = 100.0 * sim::truth::MIN_VISIBLE_FRACTION,
         max = sim::truth::MAX_GRASP_TILT_DEG,
+        inner = cell::stereo::DepthParams::default().inner_radius_mm,
+        outer = section.ring_outer_mm,
+        uniq = section.min_uniqueness,
     );
     print!("{md}");
     write(&args.common.out, "depth.md", &md)?;
-    let doc = json!({"command": command, "grasp_jitter_px": args.grasp_jitter_px, "rows": rows});
+    let doc = json!({
+        "command": command, "grasp_jitter_px": args.grasp_jitter_px,
+        "ring_outer_mm": section.ring_outer_mm, "min_uniqueness": section.min_uniqueness, "rows": rows,
+    });
     write(&args.common.out, "depth.json", &serde_json::to_string_pretty(&doc)?)?;
     Ok(())
 }

@@ -113,6 +113,13 @@ pub(super) fn heights(config: &CellConfig) -> String {
     } else {
         String::new()
     };
+    let shipped = cell::stereo::StereoSection::default();
+    if (stereo.ring_outer_mm, stereo.min_uniqueness) != (shipped.ring_outer_mm, shipped.min_uniqueness) {
+        tilt.push_str(&format!(
+            "; a grasp ring of {} mm outer radius matched with a uniqueness margin of {}",
+            stereo.ring_outer_mm, stereo.min_uniqueness
+        ));
+    }
     format!(
         "picking each nut at its height from the stereo pair (plausible from {} mm; {fallback}{loose}{tilt})",
         stereo.lowest_mm,
