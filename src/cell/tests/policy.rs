@@ -892,9 +892,15 @@ async fn with_stereo_and_stir_at_raised_a_stir_goes_through_a_raised_nut() {
         script
     };
     let mut strokes = Vec::new();
-    for at_raised in [true, false] {
+    // The third run's grasp settings refuse every match (no margin reaches
+    // 2.5): the stir's survey matches with its own, and still finds the stack.
+    for (at_raised, refusing) in [(true, false), (false, false), (true, true)] {
         let mut heights = heights.clone();
         heights.policy.stir_at_raised = at_raised;
+        if refusing {
+            let params = cell::stereo::DepthParams { min_uniqueness: 2.5, ..*heights.gauge.params() };
+            heights.gauge = heights.gauge.with_params(params);
+        }
         let config =
             policy(|p| (p.sweep_after, p.max_sweeps, p.halt_after, p.stir_unmoved) = (1, 2, 2, true));
         let arm = LoggingArm::default();
@@ -911,9 +917,10 @@ async fn with_stereo_and_stir_at_raised_a_stir_goes_through_a_raised_nut() {
     }
     // The stir's grid is 32 px, about 9 mm: its aim lies on a stacked nut
     // to within a grid step, and without the setting elsewhere.
-    let [at_raised, farthest] = strokes[..] else { unreachable!() };
+    let [at_raised, farthest, surveyed] = strokes[..] else { unreachable!() };
     assert!(at_raised < 12.0, "the stir aims {at_raised:.1} mm from the nearest stacked nut");
     assert!(farthest > 15.0, "without it the stir aims elsewhere ({farthest:.1} mm from one)");
+    assert!(surveyed < 12.0, "with grasp settings that refuse, the stir aims {surveyed:.1} mm from one");
 }
 
 #[tokio::test]

@@ -244,6 +244,17 @@ pub(super) fn measure(
     })
 }
 
+/// The height at a survey grid point (`HeightGauge::survey_height_at`),
+/// its milliseconds added to `depth_ms`.
+pub(super) fn survey(
+    gauge: &HeightGauge,
+    (left, right): &(image::GrayImage, image::GrayImage),
+    at: [f32; 2],
+    depth_ms: &mut f64,
+) -> Result<GraspHeight, DepthRefusal> {
+    timed(depth_ms, || gauge.survey_height_at(left, right, at))
+}
+
 /// `measure()`'s result, its milliseconds added to `depth_ms`.
 fn timed<T>(depth_ms: &mut f64, measure: impl FnOnce() -> T) -> T {
     let started = Instant::now();

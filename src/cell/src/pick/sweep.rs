@@ -3,7 +3,7 @@
 //! another chance, and when failures with no sweep left end the trial.
 
 use super::config::{Mode, SWEEP_AIMS};
-use super::height::measure;
+use super::height::survey;
 use super::policy::{Answer, Candidate};
 use super::sense::Frame;
 use super::{Outcome, PickLoop};
@@ -186,7 +186,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// With heights and `stereo.stir_at_raised`, the highest of `points`
     /// that the pair measures over `stereo.raised_mm` up and where no sweep
     /// was seen to move nothing (`image` still shows it as it was): a pile
-    /// or a stacked pair stands there. Each depth is timed into `depth_ms`.
+    /// or a stacked pair stands there. Each depth is a survey's
+    /// ([`crate::stereo::HeightGauge::survey_height_at`]: the default ring,
+    /// whatever the grasp settings), timed into `depth_ms`.
     fn raised_point(
         &self,
         points: &[([f32; 2], [f64; 2])],
@@ -202,7 +204,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .iter()
             .filter(|(px, _)| !self.spots.unmoved_aim(image, *px))
             .filter_map(|&(px, mm)| {
-                let up = measure(&heights.gauge, eyes, px, false, depth_ms).ok()?.height_mm;
+                let up = survey(&heights.gauge, eyes, px, depth_ms).ok()?.height_mm;
                 (up > heights.policy.raised_mm).then_some((up, px, mm))
             })
             .max_by(|a, b| a.0.total_cmp(&b.0))

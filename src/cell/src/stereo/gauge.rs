@@ -218,6 +218,27 @@ impl HeightGauge {
         self.measure_with(left, right, grasp_px, &params)
     }
 
+    /// The height at a point of a survey grid (where a stir looks for a
+    /// raised pile), matched with the default ring and uniqueness margin
+    /// whatever the grasp settings: a grid point is not a nut's centre, and
+    /// the wider ring, which takes in a nut's outline from off its centre,
+    /// finds a stacked pair the grasp ring may refuse.
+    pub fn survey_height_at(
+        &self,
+        left: &GrayImage,
+        right: &GrayImage,
+        at_px: [f32; 2],
+    ) -> Result<GraspHeight, DepthRefusal> {
+        let shipped = DepthParams::default();
+        let params = DepthParams {
+            outer_radius_mm: shipped.outer_radius_mm,
+            min_uniqueness: shipped.min_uniqueness,
+            fit_face: false,
+            ..self.params
+        };
+        self.measure_with(left, right, at_px, &params)
+    }
+
     fn measure(
         &self,
         left: &GrayImage,
