@@ -173,13 +173,25 @@ async fn run_seeing(
     outcomes: Vec<bool>,
     board: StatusBoard,
 ) -> Run {
+    run_calibrated(camera, config, script, outcomes, board, calibration()).await
+}
+
+/// [`run_seeing`] with the hand-eye `calibration`.
+async fn run_calibrated(
+    camera: impl Camera,
+    config: LoopConfig,
+    script: Vec<Scripted>,
+    outcomes: Vec<bool>,
+    board: StatusBoard,
+    calibration: Calibration,
+) -> Run {
     let arm = LoggingArm::default();
     let mut pick = PickLoop::new(
         config,
         camera,
         arm.clone(),
         ScriptedDetector::new(script),
-        calibration(),
+        calibration,
         Box::new(Outcomes(outcomes)),
         None,
         board,
@@ -468,6 +480,32 @@ async fn sweeps_aim_at_weak_matches_and_the_halt_rule_counts_afresh_after_each()
     assert_one_sweep_through(&r.arm, [320.0, 240.0]);
     let Asked::Match(m) = &r.detector.asked[1] else { panic!() };
     assert_eq!(m.threshold, Some(0.3), "weak peaks are asked for to aim sweeps");
+}
+
+#[tokio::test]
+async fn a_sweep_aim_no_stroke_reaches_passes_its_turn_to_the_next_aim() {
+    // The workspace ends 100 px in from the frame's left edge (robot
+    // y = -55 mm), and the strongest weak match lies outside it.
+    let pair = |u: f64, v: f64| PointPair { pixel: [u, v], robot_mm: [150.0 + v / 4.0, -80.0 + u / 4.0] };
+    let pairs = [pair(0.0, 0.0), pair(640.0, 0.0), pair(640.0, 480.0), pair(0.0, 480.0), pair(320.0, 240.0)];
+    let workspace = vec![[150.0, -55.0], [270.0, -55.0], [270.0, 80.0], [150.0, 80.0]];
+    let narrow =
+        Calibration::fit(MapKind::Affine, &pairs, [640, 480], None, Some(workspace), [-100.0, 100.0])
+            .expect("calibration");
+    let (outside, inside) = ([40.0, 240.0], [400.0, 240.0]);
+    assert!(narrow.check(robot_xy(outside)[0], robot_xy(outside)[1], template_loop().pick_z_mm).is_err());
+    let weak = [peak(outside, 0.6, 0.99), peak(inside, 0.5, 0.99)];
+    for stir in [false, true] {
+        let config =
+            policy(|p| (p.sweep_after, p.max_sweeps, p.halt_after, p.stir_unmoved) = (1, 1, 2, stir));
+        let mut script = vec![template(&weak)];
+        for _ in 1..4 {
+            script.extend([matched(&weak), template(&weak)]);
+        }
+        let r = run_calibrated(Blank, config, script, vec![], Default::default(), narrow.clone()).await;
+        assert_eq!(r.trial.report.sweeps, 1, "stir_unmoved {stir}: {:?}", r.arm.log());
+        assert_one_sweep_through(&r.arm, inside);
+    }
 }
 
 #[tokio::test]

@@ -128,7 +128,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
 
     /// [`PickLoop::plan_sweep`] over the aims of `answer` where no sweep
     /// was seen to move nothing; a stir when it had aims and all were such,
-    /// or when the last [`STIR_AFTER_UNMOVED`] sweeps moved nothing.
+    /// when the last [`STIR_AFTER_UNMOVED`] sweeps moved nothing, or when
+    /// no stroke reaches any of its aims.
     fn sweep_live(&mut self, frame: &Frame, answer: &Answer, depth_ms: &mut f64) -> Option<Aimed> {
         let image = &frame.image;
         if !self.config.pick.stir_unmoved {
@@ -137,10 +138,11 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let mut live = answer.clone();
         live.candidates.retain(|c| !self.spots.unmoved_aim(image, c.center));
         let distrusted = self.spots.unmoved_in_a_row() >= STIR_AFTER_UNMOVED;
-        if !answer.candidates.is_empty() && (live.candidates.is_empty() || distrusted) {
-            return self.stir(image, frame.eyes.as_ref(), depth_ms);
+        let aimed = answer.candidates.is_empty() || !(live.candidates.is_empty() || distrusted);
+        match aimed.then(|| self.plan_sweep(&live, image.dimensions())).flatten() {
+            None if !answer.candidates.is_empty() => self.stir(image, frame.eyes.as_ref(), depth_ms),
+            planned => planned,
         }
-        self.plan_sweep(&live, image.dimensions())
     }
 
     /// A stroke through a point of the calibrated workspace in view, for a
@@ -240,7 +242,10 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// ([`PickLoop::inward_line`]), or through its centre as before where
     /// no stroke along that edge fits the workspace (a match in the
     /// frame's corner, outside the calibrated area). `None` when there is
-    /// nothing to aim at.
+    /// nothing to aim at. An aim no stroke reaches (outside the calibrated
+    /// workspace) passes its turn to the next: a sweep skipped there would
+    /// be skipped again at the next frame, and the halt rule would end a
+    /// trial that had other aims.
     pub(super) fn sweep_stroke(
         &self,
         candidates: &[Candidate],
@@ -248,8 +253,10 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         frame_size: (u32, u32),
     ) -> Option<Aimed> {
         let aims = candidates.len().min(SWEEP_AIMS);
-        let aim = candidates.get(done as usize % aims.max(1))?;
-        self.stroke_at(aim, done, frame_size).map(|stroke| (stroke, aim.center))
+        (0..aims).find_map(|k| {
+            let aim = &candidates[(done as usize + k) % aims];
+            self.stroke_at(aim, done, frame_size).map(|stroke| (stroke, aim.center))
+        })
     }
 
     /// [`PickLoop::sweep_stroke`]'s stroke for one aim.
