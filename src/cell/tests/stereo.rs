@@ -279,6 +279,15 @@ fn the_stereo_sections_ring_and_uniqueness_reach_the_gauge() {
     let small = gauge(&small);
     assert_eq!((small.params().outer_radius_mm, small.params().min_uniqueness), (6.5, 0.06));
     assert_eq!(shipped.params().outer_radius_mm, DepthParams::default().outer_radius_mm);
+    // A grasp ring whose margin no match reaches, with and without the
+    // shipped ring as its second.
+    let refusing = cell::stereo::StereoSection { min_uniqueness: 1.0, ..Default::default() };
+    let retried = cell::stereo::StereoSection {
+        retry_ring_outer_mm: 7.5,
+        retry_min_uniqueness: 0.02,
+        ..refusing.clone()
+    };
+    let (refusing, retried) = (gauge(&refusing), gauge(&retried));
     let (left, right) = bin.capture_stereo().expect("two eyes");
     let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
     let (mut measured, mut differ) = (0, 0);
@@ -294,4 +303,19 @@ fn the_stereo_sections_ring_and_uniqueness_reach_the_gauge() {
     }
     assert!(measured >= 5, "the smaller ring measured {measured} graspable nuts");
     assert!(differ > 0, "the smaller ring matched exactly as the shipped one at every nut");
+    // With the shipped ring second: every height is the second ring's,
+    // and without it each is refused.
+    for nut in truth.iter().filter(|t| t.graspable) {
+        let at = [nut.grasp_px[0] as f32, nut.grasp_px[1] as f32];
+        let shipped = shipped.height_at(&left, &right, at).map(|h| h.height_mm);
+        assert_eq!(retried.height_at(&left, &right, at).map(|h| h.height_mm).ok(), shipped.ok());
+        let refused = refusing.height_at(&left, &right, at).expect_err("no margin reaches 1");
+        assert!(
+            matches!(
+                refused,
+                cell::stereo::DepthRefusal::Ambiguous { .. } | cell::stereo::DepthRefusal::NoMatch { .. }
+            ) || shipped.is_err(),
+            "{refused:?}"
+        );
+    }
 }

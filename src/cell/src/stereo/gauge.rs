@@ -234,6 +234,7 @@ impl HeightGauge {
             outer_radius_mm: shipped.outer_radius_mm,
             min_uniqueness: shipped.min_uniqueness,
             fit_face: false,
+            retry_ring: None,
             ..self.params
         };
         self.measure_with(left, right, at_px, &params)
@@ -268,7 +269,16 @@ impl HeightGauge {
         }
         let params =
             DepthParams { min_depth_mm: near.min(far) - 2.0, max_depth_mm: near.max(far) + 2.0, ..*params };
-        let depth = depth_at(&self.rect, left, right, raw, &params)?;
+        let depth = match (depth_at(&self.rect, left, right, raw, &params), params.retry_ring) {
+            (Ok(depth), _) => depth,
+            (Err(refused), None) => return Err(refused),
+            // The first refusal is the one reported when the second ring
+            // gives no depth either.
+            (Err(refused), Some((outer_radius_mm, min_uniqueness))) => {
+                let second = DepthParams { outer_radius_mm, min_uniqueness, retry_ring: None, ..params };
+                depth_at(&self.rect, left, right, raw, &second).map_err(|_| refused)?
+            }
+        };
         let height_mm = self.markers.plane.height_mm(depth.point_mm);
         if !(self.limits.lowest_mm..=self.limits.highest_mm).contains(&height_mm) {
             return Err(DepthRefusal::Implausible { height_mm });

@@ -64,6 +64,9 @@ pub struct DepthParams {
     pub min_ring_in_view: f64,
     /// Fit the top face's plane too ([`GraspDepth::face`]; about 3 ms more).
     pub fit_face: bool,
+    /// A second ring (its outer radius, mm, and least uniqueness margin)
+    /// that the gauge matches where this one gives no depth; `None`: none.
+    pub retry_ring: Option<(f64, f32)>,
 }
 
 impl Default for DepthParams {
@@ -80,6 +83,7 @@ impl Default for DepthParams {
             max_left_right_px: 1.0,
             min_ring_in_view: 0.6,
             fit_face: false,
+            retry_ring: None,
         }
     }
 }

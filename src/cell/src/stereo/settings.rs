@@ -78,6 +78,12 @@ pub struct StereoSection {
     /// Least margin of the depth match's best score over its best more
     /// than 2 px of disparity away: a repeated texture matches at several.
     pub min_uniqueness: f32,
+    /// Where the grasp ring gives no depth, a second ring of this outer
+    /// radius, mm, is matched with `retry_min_uniqueness` (0: no second
+    /// ring, the default): the nuts one ring refuses, the other may not.
+    pub retry_ring_outer_mm: f64,
+    /// The second ring's least uniqueness margin.
+    pub retry_min_uniqueness: f32,
     /// A candidate measured over `raised_mm` above the markers' plane
     /// whose depth match (one disparity over the whole ring) scores under
     /// this is passed over while a sweep can still change the pile: a nut
@@ -121,6 +127,8 @@ impl Default for StereoSection {
             min_ring_in_view: DepthParams::default().min_ring_in_view,
             ring_outer_mm: DepthParams::default().outer_radius_mm,
             min_uniqueness: DepthParams::default().min_uniqueness,
+            retry_ring_outer_mm: 0.0,
+            retry_min_uniqueness: 0.06,
             min_raised_depth_score: DEFAULT_MIN_RAISED_DEPTH_SCORE,
             raised_mm: DEFAULT_RAISED_MM,
             stir_at_raised: true,
@@ -206,6 +214,19 @@ impl StereoSection {
         if !(self.min_uniqueness.is_finite() && (0.0..=1.0).contains(&self.min_uniqueness)) {
             return Err(format!("stereo.min_uniqueness {} must lie in 0..=1", self.min_uniqueness));
         }
+        let retry = self.retry_ring_outer_mm;
+        if !(retry == 0.0 || (retry.is_finite() && retry > inner + 1.0 && retry <= 15.0)) {
+            return Err(format!(
+                "stereo.retry_ring_outer_mm {retry} must be 0 (off) or lie in ({}, 15]",
+                inner + 1.0
+            ));
+        }
+        if !(self.retry_min_uniqueness.is_finite() && (0.0..=1.0).contains(&self.retry_min_uniqueness)) {
+            return Err(format!(
+                "stereo.retry_min_uniqueness {} must lie in 0..=1",
+                self.retry_min_uniqueness
+            ));
+        }
         if !(self.min_raised_depth_score.is_finite() && (0.0..=1.0).contains(&self.min_raised_depth_score)) {
             return Err(format!(
                 "stereo.min_raised_depth_score {} must lie in 0..=1 (0: off)",
@@ -266,6 +287,8 @@ impl StereoSection {
             min_ring_in_view: self.min_ring_in_view,
             outer_radius_mm: self.ring_outer_mm,
             min_uniqueness: self.min_uniqueness,
+            retry_ring: (self.retry_ring_outer_mm > 0.0)
+                .then_some((self.retry_ring_outer_mm, self.retry_min_uniqueness)),
             ..DepthParams::default()
         };
         let origin = crop.map_or([0.0, 0.0], |[x, y, _, _]| [f64::from(x), f64::from(y)]);
@@ -297,6 +320,8 @@ mod tests {
             StereoSection { ring_outer_mm: f64::INFINITY, ..StereoSection::default() },
             StereoSection { min_uniqueness: -0.1, ..StereoSection::default() },
             StereoSection { min_uniqueness: f32::NAN, ..StereoSection::default() },
+            StereoSection { retry_ring_outer_mm: 2.0, ..StereoSection::default() },
+            StereoSection { retry_min_uniqueness: 2.0, ..StereoSection::default() },
         ];
         for (section, name) in bad.iter().zip([
             "loose_left_right_px",
@@ -307,6 +332,8 @@ mod tests {
             "ring_outer_mm",
             "min_uniqueness",
             "min_uniqueness",
+            "retry_ring_outer_mm",
+            "retry_min_uniqueness",
         ]) {
             let e = section.validate().expect_err("refused");
             assert!(e.contains(name), "{e}");

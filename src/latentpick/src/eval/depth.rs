@@ -60,6 +60,10 @@ pub struct DepthArgs {
     /// cell's `stereo.min_uniqueness` unless set).
     #[arg(long)]
     pub min_uniqueness: Option<f32>,
+    /// A second ring's outer radius, mm, matched where the first gives no
+    /// depth (the cell's `stereo.retry_ring_outer_mm` unless set; 0: off).
+    #[arg(long)]
+    pub retry_ring_outer_mm: Option<f64>,
     /// The tilt past which the loop passes a nut over, degrees, for the
     /// tilt table's counts (the cell's `stereo.max_tilt_deg` unless set).
     #[arg(long)]
@@ -101,6 +105,7 @@ fn stereo_section(args: &DepthArgs) -> anyhow::Result<cell::stereo::StereoSectio
     let section = cell::stereo::StereoSection {
         ring_outer_mm: args.ring_outer_mm.unwrap_or(shipped.ring_outer_mm),
         min_uniqueness: args.min_uniqueness.unwrap_or(shipped.min_uniqueness),
+        retry_ring_outer_mm: args.retry_ring_outer_mm.unwrap_or(shipped.retry_ring_outer_mm),
         ..shipped
     };
     section.validate().map_err(|e| anyhow::anyhow!("eval depth: {e}"))?;
@@ -252,7 +257,7 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
     let limits = cell::stereo::HeightLimits::default();
     let md = format!(
         "# Depth at graspable nuts from the stereo pair\n\n`{command}`\n\nThe simulated ZED 2i (120 mm baseline; 640×480 crops of each eye, about 1100 px focal length), \
-         each graspable nut's grasp point moved by a detection error of σ = {} px, measured by the cell's height gauge (a grasp ring of {inner}–{outer} mm radius matched with a uniqueness margin of at least {uniq}; the disparity search bounded to heights of {} to {} mm above the calibration markers' plane, the plane found from the cell's own hand-eye calibration); \
+         each graspable nut's grasp point moved by a detection error of σ = {} px, measured by the cell's height gauge (a grasp ring of {inner}–{outer} mm radius matched with a uniqueness margin of at least {uniq}{retry}; the disparity search bounded to heights of {} to {} mm above the calibration markers' plane, the plane found from the cell's own hand-eye calibration); \
          depth error = measured − true depth of the nut's top-face centre along the left eye's axis; height error = measured − true height of that point above the markers' plane, what the pick's Z is made of.\n\n{table}\n\n\
          ## The top face's tilt\n\nThe same nuts' tilt from the markers' plane, measured by matching the grasp ring with a disparity slope (the loop measures it only for the candidate it is about to pick, and passes over one tilted past `stereo.max_tilt_deg` while a sweep is left), against the truth; \
          and the nuts the gripper cannot take only for their tilt (top-most, at least {visible:.0} % in view, tilted past {max}°), which the measure should find too steep.\n\n{tilt_table}",
@@ -264,6 +269,14 @@ pub fn run(args: &DepthArgs) -> anyhow::Result<()> {
         inner = cell::stereo::DepthParams::default().inner_radius_mm,
         outer = section.ring_outer_mm,
         uniq = section.min_uniqueness,
+        retry = if section.retry_ring_outer_mm > 0.0 {
+            format!(
+                ", and where it gives none a {} mm ring with a margin of {}",
+                section.retry_ring_outer_mm, section.retry_min_uniqueness
+            )
+        } else {
+            String::new()
+        },
     );
     print!("{md}");
     write(&args.common.out, "depth.md", &md)?;

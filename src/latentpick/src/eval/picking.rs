@@ -173,6 +173,10 @@ pub struct PickingArgs {
     /// (`stereo.min_uniqueness`; unset: the cell's default).
     #[arg(long)]
     pub min_uniqueness: Option<f32>,
+    /// With `--stereo`: a second ring's outer radius, mm, matched where
+    /// the grasp ring gives no depth (`stereo.retry_ring_outer_mm`; 0: off).
+    #[arg(long)]
+    pub retry_ring_outer_mm: Option<f64>,
     /// Hybrid mode: pick the fallback template search's peaks that reach
     /// template mode's threshold when no box can be picked
     /// (`pick.fallback_pick_threshold`); unset: the cell's default.
@@ -308,6 +312,7 @@ fn trial_config(
     }
     config.stereo.ring_outer_mm = args.ring_outer_mm.unwrap_or(config.stereo.ring_outer_mm);
     config.stereo.min_uniqueness = args.min_uniqueness.unwrap_or(config.stereo.min_uniqueness);
+    config.stereo.retry_ring_outer_mm = args.retry_ring_outer_mm.unwrap_or(config.stereo.retry_ring_outer_mm);
     config.stereo.min_raised_depth_score =
         args.min_raised_depth_score.unwrap_or(config.stereo.min_raised_depth_score);
     config.stereo.stir_at_raised = args.stir_at_raised.unwrap_or(config.stereo.stir_at_raised);

@@ -120,6 +120,12 @@ pub(super) fn heights(config: &CellConfig) -> String {
             stereo.ring_outer_mm, stereo.min_uniqueness
         ));
     }
+    if stereo.retry_ring_outer_mm > 0.0 {
+        tilt.push_str(&format!(
+            "; where the grasp ring gives no depth, a {} mm ring with a uniqueness margin of {}",
+            stereo.retry_ring_outer_mm, stereo.retry_min_uniqueness
+        ));
+    }
     format!(
         "picking each nut at its height from the stereo pair (plausible from {} mm; {fallback}{loose}{tilt})",
         stereo.lowest_mm,
