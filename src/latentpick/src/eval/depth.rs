@@ -52,18 +52,9 @@ pub struct DepthArgs {
     /// cell's default unless set).
     #[arg(long)]
     pub max_left_right_px: Option<f64>,
-    /// The grasp ring's outer radius, mm (the cell's `stereo.ring_outer_mm`
-    /// unless set).
-    #[arg(long)]
-    pub ring_outer_mm: Option<f64>,
-    /// Least margin of the best match over one more than 2 px away (the
-    /// cell's `stereo.min_uniqueness` unless set).
-    #[arg(long)]
-    pub min_uniqueness: Option<f32>,
-    /// A second ring's outer radius, mm, matched where the first gives no
-    /// depth (the cell's `stereo.retry_ring_outer_mm` unless set; 0: off).
-    #[arg(long)]
-    pub retry_ring_outer_mm: Option<f64>,
+    /// The depth match's ring (the cell's unless set).
+    #[command(flatten)]
+    pub ring: super::RingArgs,
     /// The tilt past which the loop passes a nut over, degrees, for the
     /// tilt table's counts (the cell's `stereo.max_tilt_deg` unless set).
     #[arg(long)]
@@ -101,13 +92,8 @@ fn quantile(v: &[f64], q: f64) -> f64 {
 /// The cell's `[stereo]` section with the flags' ring and uniqueness,
 /// checked as the cell checks it.
 fn stereo_section(args: &DepthArgs) -> anyhow::Result<cell::stereo::StereoSection> {
-    let shipped = cell::stereo::StereoSection::default();
-    let section = cell::stereo::StereoSection {
-        ring_outer_mm: args.ring_outer_mm.unwrap_or(shipped.ring_outer_mm),
-        min_uniqueness: args.min_uniqueness.unwrap_or(shipped.min_uniqueness),
-        retry_ring_outer_mm: args.retry_ring_outer_mm.unwrap_or(shipped.retry_ring_outer_mm),
-        ..shipped
-    };
+    let mut section = cell::stereo::StereoSection::default();
+    args.ring.apply(&mut section);
     section.validate().map_err(|e| anyhow::anyhow!("eval depth: {e}"))?;
     Ok(section)
 }

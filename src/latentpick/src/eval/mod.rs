@@ -72,6 +72,32 @@ pub enum EvalCommand {
     Depth(DepthArgs),
 }
 
+/// The stereo depth match's ring, as `eval depth` and `eval picking` take it.
+#[derive(Debug, Clone, Args)]
+pub struct RingArgs {
+    /// The grasp ring's outer radius, mm (`stereo.ring_outer_mm`; unset:
+    /// the cell's default).
+    #[arg(long)]
+    pub ring_outer_mm: Option<f64>,
+    /// Least margin of the best match over one more than 2 px away
+    /// (`stereo.min_uniqueness`; unset: the cell's default).
+    #[arg(long)]
+    pub min_uniqueness: Option<f32>,
+    /// A second ring's outer radius, mm, matched where the first gives no
+    /// depth (`stereo.retry_ring_outer_mm`; 0: off; unset: the cell's default).
+    #[arg(long)]
+    pub retry_ring_outer_mm: Option<f64>,
+}
+
+impl RingArgs {
+    /// Sets the flags given on the cell's `[stereo]` section.
+    pub fn apply(&self, stereo: &mut cell::stereo::StereoSection) {
+        stereo.ring_outer_mm = self.ring_outer_mm.unwrap_or(stereo.ring_outer_mm);
+        stereo.min_uniqueness = self.min_uniqueness.unwrap_or(stereo.min_uniqueness);
+        stereo.retry_ring_outer_mm = self.retry_ring_outer_mm.unwrap_or(stereo.retry_ring_outer_mm);
+    }
+}
+
 /// What every evaluation takes.
 #[derive(Debug, Clone, Args)]
 pub struct CommonArgs {

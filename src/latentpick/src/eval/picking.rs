@@ -165,18 +165,9 @@ pub struct PickingArgs {
     /// the frame for a height (the matcher's default unless set).
     #[arg(long)]
     pub min_ring_in_view: Option<f64>,
-    /// With `--stereo`: the grasp ring's outer radius, mm
-    /// (`stereo.ring_outer_mm`; unset: the cell's default).
-    #[arg(long)]
-    pub ring_outer_mm: Option<f64>,
-    /// With `--stereo`: the depth match's least uniqueness margin
-    /// (`stereo.min_uniqueness`; unset: the cell's default).
-    #[arg(long)]
-    pub min_uniqueness: Option<f32>,
-    /// With `--stereo`: a second ring's outer radius, mm, matched where
-    /// the grasp ring gives no depth (`stereo.retry_ring_outer_mm`; 0: off).
-    #[arg(long)]
-    pub retry_ring_outer_mm: Option<f64>,
+    /// With `--stereo`: the depth match's ring.
+    #[command(flatten)]
+    pub ring: super::RingArgs,
     /// Hybrid mode: pick the fallback template search's peaks that reach
     /// template mode's threshold when no box can be picked
     /// (`pick.fallback_pick_threshold`); unset: the cell's default.
@@ -310,9 +301,7 @@ fn trial_config(
     if let Some(share) = args.min_ring_in_view {
         config.stereo.min_ring_in_view = share;
     }
-    config.stereo.ring_outer_mm = args.ring_outer_mm.unwrap_or(config.stereo.ring_outer_mm);
-    config.stereo.min_uniqueness = args.min_uniqueness.unwrap_or(config.stereo.min_uniqueness);
-    config.stereo.retry_ring_outer_mm = args.retry_ring_outer_mm.unwrap_or(config.stereo.retry_ring_outer_mm);
+    args.ring.apply(&mut config.stereo);
     config.stereo.min_raised_depth_score =
         args.min_raised_depth_score.unwrap_or(config.stereo.min_raised_depth_score);
     config.stereo.stir_at_raised = args.stir_at_raised.unwrap_or(config.stereo.stir_at_raised);
