@@ -273,7 +273,13 @@ fn the_stereo_sections_ring_and_uniqueness_reach_the_gauge() {
     let gauge = |section: &cell::stereo::StereoSection| {
         cell::simcell::height_gauge(&bin, &calibration, section, None).expect("two eyes").expect("gauge")
     };
-    let shipped = gauge(&Default::default());
+    // The grasp ring alone, without the default second ring.
+    let first_only = cell::stereo::StereoSection { retry_ring_outer_mm: 0.0, ..Default::default() };
+    let (shipped, defaults) = (gauge(&first_only), gauge(&Default::default()));
+    assert_eq!(
+        defaults.params().retry_ring,
+        Some((cell::stereo::DEFAULT_RETRY_RING_OUTER_MM, cell::stereo::DEFAULT_RETRY_MIN_UNIQUENESS))
+    );
     let small =
         cell::stereo::StereoSection { ring_outer_mm: 6.5, min_uniqueness: 0.06, ..Default::default() };
     let small = gauge(&small);
@@ -281,7 +287,7 @@ fn the_stereo_sections_ring_and_uniqueness_reach_the_gauge() {
     assert_eq!(shipped.params().outer_radius_mm, DepthParams::default().outer_radius_mm);
     // A grasp ring whose margin no match reaches, with and without the
     // shipped ring as its second.
-    let refusing = cell::stereo::StereoSection { min_uniqueness: 1.0, ..Default::default() };
+    let refusing = cell::stereo::StereoSection { min_uniqueness: 1.0, ..first_only.clone() };
     let retried = cell::stereo::StereoSection {
         retry_ring_outer_mm: 7.5,
         retry_min_uniqueness: 0.02,
@@ -304,10 +310,14 @@ fn the_stereo_sections_ring_and_uniqueness_reach_the_gauge() {
     assert!(measured >= 5, "the smaller ring measured {measured} graspable nuts");
     assert!(differ > 0, "the smaller ring matched exactly as the shipped one at every nut");
     // With the shipped ring second: every height is the second ring's,
-    // and without it each is refused.
+    // and without it each is refused. The defaults keep every height the
+    // grasp ring alone gives.
     for nut in truth.iter().filter(|t| t.graspable) {
         let at = [nut.grasp_px[0] as f32, nut.grasp_px[1] as f32];
         let shipped = shipped.height_at(&left, &right, at).map(|h| h.height_mm);
+        if let Ok(h) = &shipped {
+            assert_eq!(defaults.height_at(&left, &right, at).map(|h| h.height_mm).ok(), Some(*h));
+        }
         assert_eq!(retried.height_at(&left, &right, at).map(|h| h.height_mm).ok(), shipped.ok());
         let refused = refusing.height_at(&left, &right, at).expect_err("no margin reaches 1");
         assert!(

@@ -24,5 +24,7 @@ pub mod table;
 pub use calibration::{Intrinsics, Rectified, StereoCalibration, StereoError};
 pub use gauge::{GraspHeight, HeightGauge, HeightLimits, MarkerPlane};
 pub use matching::{depth_at, DepthParams, DepthRefusal, FaceFit, GraspDepth};
-pub use settings::{HeightFallback, HeightPolicy, StereoSection};
+pub use settings::{
+    HeightFallback, HeightPolicy, StereoSection, DEFAULT_RETRY_MIN_UNIQUENESS, DEFAULT_RETRY_RING_OUTER_MM,
+};
 pub use table::TablePlane;

@@ -73,14 +73,19 @@ pub struct StereoSection {
     /// lies inside an M8 nut's hole). The default, 7.5 mm, reaches the
     /// hexagon's corners; 6.5 mm with `min_uniqueness` 0.06 measured more
     /// nuts with smaller worst errors on the tuning seeds and the fifth
-    /// held-out family (`models/eval/held_out_5/README.md`), not adopted.
+    /// held-out family (`models/eval/held_out_5/README.md`), but alone it
+    /// left a fifth-family bin at 88 %; it is the default second ring
+    /// instead (`retry_ring_outer_mm`).
     pub ring_outer_mm: f64,
     /// Least margin of the depth match's best score over its best more
     /// than 2 px of disparity away: a repeated texture matches at several.
     pub min_uniqueness: f32,
     /// Where the grasp ring gives no depth, a second ring of this outer
     /// radius, mm, is matched with `retry_min_uniqueness` (0: no second
-    /// ring, the default): the nuts one ring refuses, the other may not.
+    /// ring): the nuts one ring refuses, the other may not. The default,
+    /// [`DEFAULT_RETRY_RING_OUTER_MM`], was chosen on the tuning seeds'
+    /// depth table (94 % of their nuts measured against 88 %, no worse
+    /// height; `models/eval/depth_ring/README.md`).
     pub retry_ring_outer_mm: f64,
     /// The second ring's least uniqueness margin.
     pub retry_min_uniqueness: f32,
@@ -108,6 +113,14 @@ pub struct StereoSection {
     pub stir_at_raised: bool,
 }
 
+/// The default second ring's outer radius, mm (see
+/// [`StereoSection::retry_ring_outer_mm`]; a default since 2026-12-24).
+pub const DEFAULT_RETRY_RING_OUTER_MM: f64 = 6.5;
+
+/// The default second ring's least uniqueness margin (see
+/// [`StereoSection::retry_min_uniqueness`]).
+pub const DEFAULT_RETRY_MIN_UNIQUENESS: f32 = 0.06;
+
 /// The default loose left-right limit, pixels (see
 /// [`StereoSection::loose_left_right_px`]).
 pub const DEFAULT_LOOSE_LEFT_RIGHT_PX: f64 = 3.0;
@@ -127,8 +140,8 @@ impl Default for StereoSection {
             min_ring_in_view: DepthParams::default().min_ring_in_view,
             ring_outer_mm: DepthParams::default().outer_radius_mm,
             min_uniqueness: DepthParams::default().min_uniqueness,
-            retry_ring_outer_mm: 0.0,
-            retry_min_uniqueness: 0.06,
+            retry_ring_outer_mm: DEFAULT_RETRY_RING_OUTER_MM,
+            retry_min_uniqueness: DEFAULT_RETRY_MIN_UNIQUENESS,
             min_raised_depth_score: DEFAULT_MIN_RAISED_DEPTH_SCORE,
             raised_mm: DEFAULT_RAISED_MM,
             stir_at_raised: true,
