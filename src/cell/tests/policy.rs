@@ -817,6 +817,24 @@ fn stacked_bin(seed: u64) -> (Arc<Mutex<cell::simbin::SimBin>>, Calibration, cel
     (Arc::new(Mutex::new(bin)), calibration, cell::pick::Heights { gauge, policy })
 }
 
+/// The point of a 32 px grid in the calibrated workspace farthest from
+/// every part of `truth`: bare floor.
+fn farthest_floor_point(truth: &[sim::truth::PartTruth], calibration: &Calibration) -> [f32; 2] {
+    (0..20u32)
+        .flat_map(|i| (0..15u32).map(move |j| [16.0 + 32.0 * i as f32, 16.0 + 32.0 * j as f32]))
+        .filter(|p| calibration.check(robot_xy(*p)[0], robot_xy(*p)[1], template_loop().pick_z_mm).is_ok())
+        .max_by(|a, b| {
+            let clear = |p: &[f32; 2]| {
+                truth
+                    .iter()
+                    .map(|t| (t.grasp_px[0] as f32 - p[0]).hypot(t.grasp_px[1] as f32 - p[1]))
+                    .fold(f32::MAX, f32::min)
+            };
+            clear(a).total_cmp(&clear(b))
+        })
+        .expect("a floor point")
+}
+
 /// One trial of a loop over `camera` that measures heights, every pick a success.
 async fn stereo_trial(
     config: LoopConfig,
@@ -908,19 +926,7 @@ async fn with_stereo_and_stir_at_raised_a_stir_goes_through_a_raised_nut() {
     assert!(!raised.is_empty(), "the bin has stacked nuts");
     // A weak match on bare floor, away from every part: the one sweep
     // through it moves nothing, so the next sweep stirs.
-    let floor = (0..20u32)
-        .flat_map(|i| (0..15u32).map(move |j| [16.0 + 32.0 * i as f32, 16.0 + 32.0 * j as f32]))
-        .filter(|p| calibration.check(robot_xy(*p)[0], robot_xy(*p)[1], template_loop().pick_z_mm).is_ok())
-        .max_by(|a, b| {
-            let clear = |p: &[f32; 2]| {
-                truth
-                    .iter()
-                    .map(|t| (t.grasp_px[0] as f32 - p[0]).hypot(t.grasp_px[1] as f32 - p[1]))
-                    .fold(f32::MAX, f32::min)
-            };
-            clear(a).total_cmp(&clear(b))
-        })
-        .expect("a floor point");
+    let floor = farthest_floor_point(&truth, &calibration);
     let weak = [peak(floor, 0.5, 0.99)];
     let script = || {
         let mut script = vec![template(&weak)];
@@ -1322,4 +1328,33 @@ async fn with_sweep_aims_from_search_a_box_refused_for_its_height_is_swept_where
     let off_aim = |m: [f64; 2]| (m[0] - aim[0]).hypot(m[1] - aim[1]);
     assert!(off_aim(mids[0]) > 20.0, "first sweep at the corner box: {mids:?}");
     assert!(off_aim(mids[1]) < 1e-6, "second sweep through the search's peak: {mids:?}");
+}
+
+#[tokio::test]
+async fn with_pass_over_floor_a_match_on_bare_floor_is_not_picked_even_once_sweeps_are_spent() {
+    let (bin, calibration, heights) = stacked_bin(21);
+    let truth = {
+        let bin = bin.lock().expect("bin");
+        sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()))
+    };
+    let floor = farthest_floor_point(&truth, &calibration);
+    let strong = [peak(floor, 0.95, 0.99)];
+    let mut reports = Vec::new();
+    for pass_over in [false, true] {
+        let mut heights = heights.clone();
+        heights.policy.pass_over_floor = pass_over;
+        // No sweep at all: a candidate without a height gets the fixed Z at once.
+        let config = policy(|p| (p.max_attempts, p.max_sweeps, p.halt_after) = (1, 0, 2));
+        let arm = LoggingArm::default();
+        let camera = cell::simcell::SimCamera::new(Arc::clone(&bin));
+        let script = (0..4).flat_map(|_| [template(&strong), matched(&strong)]).collect();
+        let trial = stereo_trial(config, camera, arm.clone(), script, calibration.clone(), heights).await;
+        reports.push((trial.report, arm.picks().len()));
+    }
+    let [(off, off_picks), (on, on_picks)] = &reports[..] else { unreachable!() };
+    // Off, the floor match is picked at the fixed Z; on, it is never
+    // picked and the halt rule ends the trial.
+    assert_eq!((off.attempts, off.height_fallbacks, *off_picks), (1, 1, 1), "{off:?}");
+    assert_eq!((on.attempts, *on_picks), (0, 0), "{on:?}");
+    assert!(on.floor_refusals >= 2 && on.stopped.contains("below threshold"), "{on:?}");
 }

@@ -329,3 +329,37 @@ fn the_stereo_sections_ring_and_uniqueness_reach_the_gauge() {
         );
     }
 }
+
+#[test]
+fn bare_floor_is_refused_as_below_the_lowest_height_and_no_graspable_nut_is() {
+    use cell::simbin::{SimBin, SimBinConfig};
+    let config = SimBinConfig {
+        preset: "overlap".into(),
+        style: "randomized".into(),
+        seed: 9,
+        ..SimBinConfig::default()
+    };
+    let mut bin = SimBin::new(config).expect("bin");
+    let calibration = cell::simcell::calibrate(&bin).expect("calibrates");
+    let gauge = cell::simcell::height_gauge(&bin, &calibration, &Default::default(), None)
+        .expect("two eyes")
+        .expect("gauge");
+    let (left, right) = bin.capture_stereo().expect("two eyes");
+    let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+    let below = |at: [f32; 2]| {
+        matches!(gauge.height_at(&left, &right, at), Err(cell::stereo::DepthRefusal::BelowLowest { .. }))
+    };
+    for nut in truth.iter().filter(|t| t.graspable) {
+        assert!(!below([nut.grasp_px[0] as f32, nut.grasp_px[1] as f32]), "a graspable nut: {nut:?}");
+    }
+    // Grid points over 80 px (about 24 mm) from every part, inside the frame.
+    let floor: Vec<[f32; 2]> = (2..19u32)
+        .flat_map(|i| (2..14u32).map(move |j| [32.0 * i as f32, 32.0 * j as f32]))
+        .filter(|p| {
+            truth.iter().all(|t| (t.grasp_px[0] as f32 - p[0]).hypot(t.grasp_px[1] as f32 - p[1]) > 80.0)
+        })
+        .collect();
+    assert!(floor.len() >= 10, "floor points: {}", floor.len());
+    let refused = floor.iter().filter(|p| below(**p)).count();
+    assert!(refused * 4 >= floor.len() * 3, "{refused} of {} floor points refused as below", floor.len());
+}

@@ -163,6 +163,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             Err(e) => {
                 tracing::info!("no height at {:?}: {e}", r.candidate.center);
                 let refusal = *e;
+                if heights.policy.pass_over_floor && matches!(refusal, DepthRefusal::BelowLowest { .. }) {
+                    return ZChoice::Floor;
+                }
                 match heights.policy.fallback {
                     HeightFallback::FixedZAfterSweeps if self.sweeps_left() => ZChoice::Skip,
                     HeightFallback::FixedZ | HeightFallback::FixedZAfterSweeps => {
@@ -204,6 +207,9 @@ pub(super) enum ZChoice {
     /// Not now: it is raised and its depth match scores under
     /// `stereo.min_raised_depth_score` (a nut leaning on another).
     Leaning,
+    /// Not at all: the depth match lies at the floor
+    /// ([`crate::stereo::StereoSection::pass_over_floor`]).
+    Floor,
 }
 
 /// The height of a candidate that the strict left-right check refused

@@ -405,6 +405,10 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                     report.leaning_refusals += 1;
                     continue;
                 }
+                ZChoice::Floor => {
+                    report.floor_refusals += 1;
+                    continue;
+                }
             };
             pick = self.target_of((r.index, r.candidate), xy, z, height, &mut refused);
             if pick.is_some() {

@@ -172,6 +172,10 @@ pub struct TrialReport {
     /// (a nut leaning on another).
     #[serde(default)]
     pub leaning_refusals: u64,
+    /// Candidates never picked because their depth match lies at the
+    /// floor (`stereo.pass_over_floor`).
+    #[serde(default)]
+    pub floor_refusals: u64,
     /// Milliseconds spent measuring heights, all frames together.
     #[serde(default)]
     pub depth_ms: f64,
@@ -192,15 +196,16 @@ impl TrialReport {
     }
 
     /// Attempts picked at a stereo height, at a loose match's height and
-    /// at the fallback Z, then candidates passed over as tilted and as
-    /// leaning, in that order.
-    pub fn height_counts(&self) -> [u64; 5] {
+    /// at the fallback Z, then candidates passed over as tilted, as
+    /// leaning and as the floor, in that order.
+    pub fn height_counts(&self) -> [u64; 6] {
         [
             self.stereo_heights,
             self.loose_heights,
             self.height_fallbacks,
             self.tilt_refusals,
             self.leaning_refusals,
+            self.floor_refusals,
         ]
     }
 

@@ -18,16 +18,20 @@
 //! less of the ring is in the left frame, when it leaves the right frame
 //! at the best disparity, when it has too little texture to match (gray-level spread under
 //! `min_texture`), when the best score is under `min_score`, when a
-//! second, distant disparity scores nearly as well (`min_uniqueness`), or
-//! when matching the right ring back along the left row does not land
-//! within `max_left_right_px` of where it started (left-right consistency).
+//! second, distant disparity scores nearly as well (`min_uniqueness`),
+//! when the best lies at the farthest depth searched (the surface there is
+//! lower than any part's top: the floor), or when matching the right ring
+//! back along the left row does not land within `max_left_right_px` of
+//! where it started (left-right consistency).
 
 use image::GrayImage;
 
 use super::calibration::Rectified;
 
+mod refusal;
 mod tilt;
 
+pub use refusal::DepthRefusal;
 pub use tilt::FaceFit;
 
 /// The search's settings.
@@ -107,72 +111,6 @@ pub struct GraspDepth {
     /// ([`tilt`]); `None` unless [`DepthParams::fit_face`], or when the
     /// ring left the right strip at every slope.
     pub face: Option<FaceFit>,
-}
-
-/// Why no depth was given: the loop falls back on the table-plane Z.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum DepthRefusal {
-    /// The ring leaves one of the frames at some disparity searched.
-    OutOfView,
-    /// Too little texture to match.
-    LowTexture {
-        /// The ring's gray-level standard deviation.
-        texture: f32,
-    },
-    /// Nothing matches well.
-    NoMatch {
-        /// The best score.
-        score: f32,
-    },
-    /// Two distant disparities match nearly as well.
-    Ambiguous {
-        /// The best score's margin over the other.
-        uniqueness: f32,
-    },
-    /// Matching back from the right does not return to the start.
-    Inconsistent {
-        /// How far off it lands, pixels.
-        left_right_px: f64,
-    },
-    /// The depth puts the point where no part can lie (under the table or
-    /// higher than a pile stands): a false match.
-    Implausible {
-        /// The height above the calibration plane it gives, mm.
-        height_mm: f64,
-    },
-}
-
-impl DepthRefusal {
-    /// A short name of the reason, for counting refusals by kind.
-    pub fn kind(&self) -> &'static str {
-        match self {
-            DepthRefusal::OutOfView => "out of view",
-            DepthRefusal::LowTexture { .. } => "low texture",
-            DepthRefusal::NoMatch { .. } => "no match",
-            DepthRefusal::Ambiguous { .. } => "ambiguous",
-            DepthRefusal::Inconsistent { .. } => "left-right",
-            DepthRefusal::Implausible { .. } => "implausible height",
-        }
-    }
-}
-
-impl std::fmt::Display for DepthRefusal {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            DepthRefusal::OutOfView => write!(f, "the grasp ring leaves the frame"),
-            DepthRefusal::LowTexture { texture } => {
-                write!(f, "too little texture ({texture:.1} gray levels)")
-            }
-            DepthRefusal::NoMatch { score } => write!(f, "no match (best {score:.2})"),
-            DepthRefusal::Ambiguous { uniqueness } => write!(f, "ambiguous match (margin {uniqueness:.3})"),
-            DepthRefusal::Inconsistent { left_right_px } => {
-                write!(f, "left-right check off by {left_right_px:.1} px")
-            }
-            DepthRefusal::Implausible { height_mm } => {
-                write!(f, "a height of {height_mm:.1} mm, where no part can lie")
-            }
-        }
-    }
 }
 
 /// Bilinear gray level at `(u, v)`, or `None` outside the image.
@@ -328,15 +266,33 @@ impl Template {
     }
 }
 
-/// Index of the best score (`None` when every shift left the frame, or
-/// when the best lies at the edge of the shifts in view, where the true
-/// match may lie beyond), and the best score more than 2 away from it.
-fn best_and_rival(scores: &[f32]) -> Option<(usize, f32)> {
-    let (best, _) =
-        scores.iter().enumerate().filter(|(_, s)| !s.is_nan()).max_by(|a, b| a.1.total_cmp(b.1))?;
+/// Where the best score of a disparity search lies.
+enum Best {
+    /// Inside the shifts in view: its index, and the best score more
+    /// than 2 away from it.
+    Inside(usize, f32),
+    /// At the last shift searched (the lowest height: the true match may
+    /// lie lower still), with its score.
+    AtLowest(f32),
+    /// Every shift left the frame, or the best lies next to one that did,
+    /// or at the first shift (the highest height).
+    Unknown,
+}
+
+/// The best score of `scores` (shift `s` is disparity `d_hi − s`, so the
+/// last shift is the farthest depth searched).
+fn best_and_rival(scores: &[f32]) -> Best {
+    let Some((best, &score)) =
+        scores.iter().enumerate().filter(|(_, s)| !s.is_nan()).max_by(|a, b| a.1.total_cmp(b.1))
+    else {
+        return Best::Unknown;
+    };
     let in_view = |i: Option<usize>| i.and_then(|i| scores.get(i)).is_some_and(|s| !s.is_nan());
+    if best + 1 == scores.len() && in_view(best.checked_sub(1)) {
+        return Best::AtLowest(score);
+    }
     if !in_view(best.checked_sub(1)) || !in_view(Some(best + 1)) {
-        return None;
+        return Best::Unknown;
     }
     let rival = scores
         .iter()
@@ -344,7 +300,7 @@ fn best_and_rival(scores: &[f32]) -> Option<(usize, f32)> {
         .filter(|(i, s)| i.abs_diff(best) > 2 && !s.is_nan())
         .map(|(_, s)| *s)
         .fold(f32::NEG_INFINITY, f32::max);
-    Some((best, rival))
+    Best::Inside(best, rival)
 }
 
 /// How many whole disparities `d_lo..=d_hi` holds (at least one).
@@ -394,8 +350,9 @@ impl Search<'_> {
             r,
         );
         let scores = template.scores_along(&strip, ring, self.span());
-        let (best, _) =
-            best_and_rival(&scores).ok_or(DepthRefusal::Inconsistent { left_right_px: f64::INFINITY })?;
+        let Best::Inside(best, _) = best_and_rival(&scores) else {
+            return Err(DepthRefusal::Inconsistent { left_right_px: f64::INFINITY });
+        };
         let off = ((self.d_lo + best as i64) - d) as f64;
         if off.abs() > self.params.max_left_right_px {
             return Err(DepthRefusal::Inconsistent { left_right_px: off.abs() });
@@ -443,7 +400,12 @@ pub fn depth_at(
     let template = Template::new(&raw, mean);
     // Shift s is disparity d_hi − s.
     let scores = template.scores_along(&right_strip, ring, span);
-    let (s_best, rival) = best_and_rival(&scores).ok_or(DepthRefusal::OutOfView)?;
+    let (s_best, rival) = match best_and_rival(&scores) {
+        Best::Inside(best, rival) => (best, rival),
+        Best::AtLowest(score) if score < params.min_score => return Err(DepthRefusal::NoMatch { score }),
+        Best::AtLowest(score) => return Err(DepthRefusal::BelowLowest { score }),
+        Best::Unknown => return Err(DepthRefusal::OutOfView),
+    };
     let score = scores[s_best];
     if score < params.min_score {
         return Err(DepthRefusal::NoMatch { score });

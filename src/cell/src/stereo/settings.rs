@@ -111,6 +111,17 @@ pub struct StereoSection {
     /// held-out family's `overlap` bins cleared 99.2 % against 91.2 %
     /// (`models/eval/stir_at_raised/`).
     pub stir_at_raised: bool,
+    /// A candidate whose depth match lies at the farthest depth searched
+    /// (under the lowest height a part's top can have: the floor, where no
+    /// part lies) is never picked, not even at the fixed Z once sweeps are
+    /// spent; the frame counts as having nothing to pick. Off: such a
+    /// candidate is a fallback like any other without a height. On by
+    /// default since 2026-12-24: a nut's top stands 6.5 mm over the floor,
+    /// and the search reaches about 2 mm under the lowest plausible top.
+    /// It never fired on the tuning seeds, in style or on the fourth
+    /// family; on the fifth it ends emptied bins without three attempts at
+    /// their floor (`models/eval/floor/README.md`).
+    pub pass_over_floor: bool,
 }
 
 /// The default second ring's outer radius, mm (see
@@ -145,6 +156,7 @@ impl Default for StereoSection {
             min_raised_depth_score: DEFAULT_MIN_RAISED_DEPTH_SCORE,
             raised_mm: DEFAULT_RAISED_MM,
             stir_at_raised: true,
+            pass_over_floor: true,
         }
     }
 }
@@ -168,6 +180,9 @@ pub struct HeightPolicy {
     pub raised_mm: f64,
     /// Stir through the highest raised point ([`StereoSection::stir_at_raised`]).
     pub stir_at_raised: bool,
+    /// Never pick where the depth match lies at the floor
+    /// ([`StereoSection::pass_over_floor`]).
+    pub pass_over_floor: bool,
 }
 
 /// The default least depth-match score of a raised candidate picked while
@@ -267,6 +282,7 @@ impl StereoSection {
             min_raised_depth_score: self.min_raised_depth_score,
             raised_mm: self.raised_mm,
             stir_at_raised: self.stir_at_raised,
+            pass_over_floor: self.pass_over_floor,
         }
     }
 

@@ -98,6 +98,12 @@ pub struct PickingArgs {
     /// the cell's default, on since 2026-12-24; `false` for the rows run before).
     #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_missing_value = "true")]
     pub stir_at_raised: Option<bool>,
+    /// With `--stereo`: a candidate whose depth match lies at the floor
+    /// (the farthest depth searched) is never picked, not even at the
+    /// fixed Z once sweeps are spent (`stereo.pass_over_floor`; unset: the
+    /// cell's default).
+    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_missing_value = "true")]
+    pub pass_over_floor: Option<bool>,
     /// A sweep frees failed spots only within its reach and where the next
     /// frame shows the pile changed (`pick.stuck_until_changed`; true, the
     /// cell's default since 2026-12-24, also given bare; `false` for the
@@ -215,7 +221,7 @@ struct PickTrial {
     /// Attempts picked at a height from the stereo pair, at a loose
     /// match's height, at the fallback Z, and candidates passed over for
     /// their measured tilt and as leaning (raised, matched weakly).
-    heights: [u64; 5],
+    heights: [u64; 6],
     /// Milliseconds measuring heights per attempt.
     depth_ms_per_attempt: Option<f64>,
     /// (score of the chosen candidate, whether that frame was updated) per attempt.
@@ -305,6 +311,7 @@ fn trial_config(
     config.stereo.min_raised_depth_score =
         args.min_raised_depth_score.unwrap_or(config.stereo.min_raised_depth_score);
     config.stereo.stir_at_raised = args.stir_at_raised.unwrap_or(config.stereo.stir_at_raised);
+    config.stereo.pass_over_floor = args.pass_over_floor.unwrap_or(config.stereo.pass_over_floor);
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
     config.record.dir = Some(records.join(condition).join(strategy.to_string().replace(':', "-")));
@@ -342,7 +349,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
     let addr = crate::demo::start_server(args.common.models.clone()).await?;
     let url = format!("http://{addr}");
     let mut table = format!(
-        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) | Z from stereo / from a loose match / fallback / passed over tilted / leaning (all trials) | depth ms per attempt (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| condition | style | strategy | success rate | percent cleared | picks per hour | attempts | {searches} | frame of the first attempt (worst trial) | threshold (lowest–highest trial) | Z from stereo / from a loose match / fallback / passed over tilted / leaning / floor (all trials) | depth ms per attempt (mean) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows = Vec::new();
     let mut plotted = Vec::new();
@@ -410,7 +417,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 _ => "–".to_string(),
             };
             let heights = if args.stereo {
-                let sums = (0..5).map(|i| results.iter().map(|t| t.heights[i]).sum::<u64>().to_string());
+                let sums = (0..6).map(|i| results.iter().map(|t| t.heights[i]).sum::<u64>().to_string());
                 sums.collect::<Vec<_>>().join(" / ")
             } else {
                 "–".to_string()
@@ -434,6 +441,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
                 "z_fallback": results.iter().map(|t| t.heights[2]).collect::<Vec<_>>(),
                 "tilt_refusals": results.iter().map(|t| t.heights[3]).collect::<Vec<_>>(),
                 "leaning_refusals": results.iter().map(|t| t.heights[4]).collect::<Vec<_>>(),
+                "floor_refusals": results.iter().map(|t| t.heights[5]).collect::<Vec<_>>(),
                 "depth_ms_per_attempt": results.iter().map(|t| t.depth_ms_per_attempt).collect::<Vec<_>>(),
                 "score_per_cycle_first_trial": results.first().map(|t| t.cycles.clone()),
             }));

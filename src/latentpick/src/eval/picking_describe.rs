@@ -120,6 +120,9 @@ pub(super) fn heights(config: &CellConfig) -> String {
             stereo.ring_outer_mm, stereo.min_uniqueness
         ));
     }
+    if stereo.pass_over_floor {
+        tilt.push_str("; a candidate whose depth match lies at the floor never picked");
+    }
     if stereo.retry_ring_outer_mm > 0.0 {
         tilt.push_str(&format!(
             "; where the grasp ring gives no depth, a {} mm ring with a uniqueness margin of {}",
