@@ -272,8 +272,8 @@ enum Best {
     /// than 2 away from it.
     Inside(usize, f32),
     /// At the last shift searched (the lowest height: the true match may
-    /// lie lower still), with its score.
-    AtLowest(f32),
+    /// lie lower still): its index.
+    AtLowest(usize),
     /// Every shift left the frame, or the best lies next to one that did,
     /// or at the first shift (the highest height).
     Unknown,
@@ -282,14 +282,14 @@ enum Best {
 /// The best score of `scores` (shift `s` is disparity `d_hi − s`, so the
 /// last shift is the farthest depth searched).
 fn best_and_rival(scores: &[f32]) -> Best {
-    let Some((best, &score)) =
+    let Some((best, _)) =
         scores.iter().enumerate().filter(|(_, s)| !s.is_nan()).max_by(|a, b| a.1.total_cmp(b.1))
     else {
         return Best::Unknown;
     };
     let in_view = |i: Option<usize>| i.and_then(|i| scores.get(i)).is_some_and(|s| !s.is_nan());
     if best + 1 == scores.len() && in_view(best.checked_sub(1)) {
-        return Best::AtLowest(score);
+        return Best::AtLowest(best);
     }
     if !in_view(best.checked_sub(1)) || !in_view(Some(best + 1)) {
         return Best::Unknown;
@@ -401,15 +401,16 @@ pub fn depth_at(
     // Shift s is disparity d_hi − s.
     let scores = template.scores_along(&right_strip, ring, span);
     let (s_best, rival) = match best_and_rival(&scores) {
-        Best::Inside(best, rival) => (best, rival),
-        Best::AtLowest(score) if score < params.min_score => return Err(DepthRefusal::NoMatch { score }),
-        Best::AtLowest(score) => return Err(DepthRefusal::BelowLowest { score }),
+        Best::Inside(best, rival) => (best, Some(rival)),
+        Best::AtLowest(best) => (best, None),
         Best::Unknown => return Err(DepthRefusal::OutOfView),
     };
     let score = scores[s_best];
     if score < params.min_score {
         return Err(DepthRefusal::NoMatch { score });
     }
+    // A good match at the farthest depth searched: the surface is lower.
+    let Some(rival) = rival else { return Err(DepthRefusal::BelowLowest { score }) };
     let uniqueness = if rival.is_finite() { score - rival } else { 1.0 };
     if uniqueness < params.min_uniqueness {
         return Err(DepthRefusal::Ambiguous { uniqueness });

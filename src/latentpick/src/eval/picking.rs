@@ -220,7 +220,8 @@ struct PickTrial {
     threshold: Option<f32>,
     /// Attempts picked at a height from the stereo pair, at a loose
     /// match's height, at the fallback Z, and candidates passed over for
-    /// their measured tilt and as leaning (raised, matched weakly).
+    /// their measured tilt, as leaning (raised, matched weakly) and as the
+    /// floor ([`cell::pick::TrialReport::height_counts`]).
     heights: [u64; 6],
     /// Milliseconds measuring heights per attempt.
     depth_ms_per_attempt: Option<f64>,
