@@ -396,12 +396,16 @@ impl CellConfig {
                 return bad(format!("pick.pixels_per_mm {ppm} must be positive"));
             }
         }
-        if self.pick.past_edge_px > api::MAX_PAST_EDGE_PX {
-            return bad(format!(
-                "pick.past_edge_px {} must be 0..={} (half a template)",
-                self.pick.past_edge_px,
-                api::MAX_PAST_EDGE_PX
-            ));
+        for (name, px) in [
+            ("past_edge_px", self.pick.past_edge_px),
+            ("past_edge_px_after_sweeps", self.pick.past_edge_px_after_sweeps),
+        ] {
+            if px > api::MAX_PAST_EDGE_PX {
+                return bad(format!(
+                    "pick.{name} {px} must be 0..={} (half a template)",
+                    api::MAX_PAST_EDGE_PX
+                ));
+            }
         }
         Ok(())
     }
@@ -501,6 +505,7 @@ mod tests {
                     calibrate_seal: p.calibrate_seal,
                     calibrate_threshold: p.calibrate_threshold,
                     sweep_aims_from_search: p.sweep_aims_from_search,
+                    past_edge_px_after_sweeps: p.past_edge_px_after_sweeps,
                     ..paper.pick.clone()
                 },
                 ..paper.clone()
@@ -560,15 +565,23 @@ mod tests {
     fn template_windows_stay_inside_the_frame_unless_told_and_reach_at_most_half_a_template() {
         let default = CellConfig::parse("").expect("defaults");
         assert_eq!(default.pick.past_edge_px, 0);
+        assert_eq!(default.pick.past_edge_px_after_sweeps, 24, "once no sweep is left, past the edges");
         let told = CellConfig::parse("[pick]\npast_edge_px = 24\n").expect("told");
         assert_eq!(told.pick.past_edge_px, 24);
         told.validate().expect("24 is valid");
         let mut paper = told.pick.clone();
         paper.paper_loop();
         assert_eq!(paper.past_edge_px, 0, "the paper's loop scores windows inside the frame only");
-        let too_far = CellConfig::parse("[pick]\npast_edge_px = 33\n").expect("parses");
-        let e = too_far.validate().expect_err("over half a template").to_string();
-        assert!(e.contains("pick.past_edge_px"), "{e}");
+        for key in ["past_edge_px", "past_edge_px_after_sweeps"] {
+            let too_far = CellConfig::parse(&format!("[pick]\n{key} = 33\n")).expect("parses");
+            let e = too_far.validate().expect_err("over half a template").to_string();
+            assert!(e.contains(&format!("pick.{key} 33")), "{e}");
+        }
+        let after = CellConfig::parse("[pick]\npast_edge_px_after_sweeps = 16\n").expect("told");
+        assert_eq!(after.pick.past_edge_px_after_sweeps, 16);
+        let mut paper = after.pick.clone();
+        paper.paper_loop();
+        assert_eq!(paper.past_edge_px_after_sweeps, 0, "not after sweeps either");
     }
 
     #[test]

@@ -315,6 +315,51 @@ async fn with_the_cells_default_a_sweep_aim_left_as_it_was_is_passed_over_and_th
 }
 
 #[tokio::test]
+async fn once_no_sweep_is_left_the_template_searches_reach_past_the_frames_edges() {
+    // A flat nut 20 px from the frame's corner: no window inside the frame
+    // reaches it, so while a sweep is left the searches keep inside and
+    // find only a weak match; once the last sweep is spent, with
+    // `past_edge_px_after_sweeps`, the match and the search reach 24 px
+    // past the edges (where the script has them find the corner nut).
+    let (weak_at, corner) = ([320.0, 240.0], [620.0, 20.0]);
+    let weak = [peak(weak_at, 0.5, 0.99)];
+    let found = [peak(corner, 0.85, 0.99), peak(weak_at, 0.5, 0.99)];
+    let asked_edges = |after: u32| async move {
+        let config = policy(|p| {
+            (p.sweep_after, p.max_sweeps, p.halt_after, p.max_attempts) = (1, 1, 2, 1);
+            p.past_edge_px_after_sweeps = after;
+        });
+        let script = vec![template(&weak), matched(&weak), template(&found)];
+        let r = run(config, script, vec![], Default::default()).await;
+        assert!(r.trial.error.is_none(), "{:?}", r.trial.error);
+        assert_eq!(r.arm.sweep_midpoints().len(), 1, "{:?}", r.arm.log());
+        let picks: Vec<[f64; 2]> = r.arm.picks().iter().map(|t| [t[0], t[1]]).collect();
+        assert_eq!(picks, vec![robot_xy(corner)]);
+        let edges: Vec<(&str, Option<u32>)> = r
+            .detector
+            .asked
+            .iter()
+            .map(|a| match a {
+                Asked::Template(t) => ("template", t.past_edge_px),
+                Asked::Match(m) => ("match", m.past_edge_px),
+                Asked::Refine(_) => ("refine", None),
+            })
+            .collect();
+        edges
+    };
+    assert_eq!(
+        asked_edges(24).await,
+        vec![("template", Some(0)), ("match", Some(24)), ("template", Some(24))],
+        "inside while the sweep is left, past the edges after it"
+    );
+    assert_eq!(
+        asked_edges(0).await,
+        vec![("template", Some(0)), ("match", Some(0)), ("template", Some(0))],
+        "off: inside throughout"
+    );
+}
+
+#[tokio::test]
 async fn after_two_sweeps_in_a_row_that_moved_nothing_a_new_weak_match_is_not_trusted_and_the_sweep_stirs() {
     // Each frame shows one new weak match on a floor no sweep moves (a
     // template search whose peaks wander over the floor): the first two
@@ -332,6 +377,35 @@ async fn after_two_sweeps_in_a_row_that_moved_nothing_a_new_weak_match_is_not_tr
     assert!(distance(sweeps[0], robot_xy(a)) < 1e-6, "{sweeps:?}");
     assert!(distance(sweeps[1], robot_xy(b)) < 1e-6, "one unmoved aim is still trusted: {sweeps:?}");
     assert!(distance(sweeps[2], robot_xy(c)) > 40.0, "two in a row are not: {sweeps:?}");
+}
+
+#[tokio::test]
+async fn after_sweeps_that_moved_nothing_a_match_over_the_threshold_that_the_seal_refused_is_still_swept() {
+    // Two weak floor matches leave their sweeps unmoved; the next frame
+    // shows a match at 0.75, over the 0.68 threshold, whose seal the floor
+    // refuses (a covered or tilted nut): a part, not floor, so the sweep
+    // goes through it; the same frame with a 0.6 match there stirs.
+    let (a, b, nut) = ([320.0, 240.0], [160.0, 120.0], [560.0, 100.0]);
+    let third_sweep = |score: f32| async move {
+        let config = policy(|p| {
+            (p.sweep_after, p.max_sweeps, p.halt_after, p.stir_unmoved) = (1, 3, 2, true);
+            p.min_seal_score = 0.95;
+        });
+        let mut script = vec![template(&[peak(a, 0.5, 0.99)])];
+        for found in [peak(b, 0.5, 0.99), peak(nut, score, 0.6), peak(b, 0.5, 0.99), peak(b, 0.5, 0.99)] {
+            script.extend([matched(&[found]), template(&[found])]);
+        }
+        let r = run_seeing(Textured, config, script, vec![], Default::default()).await;
+        assert_eq!(r.trial.report.stopped, "2 frames in a row below threshold", "{:?}", r.arm.log());
+        assert!(r.arm.picks().is_empty(), "{:?}", r.arm.log());
+        let sweeps = r.arm.sweep_midpoints();
+        assert_eq!(sweeps.len(), 3, "{:?}", r.arm.log());
+        sweeps[2]
+    };
+    let over = third_sweep(0.75).await;
+    assert!(distance(over, robot_xy(nut)) < 1e-6, "through the refused nut: {over:?}");
+    let weak = third_sweep(0.6).await;
+    assert!(distance(weak, robot_xy(nut)) > 40.0, "a weak match there is not trusted: {weak:?}");
 }
 
 #[tokio::test]

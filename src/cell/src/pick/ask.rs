@@ -161,7 +161,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
                 frame: self.frame_params(),
                 latent: Some(z),
                 threshold: Some(self.report_from()),
-                past_edge_px: Some(self.config.pick.past_edge_px),
+                past_edge_px: Some(self.past_edge_px()),
                 ..Default::default()
             };
             let r = self.detector.match_template(image, &params).await?;
@@ -199,13 +199,28 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             strategy: Some(strategy.to_string()),
             threshold: Some(report_from),
             latent: latent.filter(|_| strategy == api::UpdateStrategyName::CemWarm),
-            past_edge_px: Some(self.config.pick.past_edge_px),
+            past_edge_px: Some(self.past_edge_px()),
             ..Default::default()
         };
         let r = self.detector.template(image, &params).await?;
         self.counters.template_updates += 1;
         self.update_status(|s| s.template_updates += 1);
         Ok(r)
+    }
+
+    /// How far the template searches' windows reach past the frame's
+    /// edges: `pick.past_edge_px`, or `pick.past_edge_px_after_sweeps`
+    /// where larger once no sweep is left (a nut in the frame's corner,
+    /// which no window inside the frame reaches, is then found; before,
+    /// such finds are often nuts leaning on the bin's wall, too tilted to
+    /// seal).
+    fn past_edge_px(&self) -> u32 {
+        let pick = &self.config.pick;
+        if self.sweeps_left() {
+            pick.past_edge_px
+        } else {
+            pick.past_edge_px.max(pick.past_edge_px_after_sweeps)
+        }
     }
 
     /// Asks the server about `frame`, retrying with backoff; `Stale` once

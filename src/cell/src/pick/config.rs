@@ -264,6 +264,14 @@ pub struct PickSettings {
     /// stereo and `stereo.max_tilt_deg = 25`, 94.4 against 84.8 % cleared
     /// at 90.1 against 88.7 % success. Off by default since stereo is.
     pub past_edge_px: u32,
+    /// `past_edge_px` once no sweep is left (the larger of the two
+    /// applies; [`PAST_EDGE_PX_AFTER_SWEEPS`] by default, 0: as
+    /// `past_edge_px`): the last frames of a trial also search the frame's
+    /// edges and corners, where a flat nut the windows inside never reach
+    /// would otherwise stay in the bin. The nuts found there before the
+    /// sweeps are spent are mostly ones leaning on the bin's wall, which a
+    /// sweep frees (see `past_edge_px`).
+    pub past_edge_px_after_sweeps: u32,
 }
 
 impl Default for PickSettings {
@@ -302,6 +310,7 @@ impl Default for PickSettings {
             pixels_per_mm: None,
             fallback_pick_threshold: None,
             past_edge_px: 0,
+            past_edge_px_after_sweeps: PAST_EDGE_PX_AFTER_SWEEPS,
         }
     }
 }
@@ -332,6 +341,7 @@ impl PickSettings {
         self.calibrate_seal = false;
         self.fallback_pick_threshold = None;
         self.past_edge_px = 0;
+        self.past_edge_px_after_sweeps = 0;
     }
 }
 
@@ -407,6 +417,12 @@ pub const SWEEP_AIMS: usize = 3;
 /// scaled by the calibration, since in the randomized style a full-frame
 /// match of a tilted or covered nut, or of the bare floor, reaches 0.5-0.6.
 pub const FALLBACK_PICK_THRESHOLD: f32 = 0.68;
+
+/// The default of [`PickSettings::past_edge_px_after_sweeps`], template
+/// pixels: windows reach a nut whose centre lies 8 px inside the frame.
+/// Since 2026-12-25: the fourth held-out family's template bins that
+/// stopped one nut short at the frame's corner clear (`models/eval/corner/`).
+pub const PAST_EDGE_PX_AFTER_SWEEPS: u32 = 24;
 
 /// Weak peaks down to this score come back with an answer, to aim sweeps.
 pub const SWEEP_HINT_SCORE: f32 = 0.3;

@@ -128,8 +128,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
 
     /// [`PickLoop::plan_sweep`] over the aims of `answer` where no sweep
     /// was seen to move nothing; a stir when it had aims and all were such,
-    /// when the last [`STIR_AFTER_UNMOVED`] sweeps moved nothing, or when
-    /// no stroke reaches any of its aims.
+    /// when the last [`STIR_AFTER_UNMOVED`] sweeps moved nothing and none of
+    /// its aims reaches the pick threshold, or when no stroke reaches any
+    /// of its aims.
     fn sweep_live(&mut self, frame: &Frame, answer: &Answer, depth_ms: &mut f64) -> Option<Aimed> {
         let image = &frame.image;
         if !self.config.pick.stir_unmoved {
@@ -137,8 +138,14 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         }
         let mut live = answer.clone();
         live.candidates.retain(|c| !self.spots.unmoved_aim(image, c.center));
-        let distrusted = self.spots.unmoved_in_a_row() >= STIR_AFTER_UNMOVED;
-        let aimed = answer.candidates.is_empty() || !(live.candidates.is_empty() || distrusted);
+        if self.spots.unmoved_in_a_row() >= STIR_AFTER_UNMOVED {
+            // A weak match may be the floor; one that reaches the pick
+            // threshold is a part the seal check refused (covered or
+            // tilted), and stirs that found bare floor say nothing of it.
+            let threshold = self.threshold(&answer.candidates);
+            live.candidates.retain(|c| c.score >= threshold);
+        }
+        let aimed = answer.candidates.is_empty() || !live.candidates.is_empty();
         match aimed.then(|| self.plan_sweep(&live, image.dimensions())).flatten() {
             None if !answer.candidates.is_empty() => self.stir(image, frame.eyes.as_ref(), depth_ms),
             planned => planned,

@@ -132,6 +132,11 @@ pub struct PickingArgs {
     /// only, the cell's default).
     #[arg(long, default_value_t = 0)]
     pub past_edge_px: u32,
+    /// The same once no sweep is left (`pick.past_edge_px_after_sweeps`;
+    /// unset: the cell's default, 24 since 2026-12-25; 0: as
+    /// `--past-edge-px`, as in the rows run before).
+    #[arg(long)]
+    pub past_edge_px_after_sweeps: Option<u32>,
     /// The sweep budget counts the sweeps since the last successful pick
     /// (`pick.sweeps_restart_on_pick`; true, the cell's default, also
     /// given bare; `false` for the rows run before 2026-12-22).
@@ -270,6 +275,9 @@ fn trial_config(
         config.pick.halt_after_failures = n;
     }
     config.pick.past_edge_px = args.past_edge_px;
+    if let Some(px) = args.past_edge_px_after_sweeps {
+        config.pick.past_edge_px_after_sweeps = px;
+    }
     config.pick.sweeps_restart_on_pick = args.sweeps_restart_on_pick;
     config.pick.sweep_edge_inward = args.sweep_edge_inward;
     config.pick.min_seal_after_sweeps = args.min_seal_after_sweeps;
@@ -473,7 +481,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "stir_at_raised": described.stereo.enabled && described.stereo.stir_at_raised, "min_box_confidence": args.min_box_confidence.unwrap_or(cell::pick::PickSettings::default().min_box_confidence), "halt_after_failures": described.pick.halt_after_failures, "min_seal_after_sweeps": args.min_seal_after_sweeps,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "past_edge_px_after_sweeps": described.pick.past_edge_px_after_sweeps, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "stir_at_raised": described.stereo.enabled && described.stereo.stir_at_raised, "min_box_confidence": args.min_box_confidence.unwrap_or(cell::pick::PickSettings::default().min_box_confidence), "halt_after_failures": described.pick.halt_after_failures, "min_seal_after_sweeps": args.min_seal_after_sweeps,
         "wait_below_reference_share": args.wait_below_reference_share,
         "sweep_aims_from_search": args.sweep_aims_from_search,
         "sweep_aims_from_search_after": args.sweep_aims_from_search_after,

@@ -28,6 +28,12 @@ pub(super) fn loop_kind(paper_loop: bool, config: &CellConfig) -> String {
     } else {
         String::new()
     };
+    if pick.past_edge_px_after_sweeps > pick.past_edge_px {
+        edge.push_str(&format!(
+            ", template windows reaching {} px past the frame's edges once no sweep is left",
+            pick.past_edge_px_after_sweeps
+        ));
+    }
     if pick.mode == cell::pick::Mode::Hybrid && pick.min_box_confidence > 0.0 {
         edge.push_str(&format!(
             ", boxes under YOLO confidence {} waiting for a sweep while one is left",
