@@ -380,7 +380,8 @@ async fn after_two_sweeps_in_a_row_that_moved_nothing_a_new_weak_match_is_not_tr
 }
 
 #[tokio::test]
-async fn after_sweeps_that_moved_nothing_a_match_over_the_threshold_that_the_seal_refused_is_still_swept() {
+async fn in_template_mode_after_sweeps_that_moved_nothing_a_match_over_the_threshold_that_the_seal_refused_is_still_swept(
+) {
     // Two weak floor matches leave their sweeps unmoved; the next frame
     // shows a match at 0.75, over the 0.68 threshold, whose seal the floor
     // refuses (a covered or tilted nut): a part, not floor, so the sweep

@@ -128,9 +128,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
 
     /// [`PickLoop::plan_sweep`] over the aims of `answer` where no sweep
     /// was seen to move nothing; a stir when it had aims and all were such,
-    /// when the last [`STIR_AFTER_UNMOVED`] sweeps moved nothing and none of
-    /// its aims reaches the pick threshold, or when no stroke reaches any
-    /// of its aims.
+    /// when the last [`STIR_AFTER_UNMOVED`] sweeps moved nothing (and, in
+    /// template mode, none of its aims reaches the pick threshold), or when
+    /// no stroke reaches any of its aims.
     fn sweep_live(&mut self, frame: &Frame, answer: &Answer, depth_ms: &mut f64) -> Option<Aimed> {
         let image = &frame.image;
         if !self.config.pick.stir_unmoved {
@@ -139,11 +139,15 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let mut live = answer.clone();
         live.candidates.retain(|c| !self.spots.unmoved_aim(image, c.center));
         if self.spots.unmoved_in_a_row() >= STIR_AFTER_UNMOVED {
-            // A weak match may be the floor; one that reaches the pick
-            // threshold is a part the seal check refused (covered or
-            // tilted), and stirs that found bare floor say nothing of it.
+            // A weak match may be the floor. In template mode one that
+            // reaches the fixed threshold (0.68; the fifth family's floor
+            // facets match at 0.5-0.57) is a part the seal check refused,
+            // covered or tilted, and stirs over bare floor say nothing of
+            // it. Hybrid mode's calibrated threshold is lower, and YOLO's
+            // boxes on those facets pass it: they stay distrusted.
             let threshold = self.threshold(&answer.candidates);
-            live.candidates.retain(|c| c.score >= threshold);
+            let template = self.config.pick.mode == Mode::Template;
+            live.candidates.retain(|c| template && c.score >= threshold);
         }
         let aimed = answer.candidates.is_empty() || !live.candidates.is_empty();
         match aimed.then(|| self.plan_sweep(&live, image.dimensions())).flatten() {
