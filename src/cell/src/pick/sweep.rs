@@ -140,14 +140,18 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         live.candidates.retain(|c| !self.spots.unmoved_aim(image, c.center));
         if self.spots.unmoved_in_a_row() >= STIR_AFTER_UNMOVED {
             // A weak match may be the floor. In template mode one that
-            // reaches the fixed threshold (0.68; the fifth family's floor
-            // facets match at 0.5-0.57) is a part the seal check refused,
-            // covered or tilted, and stirs over bare floor say nothing of
-            // it. Hybrid mode's calibrated threshold is lower, and YOLO's
-            // boxes on those facets pass it: they stay distrusted.
-            let threshold = self.threshold(&answer.candidates);
-            let template = self.config.pick.mode == Mode::Template;
-            live.candidates.retain(|c| template && c.score >= threshold);
+            // reaches the pick threshold (0.68 unless calibrated; the fifth
+            // family's floor facets match at 0.5-0.57) is a part the seal
+            // check refused, covered or tilted, and stirs over bare floor
+            // say nothing of it. Hybrid mode's calibrated threshold is
+            // lower, and YOLO's boxes on those facets pass it: every aim
+            // stays distrusted.
+            if self.config.pick.mode == Mode::Template {
+                let threshold = self.threshold(&answer.candidates);
+                live.candidates.retain(|c| c.score >= threshold);
+            } else {
+                live.candidates.clear();
+            }
         }
         let aimed = answer.candidates.is_empty() || !live.candidates.is_empty();
         match aimed.then(|| self.plan_sweep(&live, image.dimensions())).flatten() {
