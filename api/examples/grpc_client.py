@@ -3,8 +3,8 @@
     python3 api/examples/grpc_client.py frame.png [127.0.0.1:50051] [--check]
 
 Needs grpcio and grpcio-tools (pip install -r api/examples/requirements.txt).
-The stubs are generated at start into a temporary folder, so the .proto is
-the one source of the messages. Every operation is called with its typed
+The stubs are generated at start into a temporary folder (removed once
+they are imported), so the .proto is the one source of the messages. Every operation is called with its typed
 request; the template travels as its 4-float latent, as over HTTP.
 
 With --check (CI runs it this way) it also asserts what it gets: each
@@ -29,13 +29,17 @@ API = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), 
 
 def load_stubs():
     """Compiles latentpick.proto and imports its messages and service stubs."""
-    out = tempfile.mkdtemp(prefix="latentpick-grpc-")
-    args = ["protoc", f"-I{API}", f"--python_out={out}", f"--grpc_python_out={out}",
-            os.path.join(API, "latentpick.proto")]
-    if protoc.main(args) != 0:
-        sys.exit("grpc_tools.protoc could not compile api/latentpick.proto")
-    sys.path.insert(0, out)
-    return importlib.import_module("latentpick_pb2"), importlib.import_module("latentpick_pb2_grpc")
+    with tempfile.TemporaryDirectory(prefix="latentpick-grpc-") as out:
+        args = ["protoc", f"-I{API}", f"--python_out={out}", f"--grpc_python_out={out}",
+                os.path.join(API, "latentpick.proto")]
+        if protoc.main(args) != 0:
+            sys.exit("grpc_tools.protoc could not compile api/latentpick.proto")
+        sys.path.insert(0, out)
+        try:
+            # Imported modules stay loaded once their files are gone.
+            return importlib.import_module("latentpick_pb2"), importlib.import_module("latentpick_pb2_grpc")
+        finally:
+            sys.path.remove(out)
 
 
 def wait_ready(call, deadline_s=120.0):

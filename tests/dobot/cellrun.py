@@ -3,10 +3,14 @@ for a replay camera, a calibration fitted from a pairs file, the simulated
 Magician on a pseudo-terminal, a cell configuration, and record readers.
 Standard library only."""
 
+import contextlib
 import json
 import os
+import shutil
 import signal
 import subprocess
+import sys
+import tempfile
 
 # The pairs' exact affine map, and the workspace it spans (640x480 pixels).
 WORKSPACE_X, WORKSPACE_Y = (150.0, 270.0), (-80.0, 80.0)
@@ -16,6 +20,19 @@ def robot_of(pixel):
     """Robot XY (mm) of a frame pixel under the pairs' map."""
     u, v = pixel
     return (150.0 + v / 4.0, -80.0 + u / 4.0)
+
+
+@contextlib.contextmanager
+def scratch(prefix):
+    """A fresh temporary folder for one check: removed when the check passes,
+    kept (and its path printed) when it fails, for the records in it."""
+    work = tempfile.mkdtemp(prefix=prefix)
+    try:
+        yield work
+    except BaseException:
+        print(f"kept for inspection: {work}", file=sys.stderr, flush=True)
+        raise
+    shutil.rmtree(work, ignore_errors=True)
 
 
 def run(*args, **kw):

@@ -19,41 +19,40 @@ frame line names an image and labels that exist, trial.json agrees).
 import os
 import subprocess
 import sys
-import tempfile
 
 from cellrun import (WORKSPACE_X, WORKSPACE_Y, SimArm, check_records, fit_calibration,
-                     render_frames, robot_of, run, trial_folder, write_config)
+                     render_frames, robot_of, run, scratch, trial_folder, write_config)
 
 
 def main() -> None:
     bins = sys.argv[1] if len(sys.argv) > 1 else "target/release"
     server = sys.argv[2] if len(sys.argv) > 2 else "http://127.0.0.1:8080"
     lp, cell = os.path.join(bins, "latentpick"), os.path.join(bins, "latentpick-cell")
-    work = tempfile.mkdtemp(prefix="replay-cell-")
-    frames, records = os.path.join(work, "frames"), os.path.join(work, "records")
-    render_frames(lp, frames)
-    calibration = fit_calibration(cell, work)
-    arm = SimArm(cell, work, speedup=50)
-    try:
-        config = os.path.join(work, "cell.toml")
-        write_config(config, server, frames, arm.link, calibration, records, max_attempts=4)
-        run(cell, "--config", config, stdout=subprocess.DEVNULL, timeout=300)
-    finally:
-        arm.close()
+    with scratch("replay-cell-") as work:
+        frames, records = os.path.join(work, "frames"), os.path.join(work, "records")
+        render_frames(lp, frames)
+        calibration = fit_calibration(cell, work)
+        arm = SimArm(cell, work, speedup=50)
+        try:
+            config = os.path.join(work, "cell.toml")
+            write_config(config, server, frames, arm.link, calibration, records, max_attempts=4)
+            run(cell, "--config", config, stdout=subprocess.DEVNULL, timeout=300)
+        finally:
+            arm.close()
 
-    report, attempts, frame_lines = check_records(trial_folder(records))
-    grasps = [e for e in arm.events() if e["event"] == "grasp"]
-    assert attempts, "the cell made no pick attempt"
-    assert len(grasps) == len(attempts), (len(grasps), len(attempts))
-    for a, g in zip(attempts, grasps):
-        x, y, z = a["target_mm"]
-        ex, ey = robot_of(a["pixel"])
-        assert abs(x - ex) < 1e-3 and abs(y - ey) < 1e-3, (a["pixel"], a["target_mm"], (ex, ey))
-        assert WORKSPACE_X[0] <= x <= WORKSPACE_X[1] and WORKSPACE_Y[0] <= y <= WORKSPACE_Y[1], a["target_mm"]
-        assert abs(z - -50.0) < 1e-9, z
-        assert all(abs(p - q) < 1e-3 for p, q in zip(g["at"], (x, y, z))), (g, a["target_mm"])
-    print(f"replay + pty cell run: {len(attempts)} attempts, every target = calibration(grasp pixel), "
-          f"inside the workspace, grasped there by the arm; {len(frame_lines)} frames recorded")
+        report, attempts, frame_lines = check_records(trial_folder(records))
+        grasps = [e for e in arm.events() if e["event"] == "grasp"]
+        assert attempts, "the cell made no pick attempt"
+        assert len(grasps) == len(attempts), (len(grasps), len(attempts))
+        for a, g in zip(attempts, grasps):
+            x, y, z = a["target_mm"]
+            ex, ey = robot_of(a["pixel"])
+            assert abs(x - ex) < 1e-3 and abs(y - ey) < 1e-3, (a["pixel"], a["target_mm"], (ex, ey))
+            assert WORKSPACE_X[0] <= x <= WORKSPACE_X[1] and WORKSPACE_Y[0] <= y <= WORKSPACE_Y[1], a["target_mm"]
+            assert abs(z - -50.0) < 1e-9, z
+            assert all(abs(p - q) < 1e-3 for p, q in zip(g["at"], (x, y, z))), (g, a["target_mm"])
+        print(f"replay + pty cell run: {len(attempts)} attempts, every target = calibration(grasp pixel), "
+              f"inside the workspace, grasped there by the arm; {len(frame_lines)} frames recorded")
 
 
 if __name__ == "__main__":

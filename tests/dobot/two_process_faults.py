@@ -21,10 +21,10 @@ import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 
-from cellrun import SimArm, check_records, fit_calibration, read_jsonl, render_frames, trial_folder, write_config
+from cellrun import (SimArm, check_records, fit_calibration, read_jsonl, render_frames, scratch, trial_folder,
+                     write_config)
 
 HTTP, GRPC = "127.0.0.1:18181", "127.0.0.1:18182"
 MAX_FRAME_AGE_S = 3.0  # pick.max_frame_age_ms's default
@@ -120,10 +120,10 @@ def cell_stopped_mid_motion(lp, cell, work):
 def main() -> None:
     bins = sys.argv[1] if len(sys.argv) > 1 else "target/release"
     lp, cell = os.path.join(bins, "latentpick"), os.path.join(bins, "latentpick-cell")
-    work = tempfile.mkdtemp(prefix="two-process-")
-    server_killed_mid_trial(lp, cell, work)
-    cell_stopped_mid_motion(lp, cell, work)
-    print("two-process faults: passed")
+    with scratch("two-process-") as work:
+        server_killed_mid_trial(lp, cell, work)
+        cell_stopped_mid_motion(lp, cell, work)
+        print("two-process faults: passed")
 
 
 if __name__ == "__main__":
