@@ -945,7 +945,7 @@ async fn with_stereo_the_top_most_of_near_equal_candidates_is_picked_at_its_own_
     let (bin, calibration, heights) = stacked_bin(21);
     let truth = {
         let bin = bin.lock().expect("bin");
-        sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()))
+        bin.truth()
     };
     // Two nuts on the table and two on other nuts, all scoring alike, the
     // stacked ones listed last.
@@ -991,7 +991,7 @@ async fn with_stereo_and_stir_at_raised_a_stir_goes_through_a_raised_nut() {
     let (bin, calibration, heights) = stacked_bin(21);
     let (truth, bin_mm) = {
         let bin = bin.lock().expect("bin");
-        (sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene())), bin.scene().bin_mm)
+        (bin.truth(), bin.scene().bin_mm)
     };
     let raised: Vec<[f64; 2]> = truth
         .iter()
@@ -1056,7 +1056,7 @@ async fn with_stereo_a_candidate_without_a_height_waits_for_those_with_one_then_
     let (bin, calibration, heights) = stacked_bin(21);
     let (nut, bin_mm) = {
         let bin = bin.lock().expect("bin");
-        let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+        let truth = bin.truth();
         (truth.into_iter().find(|t| t.graspable).expect("a graspable nut"), bin.scene().bin_mm)
     };
     let nut_px = [nut.grasp_px[0] as f32, nut.grasp_px[1] as f32];
@@ -1085,7 +1085,7 @@ async fn with_stereo_a_match_only_the_left_right_check_refused_is_picked_at_its_
     let (bin, calibration, heights) = stacked_bin(21);
     let nut = {
         let bin = bin.lock().expect("bin");
-        let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+        let truth = bin.truth();
         truth.into_iter().filter(|t| t.graspable).max_by(|a, b| a.grasp_mm[2].total_cmp(&b.grasp_mm[2]))
     }
     .expect("a graspable nut");
@@ -1128,7 +1128,7 @@ async fn with_stereo_a_nut_measured_tilted_is_passed_over_while_a_sweep_is_left(
             let (tilted, flat) = {
                 let mut b = bin.lock().expect("bin");
                 let (l, r) = b.capture_stereo().expect("two eyes");
-                let truth = sim::truth::ground_truth(b.scene(), &sim::render::render(b.scene()));
+                let truth = b.truth();
                 let px = |t: &sim::truth::PartTruth| [t.grasp_px[0] as f32, t.grasp_px[1] as f32];
                 let measured = |t: &sim::truth::PartTruth| {
                     heights.gauge.height_and_tilt_at(&l, &r, px(t)).ok().and_then(|h| h.tilt_deg)
@@ -1181,7 +1181,7 @@ async fn with_min_raised_depth_score_a_raised_nut_that_matches_weakly_waits_for_
     let (raised, floor, raised_score) = {
         let mut b = bin.lock().expect("bin");
         let (l, r) = b.capture_stereo().expect("two eyes");
-        let truth = sim::truth::ground_truth(b.scene(), &sim::render::render(b.scene()));
+        let truth = b.truth();
         let px = |t: &sim::truth::PartTruth| [t.grasp_px[0] as f32, t.grasp_px[1] as f32];
         let measured = |t: &sim::truth::PartTruth| heights.gauge.height_and_tilt_at(&l, &r, px(t)).ok();
         let raised = truth
@@ -1410,7 +1410,7 @@ async fn with_pass_over_floor_a_match_on_bare_floor_is_not_picked_even_once_swee
     let (bin, calibration, heights) = stacked_bin(21);
     let truth = {
         let bin = bin.lock().expect("bin");
-        sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()))
+        bin.truth()
     };
     let floor = farthest_floor_point(&truth, &calibration);
     let strong = [peak(floor, 0.95, 0.99)];

@@ -91,7 +91,7 @@ fn stacked_height_errors(style: &str, seeds: [u64; 2]) -> (Vec<f64>, usize, Vec<
             .expect("the markers fit the camera");
         assert!(gauge.markers().plane.rms_mm < 1.0, "{:?}", gauge.markers());
         let (left, right) = bin.capture_stereo().expect("two eyes");
-        let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+        let truth = bin.truth();
         for nut in truth.iter().filter(|t| t.graspable) {
             nuts += 1;
             let at = [nut.grasp_px[0] as f32, nut.grasp_px[1] as f32];
@@ -188,7 +188,7 @@ fn the_gauge_measures_the_tilt_of_flat_and_tilted_nuts() {
             .expect("two eyes")
             .expect("gauge");
         let (left, right) = bin.capture_stereo().expect("two eyes");
-        let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+        let truth = bin.truth();
         for nut in truth.iter().filter(|t| {
             t.class == sim::parts::PartClass::Nut
                 && t.top_most
@@ -295,7 +295,7 @@ fn the_stereo_sections_ring_and_uniqueness_reach_the_gauge() {
     };
     let (refusing, retried) = (gauge(&refusing), gauge(&retried));
     let (left, right) = bin.capture_stereo().expect("two eyes");
-    let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+    let truth = bin.truth();
     let (mut measured, mut differ) = (0, 0);
     for nut in truth.iter().filter(|t| t.graspable) {
         let at = [nut.grasp_px[0] as f32, nut.grasp_px[1] as f32];
@@ -345,7 +345,7 @@ fn bare_floor_is_refused_as_below_the_lowest_height_and_no_graspable_nut_is() {
         .expect("two eyes")
         .expect("gauge");
     let (left, right) = bin.capture_stereo().expect("two eyes");
-    let truth = sim::truth::ground_truth(bin.scene(), &sim::render::render(bin.scene()));
+    let truth = bin.truth();
     let below = |at: [f32; 2]| {
         matches!(gauge.height_at(&left, &right, at), Err(cell::stereo::DepthRefusal::BelowLowest { .. }))
     };

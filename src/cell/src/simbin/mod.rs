@@ -157,6 +157,13 @@ impl SimBin {
         &self.scene
     }
 
+    /// The ground truth of the scene as it lies now: each part's box,
+    /// visible fraction, tilt, grasp point and whether it is graspable
+    /// (rendered afresh; [`sim::truth::ground_truth`]).
+    pub fn truth(&self) -> Vec<sim::truth::PartTruth> {
+        ground_truth(&self.scene, &render(&self.scene))
+    }
+
     /// Frames captured so far.
     pub fn frames(&self) -> u64 {
         self.frames
