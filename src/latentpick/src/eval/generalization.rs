@@ -16,10 +16,13 @@
 //!   piles, committed under `models/eval/blender/` by
 //!   `models/blender_bins.py`).
 //!
-//! Methods: YOLO alone (accepting at confidence 0.5), reconstruction, the
-//! hybrid (CEM warm start), the hybrid's boxes ranked by match score ×
-//! YOLO's confidence, and the hybrid with extra proposals from the peaks
-//! of a full-frame template search. Every frame is matched at the
+//! Methods: YOLO alone (accepting at confidence 0.5, the paper's protocol),
+//! YOLO's every proposal (confidence ≥ 0.1, a detector's usual AP: how well
+//! it ranks, whatever its confidence scale), reconstruction, the hybrid
+//! (CEM warm start), the hybrid's boxes ranked by match score × YOLO's
+//! confidence, the hybrid at the threshold a cell calibrates from the
+//! scene's own best match (`cell::threshold`), and the hybrid with extra
+//! proposals from the peaks of a full-frame template search. Every frame is matched at the
 //! scale its camera gives (pixels per millimetre on the table, as a cell's
 //! calibration measures it, over the templates').
 
@@ -28,7 +31,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use engine::{FrameView, PeakProposals, RefineParams, RefineStrategy};
+use engine::{FrameView, PeakProposals, RefineOutcome, RefineParams, RefineStrategy, RefinedDetection};
 use kernels::ap::{ap_ceiling, average_precision, ImageResult};
 use kernels::boxes::BBox;
 use serde_json::json;
@@ -64,6 +67,10 @@ pub struct GeneralizationArgs {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Method {
     Yolo,
+    /// YOLO's every proposal (confidence ≥ the proposal threshold, 0.1)
+    /// ranked by its confidence: the run of [`Method::Yolo`], not cut at
+    /// the accept threshold.
+    YoloEveryProposal,
     Reconstruction,
     Hybrid,
     /// The hybrid's accepted boxes ranked by match score × YOLO's
@@ -71,14 +78,25 @@ enum Method {
     /// ([`engine::Ranking::MatchTimesConfidence`]; no search of its own:
     /// it re-ranks the hybrid's, which the same seed makes the same).
     HybridTimesConfidence,
+    /// The hybrid's boxes accepted at the threshold a hybrid-mode cell
+    /// calibrates ([`cell::threshold::threshold_for`], from the scene's best
+    /// match as a cell's first frame gives it; no search of its own).
+    HybridCalibrated,
+    /// Those boxes ranked by match score × YOLO's confidence: what
+    /// `/v1/refine`'s default ranking gives a client that asks with the
+    /// calibrated threshold.
+    HybridCalibratedTimesConfidence,
     HybridWithPeaks,
 }
 
-const METHODS: [(Method, &str); 5] = [
+const METHODS: [(Method, &str); 8] = [
     (Method::Yolo, "YOLO alone"),
+    (Method::YoloEveryProposal, "YOLO, every proposal (confidence ≥ 0.1)"),
     (Method::Reconstruction, "reconstruction"),
     (Method::Hybrid, "hybrid (warm start)"),
     (Method::HybridTimesConfidence, "hybrid, ranked by match × confidence"),
+    (Method::HybridCalibrated, "hybrid, the cell's calibrated threshold"),
+    (Method::HybridCalibratedTimesConfidence, "hybrid, calibrated threshold, ranked by match × confidence"),
     (Method::HybridWithPeaks, "hybrid + template-peak proposals"),
 ];
 
@@ -133,30 +151,74 @@ struct Accepted {
     seal: Option<f32>,
 }
 
-/// Runs `method` on one scene: its accepted boxes.
-fn detect(
+impl Accepted {
+    fn of(d: &RefinedDetection) -> Self {
+        Accepted { bbox: d.bbox, score: d.score, confidence: d.yolo_confidence, seal: d.seal_score }
+    }
+}
+
+/// Runs a method with a search of its own on one scene: every refined box.
+fn refine(
     engine: &engine::Engine,
     scene: &EvalScene,
     method: Method,
     seed: u64,
     peak_seal: f32,
-) -> anyhow::Result<Vec<Accepted>> {
+) -> anyhow::Result<RefineOutcome> {
     let frame = FrameView::rgb(scene.width, scene.height, &scene.rgb)?;
     let strategy = match method {
-        Method::Yolo => RefineStrategy::None,
+        Method::Yolo | Method::YoloEveryProposal => RefineStrategy::None,
         Method::Reconstruction => RefineStrategy::Reconstruction,
-        Method::Hybrid | Method::HybridTimesConfidence | Method::HybridWithPeaks => RefineStrategy::CemWarm,
+        Method::Hybrid
+        | Method::HybridTimesConfidence
+        | Method::HybridCalibrated
+        | Method::HybridCalibratedTimesConfidence
+        | Method::HybridWithPeaks => RefineStrategy::CemWarm,
     };
     let peak_proposals = (method == Method::HybridWithPeaks)
         .then_some(PeakProposals { min_seal: peak_seal, ..PeakProposals::default() });
     let params =
         RefineParams { strategy, seed, scale: scene.scale, peak_proposals, ..RefineParams::default() };
-    let outcome = engine.refine(&frame, &params)?;
-    Ok(outcome
-        .accepted()
+    Ok(engine.refine(&frame, &params)?)
+}
+
+/// The boxes `outcome` accepts.
+fn accepted(outcome: &RefineOutcome) -> Vec<Accepted> {
+    outcome.accepted().into_iter().map(Accepted::of).collect()
+}
+
+/// Every box of `outcome` (YOLO's proposals), best score first.
+fn every_box(outcome: &RefineOutcome) -> Vec<Accepted> {
+    let mut all: Vec<Accepted> = outcome.detections.iter().map(Accepted::of).collect();
+    all.sort_by(|a, b| b.score.total_cmp(&a.score));
+    all
+}
+
+/// The hybrid's boxes at the threshold a hybrid-mode cell would calibrate
+/// on this scene: the tuned accept threshold scaled by the scene's best
+/// match over the hybrid mode's reference ([`cell::pick::Mode::default_reference`]), as a trial's first frame
+/// sets it (`cell::threshold`). Boxes are ranked by match, as the cell
+/// asks for them.
+fn calibrated(outcome: &RefineOutcome) -> Vec<Accepted> {
+    let threshold = calibrated_threshold(outcome.detections.iter().filter_map(|d| d.match_score));
+    let mut kept: Vec<Accepted> = outcome
+        .detections
         .iter()
-        .map(|d| Accepted { bbox: d.bbox, score: d.score, confidence: d.yolo_confidence, seal: d.seal_score })
-        .collect())
+        .filter_map(|d| {
+            d.match_score.filter(|&s| s >= threshold).map(|s| Accepted { score: s, ..Accepted::of(d) })
+        })
+        .collect();
+    kept.sort_by(|a, b| b.score.total_cmp(&a.score));
+    kept
+}
+
+/// The accept threshold a hybrid-mode cell calibrates from a first frame
+/// whose boxes match with `scores` (the tuned threshold when none is finite).
+fn calibrated_threshold(scores: impl Iterator<Item = f32>) -> f32 {
+    let tuned = engine::ACCEPT_THRESHOLD;
+    scores.filter(|s| s.is_finite()).reduce(f32::max).map_or(tuned, |best| {
+        cell::threshold::threshold_for(best, tuned, cell::pick::Mode::Hybrid.default_reference())
+    })
 }
 
 /// Runs the generalization evaluation and writes its table and JSON.
@@ -164,7 +226,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     let trials = args.common.trials(10, 3);
     let engine = load_engine(&args.common)?;
     let mut table = String::from(
-        "| condition | style | in style? | scenes | graspable nuts | YOLO alone | reconstruction | hybrid (warm), by match | hybrid, by match × confidence (the server's default) | hybrid + peaks | proposal ceiling | hybrid − YOLO (by match / by match × confidence) | accepted on distractors (YOLO / hybrid) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| condition | style | in style? | scenes | graspable nuts | YOLO alone | YOLO, every proposal | reconstruction | hybrid (warm), by match | hybrid, by match × confidence (the server's default) | hybrid, the cell's calibrated threshold | the same, by match × confidence | hybrid + peaks | proposal ceiling | hybrid − YOLO (by match / by match × confidence) | accepted on distractors (YOLO / hybrid / hybrid calibrated) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut json_rows = Vec::new();
     let mut seal_table = String::from(
@@ -180,15 +242,37 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
             for (k, scene) in scenes.iter().enumerate() {
                 let seed = args.common.seed + k as u64;
                 graspable += scene.truth.len();
-                let mut hybrid = Vec::new();
+                // The runs that the re-ranking and re-thresholding methods read.
+                let (mut yolo_run, mut hybrid_run) = (None, None);
+                let (mut hybrid, mut hybrid_calibrated) = (Vec::new(), Vec::new());
+                let times_confidence = |boxes: &[Accepted]| -> Vec<Accepted> {
+                    let mut ranked: Vec<Accepted> = boxes
+                        .iter()
+                        .map(|a| Accepted { score: a.score * a.confidence, ..a.clone() })
+                        .collect();
+                    ranked.sort_by(|a, b| b.score.total_cmp(&a.score));
+                    ranked
+                };
                 for (m, (method, _)) in METHODS.iter().enumerate() {
                     let started = Instant::now();
                     let accepted = match method {
-                        Method::HybridTimesConfidence => hybrid
-                            .iter()
-                            .map(|a: &Accepted| Accepted { score: a.score * a.confidence, ..a.clone() })
-                            .collect(),
-                        _ => detect(&engine, scene, *method, seed, args.peak_seal)?,
+                        Method::YoloEveryProposal => yolo_run.as_ref().map(every_box).unwrap_or_default(),
+                        Method::HybridTimesConfidence => times_confidence(&hybrid),
+                        Method::HybridCalibrated => {
+                            hybrid_calibrated = hybrid_run.as_ref().map(calibrated).unwrap_or_default();
+                            hybrid_calibrated.clone()
+                        }
+                        Method::HybridCalibratedTimesConfidence => times_confidence(&hybrid_calibrated),
+                        _ => {
+                            let run = refine(&engine, scene, *method, seed, args.peak_seal)?;
+                            let kept = accepted(&run);
+                            match method {
+                                Method::Yolo => yolo_run = Some(run),
+                                Method::Hybrid => hybrid_run = Some(run),
+                                _ => {}
+                            }
+                            kept
+                        }
                     };
                     let ms = started.elapsed().as_secs_f64() * 1e3;
                     if *method == Method::Hybrid {
@@ -213,7 +297,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
                     f.ms.push(ms);
                     f.pooled.push(result);
                 }
-                ceilings.push(ceiling(&engine, scene)?);
+                ceilings.push(yolo_run.as_ref().map_or(f64::NAN, |run| ceiling(scene, run)));
                 eprintln!("{style} {} scene {}/{} done", preset.name(), k + 1, scenes.len());
             }
             let cell = |f: &Figures| {
@@ -223,7 +307,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
             let means: Vec<f64> = figures.iter().map(|f| mean_sd(&f.ap).0).collect();
             let (ceiling_mean, _) = mean_sd(&ceilings);
             table.push_str(&format!(
-                "| {} | {style} | {} | {} | {graspable} | {} | {} | {} | {} | {} | {ceiling_mean:.3} | {:+.3} / {:+.3} | {} / {} |\n",
+                "| {} | {style} | {} | {} | {graspable} | {} | {} | {} | {} | {} | {} | {} | {} | {ceiling_mean:.3} | {:+.3} / {:+.3} | {} / {} / {} |\n",
                 preset.name(),
                 if in_style(style) { "yes" } else { "**no**" },
                 scenes.len(),
@@ -232,10 +316,14 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
                 cell(&figures[2]),
                 cell(&figures[3]),
                 cell(&figures[4]),
-                means[2] - means[0],
+                cell(&figures[5]),
+                cell(&figures[6]),
+                cell(&figures[7]),
                 means[3] - means[0],
+                means[4] - means[0],
                 figures[0].on_distractors,
-                figures[2].on_distractors,
+                figures[3].on_distractors,
+                figures[5].on_distractors,
             ));
             seal_table.push_str(&seals.row(preset.name(), style));
             json_rows.push(json!({
@@ -254,7 +342,7 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
     }
     let command = command_line();
     let md = format!(
-        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained on: our fourth held-out family (`held_out`, looked at while models and options were chosen), the fifth (`held_out_5`, drawn on 2026-12-24 and first measured with the models and options as they stood then) and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The hybrid by match is the paper's ranking (and the cell's); by match × confidence keeps the same accepted boxes and orders them by their match score times YOLO's confidence, as `/v1/refine` does by default (`rank`). The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}\n## Seal scores of the hybrid's accepted boxes\n\nThe seal score (the template's ZNCC over the suction cup's disk at the grasp point) by what the box lies on: the cell's seal check must keep the first and pass over the second, in every style.\n\n{seal_table}"
+        "# Generalization: detection in style and out of style\n\n`{command}`\n\nAP at IoU 0.5 against the graspable nuts, mean ± sd over scenes. In style: the paper presets and the randomized style the models were trained on (other seeds). Out of style, never trained on: our fourth held-out family (`held_out`, looked at while models and options were chosen), the fifth (`held_out_5`, drawn on 2026-12-24 and first measured with the models and options as they stood then) and another renderer (Blender Cycles). Frames are matched at the scale their camera gives. The hybrid by match is the paper's ranking (and the cell's); by match × confidence keeps the same accepted boxes and orders them by their match score times YOLO's confidence, as `/v1/refine` does by default (`rank`). YOLO alone accepts at confidence 0.5, as the paper does; YOLO's every proposal is the same run not cut there (confidence ≥ 0.1), a detector's usual AP: how well it ranks, whatever its confidence scale. The hybrid at the cell's calibrated threshold accepts the hybrid's boxes at the threshold a hybrid-mode cell calibrates from its first frame (`cell::threshold`: 0.5 × the best match ÷ 0.994, the best match where 0.5 was tuned, and never under 0.3), each scene taken as a fresh bin's first frame; it ranks by match, as the cell does, and the column after it by match × confidence. The proposal ceiling is the AP a perfect re-scoring of YOLO's proposals (confidence ≥ 0.1) would reach.\n\n{table}\n## Seal scores of the hybrid's accepted boxes\n\nThe seal score (the template's ZNCC over the suction cup's disk at the grasp point) by what the box lies on: the cell's seal check must keep the first and pass over the second, in every style.\n\n{seal_table}"
     );
     print!("{md}");
     write(&args.common.out, "generalization.md", &md)?;
@@ -355,17 +443,14 @@ fn quantile(values: &[f32], p: f64) -> Option<f32> {
     Some(v[((p * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)])
 }
 
-/// The proposal ceiling of one scene: the AP of a perfect re-scoring of YOLO's proposals.
-fn ceiling(engine: &engine::Engine, scene: &EvalScene) -> anyhow::Result<f64> {
-    let frame = FrameView::rgb(scene.width, scene.height, &scene.rgb)?;
-    let params =
-        RefineParams { strategy: RefineStrategy::None, scale: scene.scale, ..RefineParams::default() };
-    let outcome = engine.refine(&frame, &params)?;
+/// The proposal ceiling of one scene: the AP of a perfect re-scoring of
+/// YOLO's proposals (`yolo`: its run, every box kept).
+fn ceiling(scene: &EvalScene, yolo: &RefineOutcome) -> f64 {
     let ranked = ImageResult {
-        detections: outcome.detections.iter().map(|d| (d.bbox, d.score)).collect(),
+        detections: yolo.detections.iter().map(|d| (d.bbox, d.score)).collect(),
         ground_truth: scene.truth.clone(),
     };
-    Ok(ap_ceiling(std::slice::from_ref(&ranked), 0.5).unwrap_or(f64::NAN))
+    ap_ceiling(std::slice::from_ref(&ranked), 0.5).unwrap_or(f64::NAN)
 }
 
 #[cfg(test)]
@@ -396,6 +481,22 @@ mod tests {
         assert!((scene.scale - 2.0).abs() < 1e-6, "6.8 px/mm over the templates' 3.4");
         std::fs::write(dir.path().join("0000.json"), r#"{"parts": []}"#).expect("json");
         assert!(EvalScene::load(&png).is_err(), "no pixels_per_mm");
+    }
+
+    /// The calibrated accept threshold follows the cell's rule: the tuned
+    /// 0.5 where the best box matches as well as where it was tuned, lower
+    /// in proportion where every box matches worse, never under the cell's
+    /// floor, and the tuned one when no score is finite.
+    #[test]
+    fn the_calibrated_accept_threshold_is_the_cells() {
+        let reference = cell::pick::Mode::Hybrid.default_reference();
+        assert!((calibrated_threshold([0.3, reference].into_iter()) - 0.5).abs() < 1e-6);
+        let low = calibrated_threshold([0.2, 0.8, f32::NAN].into_iter());
+        assert!((low - 0.5 * 0.8 / reference).abs() < 1e-6, "{low}");
+        let floor = 0.5 * (1.0 - cell::threshold::MAX_DROP);
+        assert!((calibrated_threshold([0.1].into_iter()) - floor).abs() < 1e-6);
+        assert_eq!(calibrated_threshold([f32::NAN].into_iter()), 0.5);
+        assert_eq!(calibrated_threshold(std::iter::empty()), 0.5);
     }
 
     #[test]
