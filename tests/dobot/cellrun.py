@@ -87,7 +87,7 @@ class SimArm:
         self.process.wait(timeout=10)
 
 
-def write_config(path, server, frames, link, calibration, records, max_attempts):
+def write_config(path, server, frames, link, calibration, records, max_attempts, mode="template"):
     with open(path, "w") as f:
         f.write(f"""
 [server]
@@ -103,7 +103,7 @@ reply_timeout_ms = 1000
 [calibration]
 file = "{calibration}"
 [pick]
-mode = "template"
+mode = "{mode}"
 max_attempts = {max_attempts}
 [record]
 dir = "{records}"

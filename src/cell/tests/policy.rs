@@ -203,6 +203,41 @@ async fn run_calibrated(
 }
 
 #[tokio::test]
+async fn with_no_seed_set_each_frame_is_searched_with_a_seed_of_its_own() {
+    // The same weak frame five times: each frame's template search must not
+    // be the last one again, or a cell before a pile that does not change
+    // repeats a search whose best fit it cannot pick.
+    let weak = [peak([100.0, 100.0], 0.5, 0.99)];
+    let script = || {
+        let mut s = vec![template(&weak)];
+        for _ in 1..5 {
+            s.extend([matched(&weak), template(&weak)]);
+        }
+        s
+    };
+    let unset = template_loop();
+    assert_eq!(unset.pick.seed, None);
+    let seeds = |asked: &[Asked]| -> Vec<Option<u64>> {
+        asked
+            .iter()
+            .filter_map(|a| if let Asked::Template(t) = a { Some(t.frame.seed) } else { None })
+            .collect()
+    };
+    let r = run(unset, script(), vec![], Default::default()).await;
+    let searched = seeds(&r.detector.asked);
+    assert_eq!(searched.len(), 5, "{searched:?}");
+    let distinct: std::collections::BTreeSet<_> = searched.iter().collect();
+    assert_eq!(distinct.len(), 5, "one seed per frame: {searched:?}");
+    assert!(searched.iter().all(Option::is_some), "{searched:?}");
+    // A set seed reproduces: the same run asks with the same seeds.
+    let seeded = policy(|p| p.seed = Some(7));
+    let first = seeds(&run(seeded.clone(), script(), vec![], Default::default()).await.detector.asked);
+    let again = seeds(&run(seeded, script(), vec![], Default::default()).await.detector.asked);
+    assert_eq!(first, again);
+    assert_ne!(first, searched, "the seed is part of each frame's");
+}
+
+#[tokio::test]
 async fn the_loop_halts_after_five_frames_in_a_row_below_threshold() {
     let weak = [peak([100.0, 100.0], 0.5, 0.99)];
     // Frame 1 searches for a template; each later one matches it, finds

@@ -44,14 +44,16 @@ fn box_candidate(d: &api::RefinedDetection, threshold: f32) -> Candidate {
 }
 
 impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
-    /// The parameters every request carries: the seed (when set, varied by
-    /// frame) and the frame's scale.
+    /// The parameters every request carries: the seed, varied by frame
+    /// (`pick.seed`, 0 when unset, XOR the frame's number: a frame the loop
+    /// sees again after a refused or stuck candidate is searched afresh
+    /// rather than the same way), and the frame's scale.
     fn frame_params(&self) -> api::FrameParams {
         // Four decimals, as the cell has always sent it.
         let ppm = pixels_per_mm_to_send(self.config.pick.pixels_per_mm, self.calibration.pixels_per_mm())
             .map(|p| ((p * 1e4).round() / 1e4) as f32);
         api::FrameParams {
-            seed: self.config.pick.seed.map(|s| s ^ self.seq),
+            seed: Some(self.config.pick.seed.unwrap_or(0) ^ self.seq),
             pixels_per_mm: ppm,
             ..Default::default()
         }

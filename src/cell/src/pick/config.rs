@@ -116,7 +116,11 @@ pub struct PickSettings {
     pub box_order: BoxOrder,
     /// Oldest a frame may be when its answer is acted on, ms.
     pub max_frame_age_ms: u64,
-    /// Seed of the server's searches (reproducible trials), if any.
+    /// Seed of the server's searches, XOR each frame's number (so trials
+    /// reproduce, and each frame is searched with a seed of its own); unset
+    /// is 0. Before 2026-12-25 an unset seed sent none, and the server
+    /// searched every frame with its default 0: a cell looking at a pile
+    /// that did not change ran the same search again and again.
     pub seed: Option<u64>,
     /// Pass over candidates this close (pixels) to a spot where an attempt
     /// failed within the last `avoid_repeat_frames` frames.
