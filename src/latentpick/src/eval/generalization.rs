@@ -187,36 +187,37 @@ fn accepted(outcome: &RefineOutcome) -> Vec<Accepted> {
     outcome.accepted().into_iter().map(Accepted::of).collect()
 }
 
-/// Every box of `outcome` (YOLO's proposals), best score first.
+/// Every box of `outcome` (YOLO's proposals; AP ranks them by score).
 fn every_box(outcome: &RefineOutcome) -> Vec<Accepted> {
-    let mut all: Vec<Accepted> = outcome.detections.iter().map(Accepted::of).collect();
-    all.sort_by(|a, b| b.score.total_cmp(&a.score));
-    all
+    outcome.detections.iter().map(Accepted::of).collect()
+}
+
+/// `boxes` scored by match × YOLO's confidence, as `/v1/refine` ranks them.
+fn times_confidence(boxes: &[Accepted]) -> Vec<Accepted> {
+    boxes.iter().map(|a| Accepted { score: a.score * a.confidence, ..a.clone() }).collect()
 }
 
 /// The hybrid's boxes at the threshold a hybrid-mode cell would calibrate
 /// on this scene: the tuned accept threshold scaled by the scene's best
 /// match over the hybrid mode's reference ([`cell::pick::Mode::default_reference`]), as a trial's first frame
-/// sets it (`cell::threshold`). Boxes are ranked by match, as the cell
-/// asks for them.
+/// sets it (`cell::threshold`). Boxes are scored by match, as the cell
+/// ranks them.
 fn calibrated(outcome: &RefineOutcome) -> Vec<Accepted> {
     let threshold = calibrated_threshold(outcome.detections.iter().filter_map(|d| d.match_score));
-    let mut kept: Vec<Accepted> = outcome
+    outcome
         .detections
         .iter()
         .filter_map(|d| {
             d.match_score.filter(|&s| s >= threshold).map(|s| Accepted { score: s, ..Accepted::of(d) })
         })
-        .collect();
-    kept.sort_by(|a, b| b.score.total_cmp(&a.score));
-    kept
+        .collect()
 }
 
 /// The accept threshold a hybrid-mode cell calibrates from a first frame
 /// whose boxes match with `scores` (the tuned threshold when none is finite).
 fn calibrated_threshold(scores: impl Iterator<Item = f32>) -> f32 {
     let tuned = engine::ACCEPT_THRESHOLD;
-    scores.filter(|s| s.is_finite()).reduce(f32::max).map_or(tuned, |best| {
+    cell::reference::best_finite(scores).map_or(tuned, |best| {
         cell::threshold::threshold_for(best, tuned, cell::pick::Mode::Hybrid.default_reference())
     })
 }
@@ -245,14 +246,6 @@ pub fn run(args: &GeneralizationArgs) -> anyhow::Result<()> {
                 // The runs that the re-ranking and re-thresholding methods read.
                 let (mut yolo_run, mut hybrid_run) = (None, None);
                 let (mut hybrid, mut hybrid_calibrated) = (Vec::new(), Vec::new());
-                let times_confidence = |boxes: &[Accepted]| -> Vec<Accepted> {
-                    let mut ranked: Vec<Accepted> = boxes
-                        .iter()
-                        .map(|a| Accepted { score: a.score * a.confidence, ..a.clone() })
-                        .collect();
-                    ranked.sort_by(|a, b| b.score.total_cmp(&a.score));
-                    ranked
-                };
                 for (m, (method, _)) in METHODS.iter().enumerate() {
                     let started = Instant::now();
                     let accepted = match method {
