@@ -27,6 +27,18 @@
 //! 0.98, refusing free nuts that seal at 0.95-0.97 (seen in paper-style
 //! picking trials). Until the first frame has been seen, and for a frame
 //! with no candidate, the reference is that frame's own.
+//!
+//! A frame whose best seal score is under [`LOWEST_FLOOR`] does not count
+//! towards the reference: the lowest floor would refuse its own best
+//! candidate, so it shows no free nut the calibration could measure (a
+//! template search fitted to a washer on another renderer's frame sealed
+//! at 0.24; floor texture seals at 0.0–0.3). While such a frame counted it
+//! held the floor at its lowest for the whole trial, however well the free
+//! nuts of later frames sealed. It is judged by its own best score, and a
+//! later frame sets the reference. (A higher bound, 0.79, under which a
+//! reference sets the lowest floor anyway, was tried and not adopted: on a
+//! style whose free nuts seal at 0.7–0.8 it raised the floor over them;
+//! `models/eval/seal_reference/README.md`.)
 
 use crate::reference::{best_finite, FirstFrames};
 
@@ -67,10 +79,15 @@ pub fn floor_for(reference: f32, margin: f32) -> f32 {
 }
 
 impl SealCalibration {
-    /// Notes a frame's candidates' seal scores (its best one counts, during
-    /// the first [`CALIBRATION_FRAMES`] frames; later frames change nothing).
-    pub fn observe(&mut self, seal_scores: &[f32]) {
-        self.first_frames.observe(best_finite(seal_scores.iter().copied()));
+    /// Notes a frame's candidates' seal scores for a floor set as `mode`
+    /// says: its best one counts, during the first [`CALIBRATION_FRAMES`]
+    /// frames whose best reaches [`LOWEST_FLOOR`] (later frames change
+    /// nothing).
+    pub fn observe(&mut self, mode: SealFloor, seal_scores: &[f32]) {
+        if matches!(mode, SealFloor::Calibrated { .. }) {
+            let best = best_finite(seal_scores.iter().copied());
+            self.first_frames.observe(best.filter(|&b| b >= LOWEST_FLOOR));
+        }
     }
 
     /// The reference seal score so far, if a frame has been seen.
@@ -118,20 +135,23 @@ mod tests {
         let first = [0.88, 0.70, 0.61, 0.40, 0.30];
         assert!((c.floor(mode, &first) - floor_for(0.88, DEFAULT_MARGIN)).abs() < 1e-6);
         assert_eq!(c.floor(mode, &[]), 0.0, "nothing to judge by: no floor");
-        c.observe(&first);
-        c.observe(&[f32::NAN]);
+        c.observe(mode, &first);
+        c.observe(mode, &[f32::NAN]);
         assert!(!c.settled(), "a frame without a finite score does not count");
         assert_eq!(c.reference(), Some(0.88), "the covered nuts' 0.70 to 0.30 do not count");
         // A frame whose only candidates are covered nuts does not drag the
         // reference down: the median of the three frames' best is kept.
-        c.observe(&[0.92, 0.91]);
-        c.observe(&[0.65, 0.55]);
+        c.observe(mode, &[0.92, 0.91]);
+        c.observe(mode, &[0.65, 0.55]);
         assert_eq!(c.reference(), Some(0.88));
         assert!(c.settled());
         let settled = c.reference();
-        c.observe(&[0.2, 0.2, 0.2]);
+        c.observe(mode, &[0.2, 0.2, 0.2]);
         assert_eq!(c.reference(), settled, "frames after the first three change nothing");
         assert_eq!(c.floor(SealFloor::Fixed(0.95), &first), 0.95);
+        let mut fixed = SealCalibration::default();
+        fixed.observe(SealFloor::Fixed(0.95), &first);
+        assert_eq!(fixed.reference(), None, "a fixed floor keeps no reference");
         assert_eq!(c.floor(SealFloor::Off, &first), 0.0);
     }
 
@@ -139,11 +159,36 @@ mod tests {
     fn the_calibration_lowers_the_tuned_floor_but_never_raises_it() {
         let mut c = SealCalibration::default();
         let mode = SealFloor::Calibrated { margin: DEFAULT_MARGIN, at_most: 0.95 };
-        c.observe(&[0.999, 0.998, 0.997, 0.996, 0.995]);
+        c.observe(mode, &[0.999, 0.998, 0.997, 0.996, 0.995]);
         assert!(floor_for(c.reference().expect("reference"), DEFAULT_MARGIN) > 0.98);
         assert_eq!(c.floor(mode, &[]), 0.95, "a camera that seals free nuts at 0.997 keeps the tuned 0.95");
         let mut dim = SealCalibration::default();
-        dim.observe(&[0.88; 5]);
+        dim.observe(mode, &[0.88; 5]);
         assert!((dim.floor(mode, &[]) - floor_for(0.88, DEFAULT_MARGIN)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_frame_whose_best_candidate_the_lowest_floor_refuses_does_not_set_the_reference() {
+        let mode = SealFloor::Calibrated { margin: DEFAULT_MARGIN, at_most: 0.95 };
+        let mut c = SealCalibration::default();
+        // First frames whose best candidates are a washer the template
+        // search fitted (0.24) and floor texture (0.1): no free nut to measure.
+        let washer = [0.24, 0.1];
+        c.observe(mode, &washer);
+        c.observe(mode, &[0.1]);
+        assert_eq!(c.reference(), None);
+        assert_eq!(c.floor(mode, &washer), LOWEST_FLOOR, "such a frame is judged by its own best");
+        // Then free nuts at 0.97: they set the reference, and a covered nut
+        // at 0.6 no longer passes.
+        for _ in 0..CALIBRATION_FRAMES {
+            c.observe(mode, &[0.97, 0.6]);
+        }
+        assert!(c.settled());
+        let floor = c.floor(mode, &[0.6]);
+        assert!((floor - floor_for(0.97, DEFAULT_MARGIN)).abs() < 1e-6 && floor > 0.6, "{floor}");
+        // A dark camera whose free nuts seal at the lowest floor still sets it.
+        let mut dark = SealCalibration::default();
+        dark.observe(mode, &[LOWEST_FLOOR, 0.2]);
+        assert_eq!(dark.reference(), Some(LOWEST_FLOOR));
     }
 }

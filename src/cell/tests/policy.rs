@@ -539,6 +539,31 @@ async fn once_sweeps_run_out_a_calibrated_floor_under_min_seal_after_sweeps_is_k
 }
 
 #[tokio::test]
+async fn a_first_frame_whose_best_seal_is_a_distractors_does_not_set_the_calibrated_floor() {
+    // The first frame's search fitted a washer (match 0.76, seal 0.24): no
+    // free nut in it to measure. The next frames show a covered nut that
+    // matches best (0.95, seal 0.6) and a free one (0.90, seal 0.97).
+    let (washer, covered, free) = ([100.0, 100.0], [300.0, 200.0], [500.0, 300.0]);
+    let mut script = vec![template(&[peak(washer, 0.76, 0.24)])];
+    script.extend((0..4).map(|_| matched(&[peak(covered, 0.95, 0.6), peak(free, 0.9, 0.97)])));
+    let config = policy(|p| {
+        (p.min_seal_score, p.calibrate_seal) = (0.95, true);
+        (p.max_sweeps, p.sweep_after, p.max_attempts) = (20, 100, 1);
+    });
+    let r = run(config, script, vec![], Default::default()).await;
+    assert!(r.trial.error.is_none(), "{:?}", r.trial.error);
+    let picks = r.arm.picks();
+    assert_eq!(picks.len(), 1, "{:?}", r.arm.log());
+    assert_eq!(
+        [picks[0][0], picks[0][1]],
+        robot_xy(free),
+        "the covered nut's 0.6 is under the free nut's floor"
+    );
+    let reference = r.trial.report.seal_reference.expect("a reference from the free nut's frame");
+    assert!((reference - 0.97).abs() < 1e-6, "{reference}");
+}
+
+#[tokio::test]
 async fn with_wait_below_reference_share_a_weak_match_waits_for_a_sweep_while_one_is_left() {
     // The first frame's best nut matches at 0.99, the reference; then only
     // a weak match at 0.75 is left, over the 0.68 threshold but under

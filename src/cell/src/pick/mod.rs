@@ -306,7 +306,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         // pick candidates and say nothing of how free nuts seal.
         if !(self.config.pick.mode == Mode::Hybrid && answer.updated) {
             let seals = self.seal_samples(&answer.candidates);
-            self.seal_calibration.observe(&seals);
+            self.seal_calibration.observe(self.config.seal_mode(), &seals);
         }
         let best = answer.best_score;
         self.update_status(|s| {

@@ -150,7 +150,8 @@ pub struct TrialReport {
     #[serde(default)]
     pub threshold: Option<f32>,
     /// The seal floor's reference: the median of the first frames' best
-    /// seal scores, when the floor is calibrated.
+    /// seal scores (those that count, `crate::seal`), when the floor is
+    /// calibrated.
     #[serde(default)]
     pub seal_reference: Option<f32>,
     /// Attempts picked at a height from the stereo pair.

@@ -378,12 +378,13 @@ impl SealStats {
             }
         }
         // The cell calibrates on the frame's accepted candidates, whatever they lie on.
-        let mut calibration = cell::seal::SealCalibration::default();
-        calibration.observe(&accepted.iter().filter_map(|a| a.seal).collect::<Vec<_>>());
+        let seals: Vec<f32> = accepted.iter().filter_map(|a| a.seal).collect();
         for (m, margin) in SEAL_MARGINS.iter().enumerate() {
             let mode =
                 cell::seal::SealFloor::Calibrated { margin: *margin, at_most: cell::pick::MIN_SEAL_SCORE };
-            let floor = calibration.floor(mode, &[]);
+            let mut calibration = cell::seal::SealCalibration::default();
+            calibration.observe(mode, &seals);
+            let floor = calibration.floor(mode, &seals);
             self.kept[m] += free.iter().filter(|s| **s >= floor).count();
             self.refused[m] += covered.iter().filter(|s| **s < floor).count();
         }
