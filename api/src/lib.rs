@@ -327,6 +327,15 @@ pub struct TemplateResponse {
     pub template_png: Option<String>,
     /// Whether the deadline cut the search short (`best_so_far`).
     pub partial: bool,
+    /// How point symmetric the template is about its centre: ZNCC of its
+    /// middle 36 px with their 180° rotation about the best point within
+    /// 3 px of the window's centre, in `[-1, 1]`. A centred nut, washer or
+    /// coin seen square-on scores 0.9 and over; a template fitted to a
+    /// tilted nut or a blur of several, or whose part lies off its centre,
+    /// far lower (0.2–0.6), and its peaks on flat nuts land beside them.
+    /// Absent from servers before it was added.
+    #[serde(default)]
+    pub template_symmetry: Option<f32>,
     /// Where the time went.
     pub timings: Timings,
     /// Which models answered.
@@ -366,6 +375,11 @@ pub struct MatchResponse {
     pub detections: Vec<MatchPeak>,
     /// The best score anywhere.
     pub best_score: f32,
+    /// How point symmetric the template is (see
+    /// [`TemplateResponse::template_symmetry`]). Absent from servers before
+    /// it was added.
+    #[serde(default)]
+    pub template_symmetry: Option<f32>,
     /// Where the time went.
     pub timings: Timings,
     /// Which models answered.

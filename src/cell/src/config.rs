@@ -352,6 +352,10 @@ impl CellConfig {
                 "pick.min_seal_after_sweeps {after} must lie in 0..=1 (0: no floor once sweeps are spent)"
             ));
         }
+        let symmetry = self.pick.min_template_symmetry;
+        if !(symmetry.is_finite() && (0.0..=1.0).contains(&symmetry)) {
+            return bad(format!("pick.min_template_symmetry {symmetry} must lie in 0..=1 (0: off)"));
+        }
         let share = self.pick.wait_below_reference_share;
         if !(share.is_finite() && (0.0..1.0).contains(&share)) {
             return bad(format!(
@@ -547,6 +551,12 @@ mod tests {
         }
         c.pick.min_seal_after_sweeps = 0.5;
         c.validate().expect("0.5 is a floor");
+        for bad in [-0.1, 1.5, f32::NAN] {
+            c.pick.min_template_symmetry = bad;
+            assert!(c.validate().is_err(), "min_template_symmetry {bad}");
+        }
+        c.pick.min_template_symmetry = 0.0;
+        c.validate().expect("0 turns the check off");
         for bad in [-0.1, 1.0, f32::NAN] {
             c.pick.wait_below_reference_share = bad;
             assert!(c.validate().is_err(), "wait_below_reference_share {bad}");

@@ -1493,3 +1493,59 @@ async fn with_pass_over_floor_a_match_on_bare_floor_is_not_picked_even_once_swee
     assert_eq!((on.attempts, *on_picks), (0, 0), "{on:?}");
     assert!(on.floor_refusals >= 2 && on.stopped.contains("below threshold"), "{on:?}");
 }
+
+/// `answer` with the server's symmetry score of its template set.
+fn with_symmetry(answer: Scripted, symmetry: f32) -> Scripted {
+    match answer {
+        Scripted::Template(Ok(t)) => {
+            Scripted::Template(Ok(api::TemplateResponse { template_symmetry: Some(symmetry), ..t }))
+        }
+        Scripted::Match(Ok(m)) => {
+            Scripted::Match(Ok(api::MatchResponse { template_symmetry: Some(symmetry), ..m }))
+        }
+        other => other,
+    }
+}
+
+#[tokio::test]
+async fn a_template_that_is_not_point_symmetric_is_not_picked_with_and_the_next_frame_searches_afresh() {
+    // The search fits a blur of nuts (symmetry 0.54) whose best peak, A,
+    // lies beside them; a later search on a fresh frame fits a nut (0.97)
+    // and finds B.
+    let (a, b) = ([200.0, 150.0], [420.0, 300.0]);
+    let blur = || with_symmetry(template(&[peak(a, 0.9, 0.99)]), 0.54);
+    let nut = Scripted::Template(Ok(api::TemplateResponse {
+        latent: [0.5, 0.6, 0.7, 0.8],
+        best_score: 0.9,
+        detections: vec![peak(b, 0.9, 0.99)],
+        template_symmetry: Some(0.97),
+        ..Default::default()
+    }));
+    let config = |min| {
+        policy(|p| {
+            (p.min_template_symmetry, p.max_attempts) = (min, 1);
+            p.update_strategy = api::UpdateStrategyName::CemWarm;
+        })
+    };
+    let script = vec![blur(), with_symmetry(matched(&[peak(a, 0.9, 0.99)]), 0.54), nut];
+    let r = run(config(0.6), script, vec![], Default::default()).await;
+    let picks = r.arm.picks();
+    assert_eq!(picks.len(), 1, "{:?}", r.trial.report);
+    assert_eq!([picks[0][0], picks[0][1]], robot_xy(b), "picked with the nut's template, not the blur's");
+    assert_eq!((r.trial.report.first_attempt_frame, r.trial.report.asymmetric_templates), (Some(2), 1));
+    assert_eq!(r.detector.left(), 0);
+    // The second frame's search starts afresh, not warm from the blur.
+    let searches: Vec<_> = r
+        .detector
+        .asked
+        .iter()
+        .filter_map(|a| if let Asked::Template(t) = a { Some(t.latent) } else { None })
+        .collect();
+    assert_eq!(searches, vec![None, None]);
+    // Off (the default), the blur's peak is picked on the first frame.
+    assert_eq!(LoopConfig::new(Mode::Template).pick.min_template_symmetry, 0.0);
+    let r = run(config(0.0), vec![blur()], vec![], Default::default()).await;
+    let picks = r.arm.picks();
+    assert_eq!((picks.len(), r.trial.report.asymmetric_templates), (1, 0));
+    assert_eq!([picks[0][0], picks[0][1]], robot_xy(a));
+}

@@ -5,6 +5,7 @@ use std::time::Instant;
 use kernels::boxes::BBox;
 use kernels::image::GrayImage;
 use kernels::peaks::{find_peaks, PeakParams};
+use kernels::symmetry::{symmetry_centre, SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX};
 use kernels::zncc::{disk_score, MatchContext};
 use vision::{FrameView, Latent, TEMPLATE_SIDE};
 
@@ -105,8 +106,22 @@ pub struct MatchOutcome {
     pub best_score: f32,
     /// The 64×64 template that was matched.
     pub template: GrayImage,
+    /// How point symmetric the template is ([`template_symmetry`]).
+    pub template_symmetry: f32,
     /// Where the time went.
     pub timings: Timings,
+}
+
+/// How point symmetric `template` is about its centre: the ZNCC of its
+/// middle 36 px with their own 180° rotation, about the best point within
+/// 3 px of the window's centre ([`kernels::symmetry`]); in `[-1, 1]`. A
+/// template of a nut, washer or coin seen square-on and centred scores
+/// 0.9 and over. One fitted to a tilted nut or a blur of several, or
+/// whose part lies off its centre, scores far lower (0.2–0.6 in the
+/// randomized style), and its peaks on flat nuts land beside them. Cast
+/// shadows lower it too (0.4–0.8 on the fifth held-out family's nuts).
+pub fn template_symmetry(template: &GrayImage) -> Result<f32, EngineError> {
+    Ok(symmetry_centre(template.view(), SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX)?.score)
 }
 
 /// A frame prepared for matching: gray at template scale, grown by
@@ -228,7 +243,8 @@ impl Engine {
         let (detections, best_score) = timings.time(timing::matching, || {
             prepared.detections(&pixels, params.threshold, params.max_detections)
         })?;
+        let template_symmetry = timings.time(timing::matching, || template_symmetry(&pixels))?;
         timings.total = start.elapsed();
-        Ok(MatchOutcome { detections, best_score, template: pixels, timings })
+        Ok(MatchOutcome { detections, best_score, template: pixels, template_symmetry, timings })
     }
 }

@@ -6,7 +6,7 @@ use kernels::cem::{Cem, CemParams, Gaussian, IterationRecord, StopReason};
 use kernels::image::GrayImage;
 use vision::{FrameView, Latent, LATENT_DIM, TEMPLATE_SIDE};
 
-use crate::matching::{MatchDetection, PreparedFrame, TemplateSpec};
+use crate::matching::{template_symmetry, MatchDetection, PreparedFrame, TemplateSpec};
 use crate::timing::{self, Timings};
 use crate::{Engine, EngineError, MATCH_THRESHOLD};
 
@@ -89,6 +89,8 @@ pub struct UpdateOutcome {
     pub template: GrayImage,
     /// Its best ZNCC over the frame.
     pub best_score: f32,
+    /// How point symmetric it is ([`crate::matching::template_symmetry`]).
+    pub template_symmetry: f32,
     /// Its peaks at or above the threshold, best first.
     pub detections: Vec<MatchDetection>,
     /// One record per CEM step (empty for linear search).
@@ -153,6 +155,8 @@ impl Engine {
         })?;
         outcome.detections = detections;
         outcome.best_score = best;
+        outcome.template_symmetry =
+            timings.time(timing::matching, || template_symmetry(&outcome.template))?;
         timings.total = start.elapsed();
         outcome.timings = timings;
         Ok(outcome)
@@ -229,6 +233,7 @@ impl Engine {
             library_index: None,
             template,
             best_score: f32::NAN,
+            template_symmetry: f32::NAN,
             detections: Vec::new(),
             iterations: trace.len(),
             trace,
@@ -262,6 +267,7 @@ impl Engine {
             library_index: Some(index),
             template,
             best_score: f32::NAN,
+            template_symmetry: f32::NAN,
             detections: Vec::new(),
             trace: Vec::new(),
             iterations: 0,

@@ -86,6 +86,48 @@ fn a_good_template_finds_the_graspable_nuts_of_an_easy_scene() {
         "the pick target is not on a nut"
     );
     assert!(found.detections.windows(2).all(|w| w[0].score >= w[1].score), "best first");
+    assert!(
+        update.template_symmetry > 0.8,
+        "a nut's template is point symmetric: {}",
+        update.template_symmetry
+    );
+    assert_eq!(found.template_symmetry, update.template_symmetry, "the same template");
+}
+
+#[test]
+fn crops_of_graspable_nuts_are_point_symmetric_and_of_steeply_leaning_ones_far_less() {
+    // Windows cut on the nuts of six `poses` scenes, whole and away from
+    // the frame's edges: a graspable nut (tilt <= 25 degrees) looks the
+    // same turned half a turn, a nut leaning at 35 degrees and more
+    // shows a flank on one side.
+    let (mut graspable, mut leaning) = (Vec::new(), Vec::new());
+    for seed in 0..6 {
+        let shot = shot(Preset::Poses, seed);
+        let gray = GrayImage::from_rgb8(shot.frame.width, shot.frame.height, &shot.frame.rgb).expect("gray");
+        for t in shot.truth.iter().filter(|t| t.class == PartClass::Nut && t.visible_fraction > 0.9) {
+            let [x, y] = t.grasp_px;
+            if !(40.0..600.0).contains(&x) || !(40.0..440.0).contains(&y) {
+                continue;
+            }
+            let window =
+                gray.crop((x - 32.0).round() as usize, (y - 32.0).round() as usize, 64, 64).expect("crop");
+            let symmetry = engine::matching::template_symmetry(&window).expect("64x64");
+            if t.graspable {
+                graspable.push(symmetry);
+            } else if t.tilt_deg >= 35.0 {
+                leaning.push(symmetry);
+            }
+        }
+    }
+    assert!(
+        graspable.len() >= 30 && leaning.len() >= 8,
+        "{} graspable, {} leaning",
+        graspable.len(),
+        leaning.len()
+    );
+    assert!(graspable.iter().all(|&s| s >= 0.75), "graspable: {graspable:?}");
+    leaning.sort_by(f32::total_cmp);
+    assert!(leaning[leaning.len() / 2] < 0.7, "leaning: {leaning:?}");
 }
 
 #[test]

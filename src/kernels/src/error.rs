@@ -74,4 +74,17 @@ pub enum KernelError {
         /// Image height.
         image_height: usize,
     },
+    /// A symmetry search whose patch and reach do not fit the image, or
+    /// whose sizes are odd ([`crate::symmetry::symmetry_centre`]).
+    #[error("a symmetry search needs even sides and an even patch with patch + 2*reach inside: image {width}x{height}, patch {patch}, reach {reach}")]
+    SymmetrySearch {
+        /// Image width.
+        width: usize,
+        /// Image height.
+        height: usize,
+        /// Patch side.
+        patch: usize,
+        /// Search reach.
+        reach: usize,
+    },
 }

@@ -12,6 +12,7 @@
 //!   so one frame yields many detections, best first.
 //! - [`cem`]: the Cross-Entropy Method over a batch objective, as a pure step
 //!   over a state with the random number generator passed in.
+//! - [`symmetry`]: a template's centre of point symmetry, where its part lies.
 //! - [`boxes`]: axis-aligned boxes, IoU and class-aware non-maximum suppression.
 //! - [`ap`]: PASCAL VOC all-point-interpolated average precision.
 //!
@@ -24,6 +25,7 @@ pub mod cem;
 mod error;
 pub mod image;
 pub mod peaks;
+pub mod symmetry;
 pub mod zncc;
 
 pub use error::KernelError;

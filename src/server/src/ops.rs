@@ -218,6 +218,7 @@ pub async fn template(
         search: convert::search_summary(name, &update),
         template_png: None,
         partial: update.partial,
+        template_symmetry: finite(update.template_symmetry),
         timings,
         models,
     };
@@ -241,6 +242,7 @@ pub async fn match_latent(state: &Arc<AppState>, input: FrameInput) -> Result<Ma
         image,
         detections: outcome.detections.iter().map(|p| wire_peak(p, offset)).collect(),
         best_score: outcome.best_score,
+        template_symmetry: finite(outcome.template_symmetry),
         timings,
         models,
     };
@@ -281,4 +283,9 @@ pub async fn render(state: &Arc<AppState>, latent: engine::Latent) -> Result<Vec
     })
     .await?;
     Ok(png)
+}
+
+/// `v` where it is a number, `None` for NaN or infinity (JSON has neither).
+fn finite(v: f32) -> Option<f32> {
+    v.is_finite().then_some(v)
 }

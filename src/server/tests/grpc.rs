@@ -75,6 +75,8 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
         .expect("match")
         .into_inner();
     assert!((matched.best_score - update.best_score).abs() < 1e-3);
+    let symmetry = update.template_symmetry.expect("template_symmetry");
+    assert!(symmetry > 0.8 && matched.template_symmetry == Some(symmetry), "{symmetry} {matched:?}");
 
     // A region: every box lies inside it, in frame pixels.
     let roi = Some(Frame { roi: vec![320.0, 0.0, 640.0, 480.0], ..frame().expect("frame") });

@@ -171,6 +171,10 @@ async fn template_update_returns_a_latent_that_match_then_finds_again() {
     let (status, m) = json(&state, post(&format!("/v1/match?latent={z}"), "image/png", png())).await;
     assert_eq!(status, StatusCode::OK, "{m}");
     assert!((m["best_score"].as_f64().expect("best") - v["best_score"].as_f64().expect("best")).abs() < 1e-3);
+    // A nut's template is point symmetric, and the match reports the same template's.
+    let symmetry = v["template_symmetry"].as_f64().expect("template_symmetry");
+    assert!(symmetry > 0.8, "{v}");
+    assert!((m["template_symmetry"].as_f64().expect("template_symmetry") - symmetry).abs() < 1e-4, "{m}");
     // Windows reaching past the frame's edges score the inside ones as before, and more.
     let (status, past) =
         json(&state, post(&format!("/v1/match?latent={z}&past_edge_px=24"), "image/png", png())).await;

@@ -134,8 +134,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     ) -> Result<Answer, ClientError> {
         // Below any threshold the calibration could set.
         let below = self.request_threshold() - f32::EPSILON;
-        let pick_from = self.config.pick.fallback_pick_threshold;
         let aims = self.template_search(image, latent, SWEEP_HINT_SCORE).await?;
+        let symmetric = self.symmetric_enough(aims.template_symmetry);
+        let pick_from = self.config.pick.fallback_pick_threshold.filter(|_| symmetric);
         let candidates = aims
             .detections
             .iter()
@@ -156,8 +157,11 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
 
     /// Template mode: `/v1/match` with the current template while it finds
     /// something to pick, else `/v1/template` for a new one on this frame.
+    /// A template found not symmetric enough (`pick.min_template_symmetry`)
+    /// is not picked with, nor searched on from.
     async fn query_template(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
         let mut server_ms = 0.0;
+        let mut warm = self.latent;
         if let Some(z) = self.latent {
             let params = api::MatchParams {
                 frame: self.frame_params(),
@@ -170,19 +174,36 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             server_ms += r.timings.total_ms;
             let candidates = peak_candidates(&r.detections);
             let (threshold, floor) = (self.threshold(&candidates), self.seal_floor(&candidates));
-            if candidates.iter().any(|c| c.pickable(threshold, floor)) {
+            if !self.symmetric_enough(r.template_symmetry) {
+                warm = None;
+            } else if candidates.iter().any(|c| c.pickable(threshold, floor)) {
                 let best_score = Some(r.best_score);
                 return Ok(Answer { candidates, latent: Some(z), updated: false, best_score, server_ms });
             }
         }
-        let r = self.template_search(image, self.latent, self.report_from()).await?;
+        let r = self.template_search(image, warm, self.report_from()).await?;
+        let mut candidates = peak_candidates(&r.detections);
+        if !self.symmetric_enough(r.template_symmetry) {
+            self.counters.asymmetric_templates += 1;
+            // Aims only: under any threshold the calibration could set.
+            let below = self.request_threshold() - f32::EPSILON;
+            candidates.iter_mut().for_each(|c| c.score = c.score.min(below));
+        }
         Ok(Answer {
-            candidates: peak_candidates(&r.detections),
+            candidates,
             latent: Some(r.latent),
             updated: true,
             best_score: Some(r.best_score),
             server_ms: server_ms + r.timings.total_ms,
         })
+    }
+
+    /// Whether a template the server scores `symmetry` may be picked with
+    /// (`pick.min_template_symmetry`); one from a server that reports no
+    /// symmetry is.
+    fn symmetric_enough(&self, symmetry: Option<f32>) -> bool {
+        let min = self.config.pick.min_template_symmetry;
+        min <= 0.0 || symmetry.is_none_or(|s| s >= min)
     }
 
     /// A template update on `image` (`/v1/template` with the configured

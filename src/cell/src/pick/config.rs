@@ -276,6 +276,14 @@ pub struct PickSettings {
     /// sweeps are spent are mostly ones leaning on the bin's wall, which a
     /// sweep frees (see `past_edge_px`).
     pub past_edge_px_after_sweeps: u32,
+    /// Template mode (and hybrid mode's fallback picks): a template whose
+    /// symmetry score (the server's `template_symmetry`) is under this is
+    /// not picked with: its peaks only aim sweeps, and the next frame
+    /// searches afresh, not warm from it. A template of a nut seen
+    /// square-on scores 0.9 and over; one the search fitted to a tilted
+    /// nut or a blur of several about 0.5, and matched at a low threshold
+    /// its peaks land beside the nuts. 0: off.
+    pub min_template_symmetry: f32,
 }
 
 impl Default for PickSettings {
@@ -315,6 +323,7 @@ impl Default for PickSettings {
             fallback_pick_threshold: None,
             past_edge_px: 0,
             past_edge_px_after_sweeps: PAST_EDGE_PX_AFTER_SWEEPS,
+            min_template_symmetry: 0.0,
         }
     }
 }
@@ -346,6 +355,7 @@ impl PickSettings {
         self.fallback_pick_threshold = None;
         self.past_edge_px = 0;
         self.past_edge_px_after_sweeps = 0;
+        self.min_template_symmetry = 0.0;
     }
 }
 

@@ -59,6 +59,7 @@ use crate::status::{CellState, StatusBoard};
 use crate::threshold::ThresholdCalibration;
 use ask::Asked;
 use dobot::RobotError;
+use report::Counters;
 use sense::Frame;
 
 /// Tells the loop how a pick went. In the simulator the bin knows; on a
@@ -81,18 +82,6 @@ impl PickJudge for Unverified {
     fn cleared(&self) -> Option<(usize, usize)> {
         None
     }
-}
-
-/// Counts kept by the loop for one trial, most for its report (the status
-/// board that also counts them is shared by every trial of a daemon).
-#[derive(Debug, Clone, Copy, Default)]
-struct Counters {
-    template_updates: u64,
-    server_retries: u64,
-    /// Sweeps since the last successful pick (`pick.sweeps_restart_on_pick`).
-    sweeps_since_pick: u64,
-    /// Failed attempts since the last success made with no sweep left.
-    failures_unswept: u32,
 }
 
 /// The pick loop over a camera, an arm and a detector (the server, by default).
@@ -444,6 +433,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         report.frames = self.seq;
         report.sweeps = self.sweeps;
         report.template_updates = self.counters.template_updates;
+        report.asymmetric_templates = self.counters.asymmetric_templates;
         report.server_retries = self.counters.server_retries;
         report.threshold = Some(self.threshold(&[]));
         report.seal_reference = self.seal_calibration.reference();

@@ -177,6 +177,10 @@ pub struct TrialReport {
     /// floor (`stereo.pass_over_floor`).
     #[serde(default)]
     pub floor_refusals: u64,
+    /// Template searches whose template was not picked with, as not point
+    /// symmetric enough (`pick.min_template_symmetry`).
+    #[serde(default)]
+    pub asymmetric_templates: u64,
     /// Milliseconds spent measuring heights, all frames together.
     #[serde(default)]
     pub depth_ms: f64,
@@ -253,4 +257,18 @@ pub struct Trial {
     pub report: TrialReport,
     /// Why it stopped early, if it did.
     pub error: Option<CellError>,
+}
+
+/// Counts kept by the loop for one trial, most for its report (the status
+/// board that also counts them is shared by every trial of a daemon).
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Counters {
+    pub(super) template_updates: u64,
+    /// Searches whose template was not symmetric enough to pick with.
+    pub(super) asymmetric_templates: u64,
+    pub(super) server_retries: u64,
+    /// Sweeps since the last successful pick (`pick.sweeps_restart_on_pick`).
+    pub(super) sweeps_since_pick: u64,
+    /// Failed attempts since the last success made with no sweep left.
+    pub(super) failures_unswept: u32,
 }

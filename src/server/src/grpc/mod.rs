@@ -214,6 +214,7 @@ impl Latentpick for Service {
                 timings: Some(timings(&t.timings)),
                 models: Some(models(&t.models)),
                 partial: t.partial,
+                template_symmetry: t.template_symmetry,
             })
         })
         .await
@@ -231,6 +232,7 @@ impl Latentpick for Service {
                 best_score: m.best_score,
                 timings: Some(timings(&m.timings)),
                 models: Some(models(&m.models)),
+                template_symmetry: m.template_symmetry,
             })
         })
         .await
