@@ -12,7 +12,8 @@
 //!   so one frame yields many detections, best first.
 //! - [`cem`]: the Cross-Entropy Method over a batch objective, as a pure step
 //!   over a state with the random number generator passed in.
-//! - [`symmetry`]: a template's centre of point symmetry, where its part lies.
+//! - [`symmetry`]: how point symmetric a template is about a point near its
+//!   centre (a centred part's is; a blur's or an off-centre fit's is not).
 //! - [`boxes`]: axis-aligned boxes, IoU and class-aware non-maximum suppression.
 //! - [`ap`]: PASCAL VOC all-point-interpolated average precision.
 //!

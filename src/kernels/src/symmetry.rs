@@ -62,6 +62,9 @@ pub fn symmetry_centre(
     let mut best = SymmetryCentre { dx: 0, dy: 0, score: centred_score, centred_score };
     for dy in -reach..=reach {
         for dx in -reach..=reach {
+            if (dx, dy) == (0, 0) {
+                continue;
+            }
             let score = score_about(dx, dy);
             if score > best.score {
                 best = SymmetryCentre { dx, dy, score, centred_score };

@@ -132,8 +132,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         image: &GrayImage,
         latent: Option<api::Latent>,
     ) -> Result<Answer, ClientError> {
-        // Below any threshold the calibration could set.
-        let below = self.request_threshold() - f32::EPSILON;
+        let below = self.aims_only_score();
         let aims = self.template_search(image, latent, SWEEP_HINT_SCORE).await?;
         let symmetric = self.symmetric_enough(aims.template_symmetry);
         let pick_from = self.config.pick.fallback_pick_threshold.filter(|_| symmetric);
@@ -185,8 +184,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         let mut candidates = peak_candidates(&r.detections);
         if !self.symmetric_enough(r.template_symmetry) {
             self.counters.asymmetric_templates += 1;
-            // Aims only: under any threshold the calibration could set.
-            let below = self.request_threshold() - f32::EPSILON;
+            let below = self.aims_only_score();
             candidates.iter_mut().for_each(|c| c.score = c.score.min(below));
         }
         Ok(Answer {
@@ -196,6 +194,12 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             best_score: Some(r.best_score),
             server_ms: server_ms + r.timings.total_ms,
         })
+    }
+
+    /// The highest score a candidate that may only aim sweeps keeps: under
+    /// any threshold the calibration could set.
+    fn aims_only_score(&self) -> f32 {
+        self.request_threshold() - f32::EPSILON
     }
 
     /// Whether a template the server scores `symmetry` may be picked with
