@@ -23,38 +23,59 @@ import numpy as np
 from PIL import Image
 
 
-def symmetry(t, half=18, reach=3):
+def zsym(p):
+    """ZNCC of the patch `p` and its 180-degree rotation (-1 when flat)."""
+    a, b = p - p.mean(), p[::-1, ::-1] - p.mean()
+    d = math.sqrt((a * a).sum() * (b * b).sum())
+    return (a * b).sum() / d if d > 0 else -1.0
+
+
+def best_over_centres(t, measure, half=18, reach=3):
+    """The best `measure` of the 2*half px patch about centres within `reach` px of `t`'s."""
     n = t.shape[0]
-    best = -1.0
-    for dy in range(-reach, reach + 1):
-        for dx in range(-reach, reach + 1):
-            y0, x0 = n // 2 + dy - half, n // 2 + dx - half
-            p = t[y0:y0 + 2 * half, x0:x0 + 2 * half]
-            a, b = p - p.mean(), p[::-1, ::-1] - p.mean()
-            d = math.sqrt((a * a).sum() * (b * b).sum())
-            best = max(best, (a * b).sum() / d if d > 0 else -1.0)
-    return best
+    return max(
+        measure(t[n // 2 + dy - half:n // 2 + dy + half, n // 2 + dx - half:n // 2 + dx + half])
+        for dy in range(-reach, reach + 1)
+        for dx in range(-reach, reach + 1)
+    )
+
+
+def symmetry(t):
+    """The server's `template_symmetry` of the template `t`."""
+    return best_over_centres(t, zsym)
+
+
+def render(latent):
+    """The template of `latent`, as `/v1/template.png` draws it, in 0..255."""
+    z = ",".join(str(v) for v in latent)
+    png = urllib.request.urlopen(f"http://127.0.0.1:8080/v1/template.png?z={z}").read()
+    return np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=np.float64)
+
+
+def scores_by_outcome(root, score, cache):
+    """`score` of each template-mode attempt's template under `root`, by outcome.
+
+    `cache` keeps each latent's score across calls."""
+    by = collections.defaultdict(list)
+    for path in sorted(glob.glob(root + "/picking-records/*/cem/*/attempts.jsonl")):
+        for line in open(path):
+            a = json.loads(line)
+            if not a.get("latent"):
+                continue
+            key = tuple(a["latent"])
+            if key not in cache:
+                cache[key] = score(render(key))
+            kind = "success" if a["outcome"] == "success" else re.sub(r" \(.*", "", a["detail"])
+            by[kind].append(cache[key])
+    return sorted(by.items(), key=lambda kv: -len(kv[1]))
 
 
 def main():
     cache = {}
     for root in sys.argv[1:]:
-        by = collections.defaultdict(list)
-        for path in sorted(glob.glob(root + "/picking-records/*/cem/*/attempts.jsonl")):
-            for line in open(path):
-                a = json.loads(line)
-                if not a.get("latent"):
-                    continue
-                key = tuple(a["latent"])
-                if key not in cache:
-                    z = ",".join(str(v) for v in key)
-                    png = urllib.request.urlopen(f"http://127.0.0.1:8080/v1/template.png?z={z}").read()
-                    cache[key] = symmetry(np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=np.float64))
-                kind = "success" if a["outcome"] == "success" else re.sub(r" \(.*", "", a["detail"])
-                by[kind].append(cache[key])
         print(root)
         print("  outcome                        n    median   min   share < 0.6")
-        for kind, v in sorted(by.items(), key=lambda kv: -len(kv[1])):
+        for kind, v in scores_by_outcome(root, symmetry, cache):
             v = np.array(v)
             print(f"  {kind:28s} {len(v):4d}    {np.median(v):.2f}   {v.min():5.2f}   {np.mean(v < 0.6):4.0%}")
 

@@ -3,7 +3,7 @@
     python3 models/eval/template_symmetry/variants.py OUT_DIR...
 
 Needs numpy, pillow and `latentpick serve` on 127.0.0.1:8080, and
-`picking-records/` in each OUT_DIR, as `by_outcome.py` does. Each measure
+`picking-records/` in each OUT_DIR; it reads them with `by_outcome.py`. Each measure
 is the best over centres within 3 px of the window's centre of the ZNCC of
 a 36 px patch with its 180-degree rotation, taken of:
 - plain: the patch (what the server reports);
@@ -14,23 +14,11 @@ a 36 px patch with its 180-degree rotation, taken of:
   part of its template);
 - rank: the patch's pixel ranks.
 """
-import collections
-import glob
-import io
-import json
-import math
-import re
 import sys
-import urllib.request
 
 import numpy as np
-from PIL import Image
 
-
-def zsym(p):
-    a, b = p - p.mean(), p[::-1, ::-1] - p.mean()
-    d = math.sqrt((a * a).sum() * (b * b).sum())
-    return (a * b).sum() / d if d > 0 else -1.0
+from by_outcome import best_over_centres, scores_by_outcome, zsym
 
 
 MEASURES = {
@@ -42,34 +30,12 @@ MEASURES = {
 }
 
 
-def best_over_centres(t, measure, half=18, reach=3):
-    n = t.shape[0]
-    return max(
-        measure(t[n // 2 + dy - half:n // 2 + dy + half, n // 2 + dx - half:n // 2 + dx + half])
-        for dy in range(-reach, reach + 1)
-        for dx in range(-reach, reach + 1)
-    )
-
-
 def main():
     cache = {}
+    every = lambda t: {name: best_over_centres(t, m) for name, m in MEASURES.items()}
     for root in sys.argv[1:]:
-        by = collections.defaultdict(list)
-        for path in sorted(glob.glob(root + "/picking-records/*/cem/*/attempts.jsonl")):
-            for line in open(path):
-                a = json.loads(line)
-                if not a.get("latent"):
-                    continue
-                key = tuple(a["latent"])
-                if key not in cache:
-                    z = ",".join(str(v) for v in key)
-                    png = urllib.request.urlopen(f"http://127.0.0.1:8080/v1/template.png?z={z}").read()
-                    t = np.asarray(Image.open(io.BytesIO(png)).convert("L"), dtype=np.float64)
-                    cache[key] = {name: best_over_centres(t, m) for name, m in MEASURES.items()}
-                kind = "success" if a["outcome"] == "success" else re.sub(r" \(.*", "", a["detail"])
-                by[kind].append(cache[key])
         print(root)
-        for kind, v in sorted(by.items(), key=lambda kv: -len(kv[1])):
+        for kind, v in scores_by_outcome(root, every, cache):
             cells = "  ".join(
                 f"{name} {np.median([x[name] for x in v]):.2f} ({np.mean([x[name] < 0.6 for x in v]):.0%})"
                 for name in MEASURES
