@@ -196,6 +196,13 @@ pub struct RefinedDetection {
     /// for strategy `none` and from servers before it was added.
     #[serde(default)]
     pub seal_score: Option<f32>,
+    /// How point symmetric the box's template is (as
+    /// [`TemplateResponse::template_symmetry`]): low when the search fitted
+    /// it to a tilted nut, a blur of several parts or a part off its
+    /// centre. Absent for strategy `none` and from servers before it was
+    /// added.
+    #[serde(default)]
+    pub template_symmetry: Option<f32>,
     /// The ranking score (`rank`): the match score, times YOLO's
     /// confidence by default; YOLO's confidence for strategy `none`.
     pub score: f32,
@@ -329,10 +336,13 @@ pub struct TemplateResponse {
     pub partial: bool,
     /// How point symmetric the template is about its centre: ZNCC of its
     /// middle 36 px with their 180° rotation about the best point within
-    /// 3 px of the window's centre, in `[-1, 1]`. A centred nut, washer or
-    /// coin seen square-on scores 0.9 and over; a template fitted to a
-    /// tilted nut or a blur of several, or whose part lies off its centre,
-    /// far lower (0.2–0.6), and its peaks on flat nuts land beside them.
+    /// 3 px of the window's centre, as they are or with the half darker
+    /// (or brighter) than their median clipped to it, whichever is
+    /// highest; in `[-1, 1]`. A centred nut, washer or coin seen square-on
+    /// scores 0.9 and over, its cast shadow included; a template fitted to
+    /// a tilted nut or a blur of several, or whose part lies off its
+    /// centre, far lower (0.2–0.6), and its peaks on flat nuts land beside
+    /// them.
     /// Absent from servers before it was added.
     #[serde(default)]
     pub template_symmetry: Option<f32>,

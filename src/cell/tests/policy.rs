@@ -1549,3 +1549,42 @@ async fn a_template_that_is_not_point_symmetric_is_not_picked_with_and_the_next_
     assert_eq!((picks.len(), r.trial.report.asymmetric_templates), (1, 0));
     assert_eq!([picks[0][0], picks[0][1]], robot_xy(a));
 }
+
+#[tokio::test]
+async fn in_hybrid_mode_a_box_whose_own_template_is_not_point_symmetric_is_not_picked() {
+    // Two accepted boxes: A's template, the better match, was fitted to a
+    // blur (symmetry 0.4); B's to a nut (0.95).
+    let (a, b) = ([200.0, 150.0], [420.0, 300.0]);
+    let boxed = |grasp: [f32; 2], score: f32, symmetry: f32| api::RefinedDetection {
+        bbox: [grasp[0] - 40.0, grasp[1] - 40.0, grasp[0] + 40.0, grasp[1] + 40.0],
+        grasp_point: Some(grasp),
+        seal_score: Some(0.99),
+        template_symmetry: Some(symmetry),
+        score,
+        yolo_confidence: 0.9,
+        accepted: true,
+        latent: Some([1.0, 0.0, 0.0, 0.0]),
+        ..Default::default()
+    };
+    let refined = || {
+        Scripted::Refine(Ok(api::RefineResponse {
+            detections: vec![boxed(a, 0.9, 0.4), boxed(b, 0.8, 0.95)],
+            ..Default::default()
+        }))
+    };
+    let config = |min| {
+        policy(|p| {
+            (p.mode, p.threshold, p.max_attempts, p.min_template_symmetry) = (Mode::Hybrid, Some(0.5), 1, min)
+        })
+    };
+    let r = run(config(0.6), vec![refined()], vec![], Default::default()).await;
+    let picks = r.arm.picks();
+    assert_eq!(picks.len(), 1, "{:?}", r.trial.report);
+    assert_eq!([picks[0][0], picks[0][1]], robot_xy(b), "the nut's box, not the blur's");
+    assert_eq!(r.trial.report.asymmetric_templates, 1);
+    // Off, the better match is picked.
+    let r = run(config(0.0), vec![refined()], vec![], Default::default()).await;
+    let picks = r.arm.picks();
+    assert_eq!([picks[0][0], picks[0][1]], robot_xy(a));
+    assert_eq!(r.trial.report.asymmetric_templates, 0);
+}

@@ -114,12 +114,13 @@ pub struct MatchOutcome {
 
 /// How point symmetric `template` is about its centre: the ZNCC of its
 /// middle 36 px with their own 180° rotation, about the best point within
-/// 3 px of the window's centre ([`kernels::symmetry`]); in `[-1, 1]`. A
-/// template of a nut, washer or coin seen square-on and centred scores
-/// 0.9 and over. One fitted to a tilted nut or a blur of several, or
+/// 3 px of the window's centre, taken as it is or with the half darker (or
+/// brighter) than its median clipped to the median, whichever is highest
+/// ([`kernels::symmetry`]); in `[-1, 1]`. A template of a nut, washer or
+/// coin seen square-on and centred scores 0.9 and over, a cast shadow
+/// beside it included. One fitted to a tilted nut or a blur of several, or
 /// whose part lies off its centre, scores far lower (0.2–0.6 in the
-/// randomized style), and its peaks on flat nuts land beside them. Cast
-/// shadows lower it too (0.4–0.8 on the fifth held-out family's nuts).
+/// randomized style), and its peaks on flat nuts land beside them.
 pub fn template_symmetry(template: &GrayImage) -> Result<f32, EngineError> {
     Ok(symmetry_centre(template.view(), SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX)?.score)
 }

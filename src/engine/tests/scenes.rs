@@ -125,7 +125,7 @@ fn crops_of_graspable_nuts_are_point_symmetric_and_of_steeply_leaning_ones_far_l
         graspable.len(),
         leaning.len()
     );
-    assert!(graspable.iter().all(|&s| s >= 0.75), "graspable: {graspable:?}");
+    assert!(graspable.iter().all(|&s| s >= 0.85), "graspable: {graspable:?}");
     leaning.sort_by(f32::total_cmp);
     assert!(leaning[leaning.len() / 2] < 0.7, "leaning: {leaning:?}");
 }
@@ -382,6 +382,37 @@ fn every_refine_result_carries_its_evidence() {
             assert!(outcome.timings.matching > std::time::Duration::ZERO);
         }
     }
+}
+
+#[test]
+fn each_refined_box_reports_its_own_templates_symmetry_high_on_graspable_nuts() {
+    let params = RefineParams { strategy: RefineStrategy::CemWarm, ..RefineParams::default() };
+    let mut on_graspable = Vec::new();
+    for seed in 0..3 {
+        let shot = shot(Preset::Poses, seed);
+        let outcome = ENGINE.refine(&shot.view(), &params).expect("refine");
+        for d in &outcome.detections {
+            let latent = d.latent.expect("a template was searched");
+            let template = ENGINE
+                .template_pixels(&TemplateSpec::Latent(latent), &mut Default::default())
+                .expect("decode");
+            let own = engine::matching::template_symmetry(&template).expect("64x64");
+            let reported = d.template_symmetry.expect("a template was scored");
+            assert!((reported - own).abs() < 1e-4, "seed {seed}: reported {reported}, its template's {own}");
+        }
+        on_graspable.extend(
+            proposals_on_graspable(&shot, &outcome)
+                .iter()
+                .map(|&i| outcome.detections[i].template_symmetry.expect("scored")),
+        );
+    }
+    assert!(on_graspable.len() >= 10, "{on_graspable:?}");
+    on_graspable.sort_by(f32::total_cmp);
+    assert!(on_graspable[on_graspable.len() / 2] > 0.9, "graspable: {on_graspable:?}");
+    let yolo = ENGINE
+        .refine(&shot(Preset::Poses, 0).view(), &RefineParams { strategy: RefineStrategy::None, ..params })
+        .expect("refine");
+    assert!(yolo.detections.iter().all(|d| d.template_symmetry.is_none()));
 }
 
 #[test]

@@ -3,9 +3,12 @@
 //! Hex nuts, washers and coins seen square-on look the same turned half a
 //! turn about their centre, so a template of one matches its own 180°
 //! rotation about the part's centre almost perfectly (ZNCC 0.9 and over),
-//! whatever the shading. A template the search fitted to a tilted nut, a
-//! nut's edge or a blur of several is not: its best symmetry score is far
-//! lower (about 0.5), and matched on flat nuts its peaks land beside them.
+//! whatever the shading. A cast shadow on one side breaks that, so each
+//! patch is also scored with its dark half (and, apart, its bright half)
+//! clipped to its median, and the best of the three counts. A template the
+//! search fitted to a tilted nut, a nut's edge or a blur of several stays
+//! asymmetric in all three: its best symmetry score is far lower (about
+//! 0.5), and matched on flat nuts its peaks land beside them.
 
 use crate::image::ImageView;
 use crate::zncc::{finish_score, VARIANCE_FLOOR};
@@ -74,12 +77,45 @@ pub fn symmetry_centre(
     Ok(best)
 }
 
-/// ZNCC of the `side`-square patch at `(x0, y0)` and its 180° rotation; −1
-/// when the patch is flat.
+/// How point symmetric the `side`-square patch at `(x0, y0)` is: the best
+/// of three ZNCCs with its 180° rotation, of the patch itself, of the patch
+/// with every pixel darker than its median raised to the median, and of the
+/// patch with every brighter pixel lowered to it; −1 when all are flat.
+///
+/// A centred part's cast shadow lies on one side of it and is darker than
+/// the part and the floor alike, so it breaks the plain ZNCC's symmetry;
+/// with the dark half clipped the shadow is gone and the bright part is
+/// judged. The other clip does the same for a highlight beside a part that
+/// is the dark half of its template. A tilted part's flank, or a blur of
+/// several parts, stays asymmetric in all three.
 fn patch_symmetry(image: ImageView<'_>, x0: usize, y0: usize, side: usize) -> f32 {
-    // Row-major, the patch turned half a turn is the patch reversed.
     let patch: Vec<f64> =
         (y0..y0 + side).flat_map(|y| image.row(y)[x0..x0 + side].iter().map(|&v| f64::from(v))).collect();
+    let median = median(&patch);
+    let dark_clipped: Vec<f64> = patch.iter().map(|&v| v.max(median)).collect();
+    let bright_clipped: Vec<f64> = patch.iter().map(|&v| v.min(median)).collect();
+    rotation_zncc(&patch).max(rotation_zncc(&dark_clipped)).max(rotation_zncc(&bright_clipped))
+}
+
+/// The median of `values` (the mean of the middle two when their count is
+/// even); `values` is not empty.
+fn median(values: &[f64]) -> f64 {
+    let mut sorted = values.to_vec();
+    let mid = sorted.len() / 2;
+    let (below, upper, _) = sorted.select_nth_unstable_by(mid, f64::total_cmp);
+    let upper = *upper;
+    if values.len().is_multiple_of(2) {
+        let lower = below.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        (lower + upper) / 2.0
+    } else {
+        upper
+    }
+}
+
+/// ZNCC of a square patch, row-major in `patch`, and its 180° rotation; −1
+/// when the patch is flat.
+fn rotation_zncc(patch: &[f64]) -> f32 {
+    // Row-major, the patch turned half a turn is the patch reversed.
     let n = patch.len() as f64;
     let mean = patch.iter().sum::<f64>() / n;
     let (num, var) = patch.iter().zip(patch.iter().rev()).fold((0.0, 0.0), |(num, var), (&a, &b)| {
@@ -164,6 +200,46 @@ mod tests {
             symmetry_centre(nut_at(31.5, 31.5).view(), SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX).expect("fits");
         let s = symmetry_centre(tilted.view(), SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX).expect("fits");
         assert!(s.score < 0.75 && s.score < flat.score - 0.2, "tilted {s:?}, flat {flat:?}");
+    }
+
+    #[test]
+    fn a_centred_nut_casting_a_shadow_stays_symmetric() {
+        // On a bright floor, lit from the upper left, the nut casts a hard
+        // shadow to its lower right: darker than the floor, on one side only.
+        let unshadowed: Vec<f32> =
+            nut_at(31.5, 31.5).pixels().iter().map(|&v| if v < 0.5 { v + 0.2 } else { v }).collect();
+        let mut pixels = unshadowed.clone();
+        for y in 6..64 {
+            for x in 6..64 {
+                let floor = unshadowed[y * 64 + x] < 0.6;
+                let behind_metal = unshadowed[(y - 6) * 64 + (x - 6)] > 0.6;
+                if floor && behind_metal {
+                    pixels[y * 64 + x] = 0.08;
+                }
+            }
+        }
+        let shadowed = GrayImage::new(64, 64, pixels).expect("size");
+        let s = symmetry_centre(shadowed.view(), SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX).expect("fits");
+        assert!(s.score > 0.85, "{s:?}");
+        // Without the clip the shadow breaks the symmetry.
+        let patch: Vec<f64> = (14..50)
+            .flat_map(|y| shadowed.view().row(y)[14..50].iter().map(|&v| f64::from(v)).collect::<Vec<_>>())
+            .collect();
+        assert!(rotation_zncc(&patch) < 0.6, "plain {}", rotation_zncc(&patch));
+    }
+
+    #[test]
+    fn a_dark_nut_on_a_bright_floor_is_judged_as_well() {
+        let dark = GrayImage::new(64, 64, nut_at(31.5, 31.5).pixels().iter().map(|v| 1.0 - v).collect())
+            .expect("size");
+        let s = symmetry_centre(dark.view(), SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX).expect("fits");
+        assert!(s.score > 0.9, "{s:?}");
+    }
+
+    #[test]
+    fn the_median_of_an_even_count_is_the_mean_of_the_middle_two() {
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert_eq!(median(&[5.0, 1.0, 3.0]), 3.0);
     }
 
     #[test]

@@ -175,6 +175,7 @@ pub async fn refine(state: &Arc<AppState>, input: FrameInput) -> Result<WithPngs
             yolo_confidence: det.yolo_confidence,
             match_score: det.match_score,
             seal_score: det.seal_score,
+            template_symmetry: det.template_symmetry.and_then(finite),
             grasp_point: det.grasp_point.map(|[x, y]| [x + offset.0, y + offset.1]),
             score: det.score,
             accepted: det.accepted,

@@ -91,6 +91,7 @@ async fn every_operation_answers_over_grpc_and_errors_map_to_codes() {
         .into_inner();
     assert!(!right.detections.is_empty());
     assert!(right.detections.iter().all(|d| d.match_score.is_some() && d.r#box[0] >= 320.0));
+    assert!(right.detections.iter().all(|d| d.template_symmetry.is_some_and(|s| (-1.0..=1.0).contains(&s))));
     // The default rank is the match times YOLO's confidence; RANK_MATCH the match alone.
     let product = |d: &server::grpc::pb::RefinedDetection| d.match_score.expect("match") * d.yolo_confidence;
     assert!(right.detections.iter().all(|d| (d.score - product(d)).abs() < 1e-6));

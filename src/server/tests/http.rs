@@ -82,6 +82,10 @@ async fn refine_answers_with_scored_detections_timings_and_model_versions() {
     assert_eq!(d["box"].as_array().expect("box").len(), 4);
     assert!(d["match_score"].as_f64().is_some() && d["latent"].as_array().is_some_and(|l| l.len() == 4));
     assert!(d["template_png"].as_str().is_some_and(|s| s.starts_with("iVBOR")), "base64 PNG");
+    // Each box reports its own template's symmetry; a nut's is high.
+    let symmetry = |d: &Value| d["template_symmetry"].as_f64().unwrap_or_else(|| panic!("symmetry in {d}"));
+    assert!(detections.iter().all(|d| (-1.0..=1.0).contains(&symmetry(d))));
+    assert!(detections.iter().filter(|d| d["accepted"] == true).any(|d| symmetry(d) > 0.8), "{v}");
     assert!(v["timings"]["detect_ms"].as_f64().expect("detect") > 0.0);
     assert!(
         v["timings"]["total_ms"].as_f64().expect("total")

@@ -23,23 +23,31 @@ pub(super) enum Asked {
     Stale,
 }
 
-/// Candidates from full-frame matching peaks, best first.
-fn peak_candidates(peaks: &[api::MatchPeak]) -> Vec<Candidate> {
-    let mut c: Vec<Candidate> = peaks.iter().map(Candidate::from_peak).collect();
+/// Candidates from full-frame matching peaks of a template of `symmetry`, best first.
+fn peak_candidates(peaks: &[api::MatchPeak], symmetry: Option<f32>) -> Vec<Candidate> {
+    let mut c: Vec<Candidate> =
+        peaks.iter().map(|p| Candidate { template_symmetry: symmetry, ..Candidate::from_peak(p) }).collect();
     c.sort_by(|a, b| b.score.total_cmp(&a.score));
     c
 }
 
 /// A refined box as a candidate: at its template's aligned centre where the
 /// server reports one, else the box's centre; a box the server did not
-/// accept (below `threshold`, the one asked for) never counts as reaching it.
-fn box_candidate(d: &api::RefinedDetection, threshold: f32) -> Candidate {
+/// accept (below `threshold`, the one asked for), or whose template is not
+/// `symmetric` enough, never counts as reaching it.
+fn box_candidate(
+    d: &api::RefinedDetection,
+    threshold: f32,
+    symmetric: impl Fn(Option<f32>) -> bool,
+) -> Candidate {
+    let picks = d.accepted && symmetric(d.template_symmetry);
     Candidate {
         center: d.grasp_point.unwrap_or([(d.bbox[0] + d.bbox[2]) / 2.0, (d.bbox[1] + d.bbox[3]) / 2.0]),
         bbox: d.bbox,
-        score: if d.accepted { d.score } else { d.score.min(threshold - f32::EPSILON) },
+        score: if picks { d.score } else { d.score.min(threshold - f32::EPSILON) },
         seal_score: d.seal_score,
         confidence: Some(d.yolo_confidence),
+        template_symmetry: d.template_symmetry,
     }
 }
 
@@ -95,8 +103,11 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .detections
             .iter()
             .filter(|d| d.accepted || keep_rejected)
-            .map(|d| box_candidate(d, asked))
+            .map(|d| box_candidate(d, asked, |s| self.symmetric_enough(s)))
             .collect();
+        let asymmetric =
+            r.detections.iter().filter(|d| d.accepted && !self.symmetric_enough(d.template_symmetry)).count();
+        self.counters.asymmetric_templates += asymmetric as u64;
         let order = self.config.pick.box_order;
         candidates.sort_by(|a, b| b.order_key(order).total_cmp(&a.order_key(order)));
         let best_score = best_finite(candidates.iter().map(|c| c.score));
@@ -140,7 +151,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .detections
             .iter()
             .map(|p| {
-                let peak = Candidate::from_peak(p);
+                let peak = Candidate { template_symmetry: aims.template_symmetry, ..Candidate::from_peak(p) };
                 let picks = pick_from.is_some_and(|t| peak.score >= t);
                 Candidate { score: if picks { peak.score } else { peak.score.min(below) }, ..peak }
             })
@@ -171,7 +182,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             };
             let r = self.detector.match_template(image, &params).await?;
             server_ms += r.timings.total_ms;
-            let candidates = peak_candidates(&r.detections);
+            let candidates = peak_candidates(&r.detections, r.template_symmetry);
             let (threshold, floor) = (self.threshold(&candidates), self.seal_floor(&candidates));
             if !self.symmetric_enough(r.template_symmetry) {
                 warm = None;
@@ -181,7 +192,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             }
         }
         let r = self.template_search(image, warm, self.report_from()).await?;
-        let mut candidates = peak_candidates(&r.detections);
+        let mut candidates = peak_candidates(&r.detections, r.template_symmetry);
         if !self.symmetric_enough(r.template_symmetry) {
             self.counters.asymmetric_templates += 1;
             let below = self.aims_only_score();

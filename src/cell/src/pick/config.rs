@@ -276,13 +276,14 @@ pub struct PickSettings {
     /// sweeps are spent are mostly ones leaning on the bin's wall, which a
     /// sweep frees (see `past_edge_px`).
     pub past_edge_px_after_sweeps: u32,
-    /// Template mode (and hybrid mode's fallback picks): a template whose
-    /// symmetry score (the server's `template_symmetry`) is under this is
-    /// not picked with: its peaks only aim sweeps, and the next frame
-    /// searches afresh, not warm from it. A template of a nut seen
-    /// square-on scores 0.9 and over; one the search fitted to a tilted
-    /// nut or a blur of several about 0.5, and matched at a low threshold
-    /// its peaks land beside the nuts. 0: off.
+    /// A template whose symmetry score (the server's `template_symmetry`)
+    /// is under this is not picked with. Template mode: its peaks only aim
+    /// sweeps, and the next frame searches afresh, not warm from it.
+    /// Hybrid mode: a box whose own template scores under it is not
+    /// picked (nor are fallback peaks of such a template). A template of a
+    /// nut seen square-on scores 0.9 and over; one the search fitted to a
+    /// tilted nut or a blur of several about 0.5, and matched at a low
+    /// threshold its peaks land beside the nuts. 0: off.
     pub min_template_symmetry: f32,
 }
 

@@ -390,6 +390,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             pixel: candidate.center,
             target_mm: target,
             latent: self.latent,
+            template_symmetry: candidate.template_symmetry,
             updated: answer.updated,
             height,
         };

@@ -248,12 +248,22 @@ pub struct Candidate {
     /// YOLO's confidence in the box (hybrid mode's boxes; `None` for
     /// template peaks).
     pub confidence: Option<f32>,
+    /// How point symmetric the template that found it is (the box's own in
+    /// hybrid mode; from servers that report it).
+    pub template_symmetry: Option<f32>,
 }
 
 impl Candidate {
     /// A full-frame matching peak as a candidate, at its own score.
     pub(super) fn from_peak(p: &api::MatchPeak) -> Self {
-        Self { center: p.center, bbox: p.bbox, score: p.score, seal_score: p.seal_score, confidence: None }
+        Self {
+            center: p.center,
+            bbox: p.bbox,
+            score: p.score,
+            seal_score: p.seal_score,
+            confidence: None,
+            template_symmetry: None,
+        }
     }
 
     /// What `order` sorts it by, higher first: its score, times its
@@ -484,6 +494,7 @@ mod tests {
             score,
             seal_score,
             confidence: None,
+            template_symmetry: None,
         };
         assert!(c(0.9, Some(0.97)).pickable(0.68, 0.95));
         assert!(!c(0.9, Some(0.80)).pickable(0.68, 0.95), "another part over the grasp point");

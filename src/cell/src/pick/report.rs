@@ -103,6 +103,10 @@ pub struct AttemptRecord {
     pub target_mm: [f64; 3],
     /// The template in use (template mode).
     pub latent: Option<api::Latent>,
+    /// How point symmetric the template that found the target is (the
+    /// box's own in hybrid mode), where the server reports it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub template_symmetry: Option<f32>,
     /// Whether this frame needed a template update.
     pub updated: bool,
     /// How the target's Z was had from the stereo pair (absent without stereo).
@@ -177,8 +181,9 @@ pub struct TrialReport {
     /// floor (`stereo.pass_over_floor`).
     #[serde(default)]
     pub floor_refusals: u64,
-    /// Template searches whose template was not picked with, as not point
-    /// symmetric enough (`pick.min_template_symmetry`).
+    /// Template searches whose template was not picked with, and accepted
+    /// boxes not picked, as not point symmetric enough
+    /// (`pick.min_template_symmetry`).
     #[serde(default)]
     pub asymmetric_templates: u64,
     /// Milliseconds spent measuring heights, all frames together.

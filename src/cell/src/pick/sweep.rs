@@ -419,6 +419,7 @@ mod tests {
             score: 0.6,
             seal_score: None,
             confidence: None,
+            template_symmetry: None,
         }
     }
 

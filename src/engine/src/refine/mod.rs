@@ -198,6 +198,11 @@ pub struct RefinedDetection {
     /// ([`crate::SEAL_RADIUS_PX`] around `grasp_point`): low when another
     /// part lies over the grasp point. `None` for [`RefineStrategy::None`].
     pub seal_score: Option<f32>,
+    /// How point symmetric the proposal's template is
+    /// ([`crate::matching::template_symmetry`]): low when the search fitted
+    /// it to a tilted nut, a blur of several or a part off its centre.
+    /// `None` for [`RefineStrategy::None`].
+    pub template_symmetry: Option<f32>,
     /// The ranking score ([`Ranking`]): the match score (times YOLO's
     /// confidence when so ranked), or YOLO's confidence without one.
     pub score: f32,
@@ -240,6 +245,7 @@ struct WindowScore {
     score: f32,
     seal: f32,
     grasp: [f32; 2],
+    symmetry: f32,
 }
 
 /// Template pixels on each side of a box's centre over which the final

@@ -164,6 +164,7 @@ impl Latentpick for Service {
                         yolo_confidence: d.yolo_confidence,
                         match_score: d.match_score,
                         seal_score: d.seal_score,
+                        template_symmetry: d.template_symmetry,
                         grasp_point: d.grasp_point.map(|p| p.to_vec()).unwrap_or_default(),
                         score: d.score,
                         accepted: d.accepted,
