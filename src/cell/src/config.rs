@@ -352,7 +352,7 @@ impl CellConfig {
                 "pick.min_seal_after_sweeps {after} must lie in 0..=1 (0: no floor once sweeps are spent)"
             ));
         }
-        let symmetry = self.pick.min_template_symmetry;
+        let symmetry = self.pick.min_template_symmetry();
         if !(symmetry.is_finite() && (0.0..=1.0).contains(&symmetry)) {
             return bad(format!("pick.min_template_symmetry {symmetry} must lie in 0..=1 (0: off)"));
         }
@@ -479,6 +479,8 @@ mod tests {
             assert_eq!((q.avoid_repeat_frames, q.stuck_after, q.max_sweeps), (0, 0, 0));
             assert_eq!(q.min_seal_score, 0.0);
             assert_eq!(paper.seal_mode(), crate::seal::SealFloor::Off);
+            assert_eq!(q.min_template_symmetry(), 0.0);
+            assert_eq!(p.min_template_symmetry(), mode.default_min_template_symmetry());
             assert!(matches!(ours.seal_mode(), crate::seal::SealFloor::Calibrated { .. }));
             let tuned = mode.default_threshold();
             assert_eq!(paper.threshold_mode(), crate::threshold::MatchThreshold::Fixed(tuned));
@@ -510,6 +512,7 @@ mod tests {
                     calibrate_threshold: p.calibrate_threshold,
                     sweep_aims_from_search: p.sweep_aims_from_search,
                     past_edge_px_after_sweeps: p.past_edge_px_after_sweeps,
+                    min_template_symmetry: p.min_template_symmetry,
                     ..paper.pick.clone()
                 },
                 ..paper.clone()
@@ -552,10 +555,10 @@ mod tests {
         c.pick.min_seal_after_sweeps = 0.5;
         c.validate().expect("0.5 is a floor");
         for bad in [-0.1, 1.5, f32::NAN] {
-            c.pick.min_template_symmetry = bad;
+            c.pick.min_template_symmetry = Some(bad);
             assert!(c.validate().is_err(), "min_template_symmetry {bad}");
         }
-        c.pick.min_template_symmetry = 0.0;
+        c.pick.min_template_symmetry = Some(0.0);
         c.validate().expect("0 turns the check off");
         for bad in [-0.1, 1.0, f32::NAN] {
             c.pick.wait_below_reference_share = bad;

@@ -1523,7 +1523,7 @@ async fn a_template_that_is_not_point_symmetric_is_not_picked_with_and_the_next_
     }));
     let config = |min| {
         policy(|p| {
-            (p.min_template_symmetry, p.max_attempts) = (min, 1);
+            (p.min_template_symmetry, p.max_attempts) = (Some(min), 1);
             p.update_strategy = api::UpdateStrategyName::CemWarm;
         })
     };
@@ -1542,8 +1542,8 @@ async fn a_template_that_is_not_point_symmetric_is_not_picked_with_and_the_next_
         .filter_map(|a| if let Asked::Template(t) = a { Some(t.latent) } else { None })
         .collect();
     assert_eq!(searches, vec![None, None]);
-    // Off (the default), the blur's peak is picked on the first frame.
-    assert_eq!(LoopConfig::new(Mode::Template).pick.min_template_symmetry, 0.0);
+    // 0.6 is template mode's default; off, the blur's peak is picked on the first frame.
+    assert_eq!(LoopConfig::new(Mode::Template).pick.min_template_symmetry(), 0.6);
     let r = run(config(0.0), vec![blur()], vec![], Default::default()).await;
     let picks = r.arm.picks();
     assert_eq!((picks.len(), r.trial.report.asymmetric_templates), (1, 0));
@@ -1574,7 +1574,8 @@ async fn in_hybrid_mode_a_box_whose_own_template_is_not_point_symmetric_is_not_p
     };
     let config = |min| {
         policy(|p| {
-            (p.mode, p.threshold, p.max_attempts, p.min_template_symmetry) = (Mode::Hybrid, Some(0.5), 1, min)
+            (p.mode, p.threshold, p.max_attempts, p.min_template_symmetry) =
+                (Mode::Hybrid, Some(0.5), 1, Some(min))
         })
     };
     let r = run(config(0.6), vec![refined()], vec![], Default::default()).await;
@@ -1582,7 +1583,8 @@ async fn in_hybrid_mode_a_box_whose_own_template_is_not_point_symmetric_is_not_p
     assert_eq!(picks.len(), 1, "{:?}", r.trial.report);
     assert_eq!([picks[0][0], picks[0][1]], robot_xy(b), "the nut's box, not the blur's");
     assert_eq!(r.trial.report.asymmetric_templates, 1);
-    // Off, the better match is picked.
+    // Off (hybrid mode's default), the better match is picked.
+    assert_eq!(LoopConfig::new(Mode::Hybrid).pick.min_template_symmetry(), 0.0);
     let r = run(config(0.0), vec![refined()], vec![], Default::default()).await;
     let picks = r.arm.picks();
     assert_eq!([picks[0][0], picks[0][1]], robot_xy(a));

@@ -217,7 +217,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
     /// (`pick.min_template_symmetry`); one from a server that reports no
     /// symmetry is.
     fn symmetric_enough(&self, symmetry: Option<f32>) -> bool {
-        let min = self.config.pick.min_template_symmetry;
+        let min = self.config.pick.min_template_symmetry();
         min <= 0.0 || symmetry.is_none_or(|s| s >= min)
     }
 

@@ -1,7 +1,8 @@
 //! The loop's settings: its policy ([`PickSettings`], the `[pick]` section
 //! of the cell's configuration, defaults included), the rest of what it
 //! needs ([`LoopConfig`], which [`crate::config::CellConfig::loop_config`]
-//! builds), its two modes, and the constants its policy is tuned with.
+//! builds), and the constants its policy is tuned with; the two modes are
+//! [`super::mode`]'s.
 
 use std::time::Duration;
 
@@ -11,60 +12,7 @@ use crate::client::Backoff;
 use crate::seal::SealFloor;
 use crate::threshold::MatchThreshold;
 
-/// Which of the paper's loops to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum Mode {
-    /// §4.1: full-frame matching of an adaptive template.
-    Template,
-    /// §4.2: YOLO proposals refined by templates.
-    Hybrid,
-}
-
-impl Mode {
-    /// The paper's threshold for the mode (0.68 full frame, 0.5 hybrid).
-    pub fn default_threshold(self) -> f32 {
-        match self {
-            Mode::Template => 0.68,
-            Mode::Hybrid => 0.5,
-        }
-    }
-
-    /// The best match score of a fresh bin's first frames where the mode's
-    /// threshold was chosen (our training styles): the calibrated
-    /// threshold's `R_tuned` ([`crate::threshold`]).
-    pub fn default_reference(self) -> f32 {
-        match self {
-            Mode::Template => TEMPLATE_REFERENCE,
-            Mode::Hybrid => HYBRID_REFERENCE,
-        }
-    }
-
-    /// Whether the mode calibrates its threshold unless told
-    /// (`pick.calibrate_threshold`). Measured in the randomized training
-    /// style on tuning seeds 300 000–300 002 (3 trials × `overlap` and
-    /// `lighting`), against the fixed threshold: in hybrid mode it cleared
-    /// more of the `overlap` bins (90.7 % against 86.7 %) at about the same
-    /// success (89.4 % against 92.4 %; `lighting` unchanged, 100 % cleared);
-    /// in template mode it cleared more of `overlap` (86.7 % against
-    /// 76.0 %) but succeeded far less often (74 % against 97 %; 77 against
-    /// 90 % in `lighting`), as full-frame matches of tilted or covered nuts
-    /// and of the floor itself score 0.5–0.6 in that style: off there.
-    pub fn calibrates_threshold(self) -> bool {
-        match self {
-            Mode::Template => false,
-            Mode::Hybrid => true,
-        }
-    }
-
-    /// The mode's name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Template => "template",
-            Mode::Hybrid => "hybrid",
-        }
-    }
-}
+pub use super::mode::{Mode, HYBRID_REFERENCE, TEMPLATE_REFERENCE};
 
 /// Hybrid mode: the order in which the boxes that pass are tried. The
 /// thresholds and seal floor judge the match score either way; only the
@@ -283,8 +231,10 @@ pub struct PickSettings {
     /// picked (nor are fallback peaks of such a template). A template of a
     /// nut seen square-on scores 0.9 and over; one the search fitted to a
     /// tilted nut or a blur of several about 0.5, and matched at a low
-    /// threshold its peaks land beside the nuts. 0: off.
-    pub min_template_symmetry: f32,
+    /// threshold its peaks land beside the nuts. 0: off; unset: the
+    /// mode's ([`Mode::default_min_template_symmetry`]: 0.6 in template
+    /// mode, off in hybrid mode).
+    pub min_template_symmetry: Option<f32>,
 }
 
 impl Default for PickSettings {
@@ -324,7 +274,7 @@ impl Default for PickSettings {
             fallback_pick_threshold: None,
             past_edge_px: 0,
             past_edge_px_after_sweeps: PAST_EDGE_PX_AFTER_SWEEPS,
-            min_template_symmetry: 0.0,
+            min_template_symmetry: None,
         }
     }
 }
@@ -334,6 +284,12 @@ impl PickSettings {
     /// else as the mode does by default.
     pub fn calibrates_threshold(&self) -> bool {
         self.calibrate_threshold.unwrap_or(self.mode.calibrates_threshold())
+    }
+
+    /// The template symmetry under which nothing is picked: as
+    /// `min_template_symmetry` says, else the mode's default.
+    pub fn min_template_symmetry(&self) -> f32 {
+        self.min_template_symmetry.unwrap_or(self.mode.default_min_template_symmetry())
     }
 
     /// Turns off what our loop adds to the paper's: retry memory, stuck
@@ -356,7 +312,7 @@ impl PickSettings {
         self.fallback_pick_threshold = None;
         self.past_edge_px = 0;
         self.past_edge_px_after_sweeps = 0;
-        self.min_template_symmetry = 0.0;
+        self.min_template_symmetry = Some(0.0);
     }
 }
 
@@ -394,17 +350,6 @@ pub struct LoopConfig {
 /// check, a part over the grasp point or a nut tilted too far to seal was
 /// the main cause of failed picks.
 pub const MIN_SEAL_SCORE: f32 = 0.95;
-
-/// What a fresh bin's best nut scores in full-frame matching where the
-/// paper's 0.68 was chosen (the paper style): the median over trials of
-/// each trial's reference (the highest of its first three frames' best
-/// scores; 0.983–0.991 over 6 trials of the `overlap` and `lighting` bins
-/// on tuning seeds 300 000–300 002, see `models/eval/README.md`).
-pub const TEMPLATE_REFERENCE: f32 = 0.987;
-
-/// The same for refined YOLO boxes, where the paper's 0.5 was chosen
-/// (hybrid mode; 0.992–0.998 over the same 6 trials).
-pub const HYBRID_REFERENCE: f32 = 0.994;
 
 /// Pixels per millimetre of the shipped templates (the manifest's
 /// `template_pixels_per_mm`); frames this close to it go unscaled.

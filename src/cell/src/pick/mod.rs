@@ -30,6 +30,7 @@
 mod ask;
 pub mod config;
 pub mod height;
+pub mod mode;
 mod policy;
 pub mod report;
 mod sense;

@@ -152,9 +152,9 @@ pub struct PickingArgs {
     /// 0: none, the cell's default).
     #[arg(long, default_value_t = 0.0)]
     pub min_seal_after_sweeps: f32,
-    /// Templates under this symmetry score are not picked with (`pick.min_template_symmetry`; 0: off).
-    #[arg(long, default_value_t = 0.0)]
-    pub min_template_symmetry: f32,
+    /// Templates under this symmetry score are not picked with (`pick.min_template_symmetry`; 0: off; unset: the mode's).
+    #[arg(long)]
+    pub min_template_symmetry: Option<f32>,
     /// While a sweep is left, a candidate scoring under this share of the
     /// trial's reference score waits for a sweep
     /// (`pick.wait_below_reference_share`; 0: off; unset: the cell's default).
@@ -485,7 +485,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "past_edge_px_after_sweeps": described.pick.past_edge_px_after_sweeps, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "stir_at_raised": described.stereo.enabled && described.stereo.stir_at_raised, "min_box_confidence": args.min_box_confidence.unwrap_or(cell::pick::PickSettings::default().min_box_confidence), "halt_after_failures": described.pick.halt_after_failures, "min_seal_after_sweeps": args.min_seal_after_sweeps, "min_template_symmetry": args.min_template_symmetry,
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "past_edge_px_after_sweeps": described.pick.past_edge_px_after_sweeps, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "stir_at_raised": described.stereo.enabled && described.stereo.stir_at_raised, "min_box_confidence": args.min_box_confidence.unwrap_or(cell::pick::PickSettings::default().min_box_confidence), "halt_after_failures": described.pick.halt_after_failures, "min_seal_after_sweeps": args.min_seal_after_sweeps, "min_template_symmetry": described.pick.min_template_symmetry(),
         "wait_below_reference_share": args.wait_below_reference_share,
         "sweep_aims_from_search": args.sweep_aims_from_search,
         "sweep_aims_from_search_after": args.sweep_aims_from_search_after,

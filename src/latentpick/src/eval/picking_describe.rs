@@ -76,8 +76,11 @@ pub(super) fn loop_kind(paper_loop: bool, config: &CellConfig) -> String {
     if pick.min_seal_after_sweeps > 0.0 {
         edge.push_str(&format!(", a seal floor of {} once the sweeps are spent", pick.min_seal_after_sweeps));
     }
-    if pick.min_template_symmetry > 0.0 {
-        edge.push_str(&format!(", templates under symmetry {} not picked with", pick.min_template_symmetry));
+    if pick.min_template_symmetry() > 0.0 {
+        edge.push_str(&format!(
+            ", templates under symmetry {} not picked with",
+            pick.min_template_symmetry()
+        ));
     }
     format!("our loop (retry memory, {stuck}, {seal}, {threshold} and pile sweeps on{edge})")
 }
