@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use kernels::boxes::BBox;
-use kernels::image::GrayImage;
+use kernels::image::{GrayImage, ImageView};
 use kernels::peaks::{find_peaks, PeakParams};
 use kernels::symmetry::{symmetry_centre, SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX};
 use kernels::zncc::{disk_score, MatchContext};
@@ -121,8 +121,8 @@ pub struct MatchOutcome {
 /// beside it included. One fitted to a tilted nut or a blur of several, or
 /// whose part lies off its centre, scores far lower (0.2–0.6 in the
 /// randomized style), and its peaks on flat nuts land beside them.
-pub fn template_symmetry(template: &GrayImage) -> Result<f32, EngineError> {
-    Ok(symmetry_centre(template.view(), SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX)?.score)
+pub fn template_symmetry(template: ImageView<'_>) -> Result<f32, EngineError> {
+    Ok(symmetry_centre(template, SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX)?.score)
 }
 
 /// A frame prepared for matching: gray at template scale, grown by
@@ -244,7 +244,7 @@ impl Engine {
         let (detections, best_score) = timings.time(timing::matching, || {
             prepared.detections(&pixels, params.threshold, params.max_detections)
         })?;
-        let template_symmetry = timings.time(timing::matching, || template_symmetry(&pixels))?;
+        let template_symmetry = timings.time(timing::matching, || template_symmetry(pixels.view()))?;
         timings.total = start.elapsed();
         Ok(MatchOutcome { detections, best_score, template: pixels, template_symmetry, timings })
     }

@@ -156,7 +156,7 @@ impl Engine {
         outcome.detections = detections;
         outcome.best_score = best;
         outcome.template_symmetry =
-            timings.time(timing::matching, || template_symmetry(&outcome.template))?;
+            timings.time(timing::matching, || template_symmetry(outcome.template.view()))?;
         timings.total = start.elapsed();
         outcome.timings = timings;
         Ok(outcome)

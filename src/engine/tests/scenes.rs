@@ -111,7 +111,7 @@ fn crops_of_graspable_nuts_are_point_symmetric_and_of_steeply_leaning_ones_far_l
             }
             let window =
                 gray.crop((x - 32.0).round() as usize, (y - 32.0).round() as usize, 64, 64).expect("crop");
-            let symmetry = engine::matching::template_symmetry(&window).expect("64x64");
+            let symmetry = engine::matching::template_symmetry(window.view()).expect("64x64");
             if t.graspable {
                 graspable.push(symmetry);
             } else if t.tilt_deg >= 35.0 {
@@ -396,7 +396,7 @@ fn each_refined_box_reports_its_own_templates_symmetry_high_on_graspable_nuts() 
             let template = ENGINE
                 .template_pixels(&TemplateSpec::Latent(latent), &mut Default::default())
                 .expect("decode");
-            let own = engine::matching::template_symmetry(&template).expect("64x64");
+            let own = engine::matching::template_symmetry(template.view()).expect("64x64");
             let reported = d.template_symmetry.expect("a template was scored");
             assert!((reported - own).abs() < 1e-4, "seed {seed}: reported {reported}, its template's {own}");
         }

@@ -35,12 +35,8 @@ fn peak_candidates(peaks: &[api::MatchPeak], symmetry: Option<f32>) -> Vec<Candi
 /// server reports one, else the box's centre; a box the server did not
 /// accept (below `threshold`, the one asked for), or whose template is not
 /// `symmetric` enough, never counts as reaching it.
-fn box_candidate(
-    d: &api::RefinedDetection,
-    threshold: f32,
-    symmetric: impl Fn(Option<f32>) -> bool,
-) -> Candidate {
-    let picks = d.accepted && symmetric(d.template_symmetry);
+fn box_candidate(d: &api::RefinedDetection, threshold: f32, symmetric: bool) -> Candidate {
+    let picks = d.accepted && symmetric;
     Candidate {
         center: d.grasp_point.unwrap_or([(d.bbox[0] + d.bbox[2]) / 2.0, (d.bbox[1] + d.bbox[3]) / 2.0]),
         bbox: d.bbox,
@@ -99,15 +95,19 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         };
         let r = self.detector.refine(image, &params).await?;
         let keep_rejected = self.config.pick.max_sweeps > 0;
+        // Accepted boxes not picked for their template's symmetry.
+        let mut asymmetric = 0;
         let mut candidates: Vec<Candidate> = r
             .detections
             .iter()
             .filter(|d| d.accepted || keep_rejected)
-            .map(|d| box_candidate(d, asked, |s| self.symmetric_enough(s)))
+            .map(|d| {
+                let symmetric = self.symmetric_enough(d.template_symmetry);
+                asymmetric += u64::from(d.accepted && !symmetric);
+                box_candidate(d, asked, symmetric)
+            })
             .collect();
-        let asymmetric =
-            r.detections.iter().filter(|d| d.accepted && !self.symmetric_enough(d.template_symmetry)).count();
-        self.counters.asymmetric_templates += asymmetric as u64;
+        self.counters.asymmetric_templates += asymmetric;
         let order = self.config.pick.box_order;
         candidates.sort_by(|a, b| b.order_key(order).total_cmp(&a.order_key(order)));
         let best_score = best_finite(candidates.iter().map(|c| c.score));

@@ -6,7 +6,6 @@ use std::time::Instant;
 use kernels::boxes::{BBox, Detection};
 use kernels::cem::{Cem, CemParams, CemState, Gaussian};
 use kernels::image::GrayImage;
-use kernels::symmetry::{symmetry_centre, SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX};
 use kernels::zncc::{disk_score, MatchContext};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -264,7 +263,7 @@ impl Engine {
                 let seal = disk_score(*view, matched.view(), SEAL_RADIUS_PX)?;
                 let shift = |p: usize| (p as f32 - ALIGN_PX as f32) * w.step;
                 let grasp = [w.centre.0 + shift(at.x), w.centre.1 + shift(at.y)];
-                let symmetry = symmetry_centre(*view, SYMMETRY_PATCH_PX, SYMMETRY_REACH_PX)?.score;
+                let symmetry = crate::matching::template_symmetry(*view)?;
                 Ok(WindowScore { score: best.score, seal, grasp, symmetry })
             })?;
             scores.push(Some(score));
