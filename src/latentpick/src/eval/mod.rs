@@ -27,6 +27,7 @@ mod detection;
 mod generalization;
 mod picking;
 mod picking_describe;
+mod picking_stereo;
 mod plots;
 mod search;
 mod update_cost;

@@ -67,43 +67,9 @@ pub struct PickingArgs {
     /// styled bin only) instead of at the fixed table-plane Z.
     #[arg(long)]
     pub stereo: bool,
-    /// With `--stereo`: the lowest plausible height above the markers'
-    /// plane, mm (`stereo.lowest_mm`; unset: the cell's default).
-    #[arg(long, allow_negative_numbers = true)]
-    pub stereo_lowest_mm: Option<f64>,
-    /// With `--stereo`: the steepest measured face tilt picked while sweeps
-    /// are left, degrees (`stereo.max_tilt_deg`; 90: no tilt check; unset:
-    /// the cell's default).
-    #[arg(long)]
-    pub max_tilt_deg: Option<f64>,
-    /// With `--stereo`: what a candidate without a height gets
-    /// (`stereo.fallback`: fixed_z, fixed_z_after_sweeps, skip; unset: the
-    /// cell's default, fixed_z_after_sweeps; fixed_z for the rows run
-    /// before 2026-12-22).
-    #[arg(long, value_parser = parse_fallback)]
-    pub stereo_fallback: Option<cell::stereo::HeightFallback>,
-    /// With `--stereo`: a fallback whose match only failed the strict
-    /// left-right check, within this many pixels, is picked at that
-    /// match's height (`stereo.loose_left_right_px`; 0: off; unset: the
-    /// cell's default).
-    #[arg(long)]
-    pub loose_left_right_px: Option<f64>,
-    /// With `--stereo`: a candidate over 3 mm up whose depth match scores under this is passed
-    /// over while sweeps are left (`stereo.min_raised_depth_score`; 0: off, as in
-    /// `defaults_2026-12-22/` and every older row; unset: the cell's default, 0.7).
-    #[arg(long)]
-    pub min_raised_depth_score: Option<f32>,
-    /// With `--stereo`: a stir goes through the highest point of the
-    /// workspace the pair measures raised (`stereo.stir_at_raised`; unset:
-    /// the cell's default, on since 2026-12-24; `false` for the rows run before).
-    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_missing_value = "true")]
-    pub stir_at_raised: Option<bool>,
-    /// With `--stereo`: a candidate whose depth match lies at the floor
-    /// (the farthest depth searched) is never picked, not even at the
-    /// fixed Z once sweeps are spent (`stereo.pass_over_floor`; unset: the
-    /// cell's default).
-    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_missing_value = "true")]
-    pub pass_over_floor: Option<bool>,
+    /// With `--stereo`: the cell's `[stereo]` settings.
+    #[command(flatten)]
+    pub stereo_flags: super::picking_stereo::StereoFlags,
     /// A sweep frees failed spots only within its reach and where the next
     /// frame shows the pile changed (`pick.stuck_until_changed`; true, the
     /// cell's default since 2026-12-24, also given bare; `false` for the
@@ -175,13 +141,6 @@ pub struct PickingArgs {
     /// (`pick.box_order`; unset: the cell's default, `match`).
     #[arg(long, value_enum)]
     pub box_order: Option<cell::pick::BoxOrder>,
-    /// With `--stereo`: the least share of a grasp ring that must lie in
-    /// the frame for a height (the matcher's default unless set).
-    #[arg(long)]
-    pub min_ring_in_view: Option<f64>,
-    /// With `--stereo`: the depth match's ring.
-    #[command(flatten)]
-    pub ring: super::RingArgs,
     /// Hybrid mode: pick the fallback template search's peaks that reach
     /// template mode's threshold when no box can be picked
     /// (`pick.fallback_pick_threshold`); unset: the cell's default.
@@ -238,11 +197,6 @@ struct PickTrial {
 }
 
 /// `--stereo-fallback`'s value, by the cell's config names.
-fn parse_fallback(name: &str) -> Result<cell::stereo::HeightFallback, String> {
-    serde_json::from_value(serde_json::Value::String(name.into()))
-        .map_err(|_| format!("{name:?}: one of fixed_z, fixed_z_after_sweeps, skip"))
-}
-
 /// The cell's settings for one trial: `strategy` on a `condition` bin of
 /// `nuts` from `seed`, against the server at `url`, recording under
 /// `records/<condition>/<strategy>`.
@@ -305,26 +259,7 @@ fn trial_config(
     config.sim.bin.style = args.style.name().to_string();
     config.sim.bin.cup_travel_mm = args.cup_travel_mm;
     config.stereo.enabled = args.stereo;
-    if let Some(lowest) = args.stereo_lowest_mm {
-        config.stereo.lowest_mm = lowest;
-    }
-    if let Some(tilt) = args.max_tilt_deg {
-        config.stereo.max_tilt_deg = tilt;
-    }
-    if let Some(fallback) = args.stereo_fallback {
-        config.stereo.fallback = fallback;
-    }
-    if let Some(loose) = args.loose_left_right_px {
-        config.stereo.loose_left_right_px = loose;
-    }
-    if let Some(share) = args.min_ring_in_view {
-        config.stereo.min_ring_in_view = share;
-    }
-    args.ring.apply(&mut config.stereo);
-    config.stereo.min_raised_depth_score =
-        args.min_raised_depth_score.unwrap_or(config.stereo.min_raised_depth_score);
-    config.stereo.stir_at_raised = args.stir_at_raised.unwrap_or(config.stereo.stir_at_raised);
-    config.stereo.pass_over_floor = args.pass_over_floor.unwrap_or(config.stereo.pass_over_floor);
+    args.stereo_flags.apply(&mut config.stereo);
     config.sim.bin.seed = seed;
     config.sim.bin.nuts = nuts;
     config.record.dir = Some(records.join(condition).join(strategy.to_string().replace(':', "-")));
@@ -581,5 +516,35 @@ mod tests {
         let args = parse_picking(&["--box-order", "match-times-confidence"]);
         assert_eq!(args.box_order, Some(BoxOrder::MatchTimesConfidence));
         assert!(try_parse_picking(&["--box-order", "confidence"]).is_err(), "not an order");
+    }
+
+    #[test]
+    fn stereo_flags_set_only_what_they_name_on_the_cells_stereo_section() {
+        let shipped = cell::stereo::StereoSection::default();
+        let applied = |flags: &[&str]| {
+            let mut stereo = shipped.clone();
+            parse_picking(flags).stereo_flags.apply(&mut stereo);
+            stereo
+        };
+        assert_eq!(applied(&[]), shipped, "no flag: the cell's defaults");
+        let set = applied(&[
+            "--max-tilt-deg",
+            "25",
+            "--prefer-top-within",
+            "0",
+            "--stereo-fallback",
+            "skip",
+            "--stereo-lowest-mm",
+            "-4",
+            "--pass-over-floor",
+            "false",
+        ]);
+        assert_eq!((set.max_tilt_deg, set.prefer_top_within), (25.0, 0.0));
+        assert_ne!(shipped.prefer_top_within, 0.0, "so that the flag changed it");
+        assert_eq!(set.fallback, cell::stereo::HeightFallback::Skip);
+        assert_eq!(set.lowest_mm, -4.0);
+        assert!(!set.pass_over_floor);
+        assert_eq!(set.min_raised_depth_score, shipped.min_raised_depth_score, "not named: kept");
+        assert!(try_parse_picking(&["--stereo-fallback", "hover"]).is_err(), "not a fallback");
     }
 }

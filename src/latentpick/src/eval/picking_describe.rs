@@ -132,6 +132,12 @@ pub(super) fn heights(config: &CellConfig) -> String {
             stereo.ring_outer_mm, stereo.min_uniqueness
         ));
     }
+    if stereo.prefer_top_within != shipped.prefer_top_within {
+        tilt.push_str(&match stereo.prefer_top_within {
+            0.0 => "; candidates taken by score only, not highest first".to_string(),
+            within => format!("; candidates within {within} of the best score taken highest first"),
+        });
+    }
     if stereo.pass_over_floor {
         tilt.push_str("; a candidate whose depth match lies at the floor never picked");
     }
