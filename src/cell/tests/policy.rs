@@ -272,6 +272,47 @@ async fn a_failed_spot_is_passed_over_for_the_next_candidate() {
 }
 
 #[tokio::test]
+async fn with_search_after_passed_over_a_frame_whose_only_match_was_passed_over_is_followed_by_a_new_search()
+{
+    // The first template finds only A, whose pick fails; the next frame's
+    // match finds A again, passed over as a spot that just failed.
+    let (a, b) = ([100.0, 100.0], [400.0, 300.0]);
+    let kinds = |r: &Run| -> Vec<&'static str> {
+        let kind = |a: &Asked| match a {
+            Asked::Template(_) => "template",
+            Asked::Match(_) => "match",
+            Asked::Refine(_) => "refine",
+        };
+        r.detector.asked.iter().map(kind).collect()
+    };
+    let config =
+        |on| policy(|p| (p.avoid_repeat_frames, p.max_attempts, p.search_after_passed_over) = (3, 2, on));
+    // On: the third frame searches anew (its template finds B) instead of
+    // matching the template that only finds A.
+    let script = vec![
+        template(&[peak(a, 0.9, 0.99)]),
+        matched(&[peak(a, 0.9, 0.99)]),
+        template(&[peak(b, 0.8, 0.99)]),
+    ];
+    let r = run(config(true), script, vec![false, true], Default::default()).await;
+    assert_eq!(kinds(&r), ["template", "match", "template"]);
+    let picks = r.arm.picks();
+    assert_eq!(picks.len(), 2, "{:?}", r.trial.report);
+    assert_eq!([picks[1][0], picks[1][1]], robot_xy(b));
+    assert_eq!((r.trial.report.template_updates, r.detector.left()), (2, 0));
+    // Off (the default): the third frame matches the same template again.
+    assert!(!LoopConfig::new(Mode::Template).pick.search_after_passed_over);
+    let script = vec![
+        template(&[peak(a, 0.9, 0.99)]),
+        matched(&[peak(a, 0.9, 0.99)]),
+        matched(&[peak(a, 0.9, 0.99), peak(b, 0.8, 0.99)]),
+    ];
+    let r = run(config(false), script, vec![false, true], Default::default()).await;
+    assert_eq!(kinds(&r), ["template", "match", "match"]);
+    assert_eq!(r.arm.picks().len(), 2);
+}
+
+#[tokio::test]
 async fn a_spot_that_keeps_failing_waits_for_a_sweep_and_then_gets_another_chance() {
     let a = [320.0, 240.0];
     let only = [peak(a, 0.9, 0.99)];

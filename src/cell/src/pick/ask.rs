@@ -121,9 +121,8 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             .and_then(|d| d.latent)
             .or(self.latent);
         let server_ms = r.timings.total_ms;
-        let (threshold, floor) = (self.threshold(&candidates), self.seal_floor(&candidates));
         let search = self.sweeps_left() || self.config.pick.fallback_pick_threshold.is_some();
-        if candidates.iter().any(|c| c.pickable(threshold, floor)) || !search {
+        if self.any_pickable(&candidates) || !search {
             return Ok(Answer { candidates, latent, updated: false, best_score, server_ms });
         }
         let mut answer = self.fallback_search(image, latent).await?;
@@ -165,14 +164,24 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         })
     }
 
+    /// Whether any of `candidates` reaches the threshold and the seal floor.
+    pub(super) fn any_pickable(&self, candidates: &[Candidate]) -> bool {
+        let (threshold, floor) = (self.threshold(candidates), self.seal_floor(candidates));
+        candidates.iter().any(|c| c.pickable(threshold, floor))
+    }
+
     /// Template mode: `/v1/match` with the current template while it finds
-    /// something to pick, else `/v1/template` for a new one on this frame.
-    /// A template found not symmetric enough (`pick.min_template_symmetry`)
-    /// is not picked with, nor searched on from.
+    /// something to pick, else `/v1/template` for a new one on this frame;
+    /// a new one too where the last frame's candidates that passed were all
+    /// passed over (stuck spots, stereo's checks), since the same template
+    /// would find the same ones again. A template found not symmetric
+    /// enough (`pick.min_template_symmetry`) is not picked with, nor
+    /// searched on from.
     async fn query_template(&mut self, image: &GrayImage) -> Result<Answer, ClientError> {
         let mut server_ms = 0.0;
         let mut warm = self.latent;
-        if let Some(z) = self.latent {
+        let match_with = self.latent.filter(|_| !std::mem::take(&mut self.search_next));
+        if let Some(z) = match_with {
             let params = api::MatchParams {
                 frame: self.frame_params(),
                 latent: Some(z),
@@ -183,10 +192,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             let r = self.detector.match_template(image, &params).await?;
             server_ms += r.timings.total_ms;
             let candidates = peak_candidates(&r.detections, r.template_symmetry);
-            let (threshold, floor) = (self.threshold(&candidates), self.seal_floor(&candidates));
             if !self.symmetric_enough(r.template_symmetry) {
                 warm = None;
-            } else if candidates.iter().any(|c| c.pickable(threshold, floor)) {
+            } else if self.any_pickable(&candidates) {
                 let best_score = Some(r.best_score);
                 return Ok(Answer { candidates, latent: Some(z), updated: false, best_score, server_ms });
             }

@@ -235,6 +235,13 @@ pub struct PickSettings {
     /// mode's ([`Mode::default_min_template_symmetry`]: 0.6 in template
     /// mode, off in hybrid mode).
     pub min_template_symmetry: Option<f32>,
+    /// Template mode: where a frame's candidates reach the threshold and
+    /// the seal floor but the loop passes over every one (stuck spots,
+    /// stereo's tilt or height checks), the next frame searches for a new
+    /// template instead of matching the same one, which would find the
+    /// same candidates again. Off: the template changes only when nothing
+    /// reaches the threshold.
+    pub search_after_passed_over: bool,
 }
 
 impl Default for PickSettings {
@@ -275,6 +282,7 @@ impl Default for PickSettings {
             past_edge_px: 0,
             past_edge_px_after_sweeps: PAST_EDGE_PX_AFTER_SWEEPS,
             min_template_symmetry: None,
+            search_after_passed_over: false,
         }
     }
 }
@@ -313,6 +321,7 @@ impl PickSettings {
         self.past_edge_px = 0;
         self.past_edge_px_after_sweeps = 0;
         self.min_template_symmetry = Some(0.0);
+        self.search_after_passed_over = false;
     }
 }
 

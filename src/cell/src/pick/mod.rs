@@ -116,6 +116,9 @@ pub struct PickLoop<C, R, D = ServerClient> {
     rng: rand_chacha::ChaCha8Rng,
     /// Heights from the stereo pair, when the loop picks at them.
     heights: Option<Heights>,
+    /// The last frame's candidates passed threshold and seal but were all
+    /// passed over: template mode searches anew instead of matching again.
+    search_next: bool,
     /// Cancelled to stop the trial (SIGTERM): the arm is stopped where it is.
     stop: CancellationToken,
 }
@@ -157,6 +160,7 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
             counters: Counters::default(),
             rng,
             heights: None,
+            search_next: false,
             stop: CancellationToken::new(),
         }
     }
@@ -263,6 +267,9 @@ impl<C: Camera, R: Robot, D: Detector> PickLoop<C, R, D> {
         self.take_in(&answer);
         self.spots.review(&frame.image);
         let chosen = self.choose(&answer, frame.eyes.as_ref(), report);
+        self.search_next = self.config.pick.search_after_passed_over
+            && chosen.is_none()
+            && self.any_pickable(&answer.candidates);
         let t_compute = compute_started.elapsed().as_secs_f64();
         report.t_compute_s += t_compute;
         let Some(chosen) = chosen else {

@@ -82,6 +82,11 @@ pub struct PickingArgs {
     /// given bare; `false` for the rows run before).
     #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_value_t = true, default_missing_value = "true")]
     pub stir_unmoved: bool,
+    /// Template mode: a frame whose passing candidates were all passed over
+    /// is followed by a new template search, not a match
+    /// (`pick.search_after_passed_over`; unset: the cell's default).
+    #[arg(long, action = clap::ArgAction::Set, num_args = 0..=1, default_missing_value = "true")]
+    pub search_after_passed_over: Option<bool>,
     /// Hybrid mode: while a sweep is left, a box YOLO is less confident of
     /// than this waits for a sweep (`pick.min_box_confidence`; unset: the
     /// cell's default, 0: off; 0.5 in `box_confidence/`, tried, not
@@ -225,6 +230,8 @@ fn trial_config(
     }
     config.pick.stuck_until_changed = args.stuck_until_changed;
     config.pick.stir_unmoved = args.stir_unmoved;
+    config.pick.search_after_passed_over =
+        args.search_after_passed_over.unwrap_or(config.pick.search_after_passed_over);
     if let Some(c) = args.min_box_confidence {
         config.pick.min_box_confidence = c;
     }
@@ -420,7 +427,7 @@ pub async fn run(args: &PickingArgs) -> anyhow::Result<()> {
         "style": args.style.name(),
         "paper_loop": args.paper_loop, "fixed_seal": args.fixed_seal, "seal_margin": args.seal_margin,
         "calibrate_threshold": args.calibrates_threshold(),
-        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "past_edge_px_after_sweeps": described.pick.past_edge_px_after_sweeps, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "stir_at_raised": described.stereo.enabled && described.stereo.stir_at_raised, "min_box_confidence": args.min_box_confidence.unwrap_or(cell::pick::PickSettings::default().min_box_confidence), "halt_after_failures": described.pick.halt_after_failures, "min_seal_after_sweeps": args.min_seal_after_sweeps, "min_template_symmetry": described.pick.min_template_symmetry(),
+        "cup_travel_mm": args.cup_travel_mm, "past_edge_px": args.past_edge_px, "past_edge_px_after_sweeps": described.pick.past_edge_px_after_sweeps, "sweeps_restart_on_pick": args.sweeps_restart_on_pick, "sweep_edge_inward": args.sweep_edge_inward, "stuck_until_changed": args.stuck_until_changed, "stir_unmoved": args.stir_unmoved, "stir_at_raised": described.stereo.enabled && described.stereo.stir_at_raised, "min_box_confidence": args.min_box_confidence.unwrap_or(cell::pick::PickSettings::default().min_box_confidence), "halt_after_failures": described.pick.halt_after_failures, "min_seal_after_sweeps": args.min_seal_after_sweeps, "min_template_symmetry": described.pick.min_template_symmetry(), "search_after_passed_over": described.pick.search_after_passed_over,
         "wait_below_reference_share": args.wait_below_reference_share,
         "sweep_aims_from_search": args.sweep_aims_from_search,
         "sweep_aims_from_search_after": args.sweep_aims_from_search_after,

@@ -43,6 +43,11 @@ pub(super) fn loop_kind(paper_loop: bool, config: &CellConfig) -> String {
     if pick.stir_unmoved {
         edge.push_str(", sweep aims a sweep left unmoved passed over (a frame with only such aims stirred)");
     }
+    if pick.search_after_passed_over && pick.mode == cell::pick::Mode::Template {
+        edge.push_str(
+            ", a new template searched for after a frame whose passing matches were all passed over",
+        );
+    }
     if pick.sweeps_restart_on_pick {
         edge.push_str(", the sweep budget restarting at each successful pick");
     }
