@@ -17,7 +17,7 @@ use cell::pick::Mode;
 
 /// The picking cell's daemon: owns the camera and the arm, asks the server, picks.
 #[derive(Debug, Parser)]
-#[command(name = "latentpick-cell", version, about)]
+#[command(name = "latentpick-cell", version, about, args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,

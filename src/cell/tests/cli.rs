@@ -59,6 +59,14 @@ fn bad_configuration_is_a_clear_error() {
     assert!(!run.status.success());
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(stderr.contains("mood"), "{stderr}");
+    // The same flags before a subcommand are refused, not silently dropped
+    // (`run` takes its own: `latentpick-cell run --config ...`).
+    let run = cell().arg("--config").arg(&config).arg("run").output().expect("runs");
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("cannot be used with"), "{stderr}");
+    let run = cell().arg("run").arg("--config").arg(&config).output().expect("runs");
+    assert!(String::from_utf8_lossy(&run.stderr).contains("mood"), "run reads its own --config");
     // A real arm without a calibration is refused before anything moves.
     std::fs::write(
         &config,
